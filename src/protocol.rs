@@ -1,0 +1,260 @@
+//! A line-delimited JSON protocol so Python and other tools can drive the simulator.
+//!
+//! Contract: one request object per line in, one response object per line out, in order.
+//! Every response has `"ok"`; a failed request answers `{"ok": false, "error": "..."}` naming
+//! what was wrong and leaves the session exactly as it was. Requests:
+//!
+//! - `{"cmd": "make", "scene": "lander", "config": {...}}` picks the scene and its config
+//!   (the fields of `LanderConfig` / `QuadrotorConfig`; omitted ones keep their defaults).
+//! - `{"cmd": "reset", "seed": 0}`; the lander also takes `"push": [fx, fy]` and
+//!   `"pad_chunk": k` to pin what the seed would draw.
+//! - `{"cmd": "step", "action": 2}`
+//! - `{"cmd": "info"}`: scene, observation size, action names.
+//! - `{"cmd": "view"}`: the scene's drawable state (lander hull and leg poses, terrain, pad).
+//!
+//! Reset and step answer `obs`, `reward` (`general`, `feedback`, `goal_shaping`), `outcome`
+//! (null while running), `goal` (the private information) and `steps`.
+
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use crate::sim::lander::{Pose2, ResetOptions};
+use crate::sim::{
+    Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Reward, SceneKind, SceneView,
+};
+
+#[derive(Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case", deny_unknown_fields)]
+enum Request {
+    Make {
+        scene: String,
+        #[serde(default)]
+        config: Option<Value>,
+    },
+    Reset {
+        seed: u64,
+        #[serde(default)]
+        push: Option<[f32; 2]>,
+        #[serde(default)]
+        pad_chunk: Option<u32>,
+    },
+    Step {
+        action: i64,
+    },
+    Info,
+    View,
+}
+
+enum Scene {
+    Lander(Lander),
+    Quadrotor(Quadrotor),
+}
+
+impl Scene {
+    fn env(&self) -> &dyn Env {
+        match self {
+            Scene::Lander(l) => l,
+            Scene::Quadrotor(q) => q,
+        }
+    }
+    fn env_mut(&mut self) -> &mut dyn Env {
+        match self {
+            Scene::Lander(l) => l,
+            Scene::Quadrotor(q) => q,
+        }
+    }
+}
+
+/// One protocol session: the scene being driven and whether it has been reset.
+pub struct Session {
+    scene: Scene,
+    started: bool,
+}
+
+impl Default for Session {
+    fn default() -> Self {
+        Session {
+            scene: Scene::Lander(Lander::new(LanderConfig::default())),
+            started: false,
+        }
+    }
+}
+
+fn reward_json(r: &Reward) -> Value {
+    json!({"general": r.general, "feedback": r.feedback, "goal_shaping": r.goal_shaping})
+}
+
+fn pose_json(p: &Pose2) -> Value {
+    json!({"x": p.x, "y": p.y, "angle": p.angle})
+}
+
+fn view_json(view: &SceneView) -> Value {
+    match view {
+        SceneView::Lander(v) => json!({
+            "ok": true, "scene": "lander", "hull": pose_json(&v.hull),
+            "legs": [pose_json(&v.legs[0]), pose_json(&v.legs[1])],
+            "leg_contact": v.leg_contact, "pad_x": v.pad_x, "pad_y": v.pad_y,
+            "terrain": v.terrain, "steps": v.steps,
+        }),
+        SceneView::Quadrotor(v) => json!({
+            "ok": true, "scene": "quadrotor", "pos": v.pos, "yaw": v.yaw, "pad": v.pad,
+            "target": v.target, "steps": v.steps,
+        }),
+    }
+}
+
+fn error(msg: impl Into<String>) -> Value {
+    json!({"ok": false, "error": msg.into()})
+}
+
+impl Session {
+    /// Handles one request line and returns the response line (without the newline).
+    pub fn handle(&mut self, line: &str) -> String {
+        let response = match serde_json::from_str::<Request>(line) {
+            Err(e) => error(format!("malformed request: {e}")),
+            Ok(req) => self.dispatch(req).unwrap_or_else(error),
+        };
+        response.to_string()
+    }
+
+    fn dispatch(&mut self, req: Request) -> Result<Value, String> {
+        match req {
+            Request::Make { scene, config } => {
+                let kind: SceneKind = scene.parse()?;
+                let config = config.unwrap_or_else(|| json!({}));
+                self.scene = match kind {
+                    SceneKind::Lander => {
+                        let cfg: LanderConfig = serde_json::from_value(config)
+                            .map_err(|e| format!("bad lander config: {e}"))?;
+                        Scene::Lander(Lander::new(cfg))
+                    }
+                    SceneKind::Quadrotor => {
+                        let cfg: QuadrotorConfig = serde_json::from_value(config)
+                            .map_err(|e| format!("bad quadrotor config: {e}"))?;
+                        Scene::Quadrotor(Quadrotor::new(cfg))
+                    }
+                };
+                self.started = false;
+                Ok(self.info())
+            }
+            Request::Reset {
+                seed,
+                push,
+                pad_chunk,
+            } => {
+                let obs = match &mut self.scene {
+                    Scene::Lander(l) => {
+                        if let Some(k) = pad_chunk
+                            && !(1..=9).contains(&k)
+                        {
+                            return Err(format!("pad_chunk must be in 1..=9, got {k}"));
+                        }
+                        l.reset_with(seed, ResetOptions { push, pad_chunk })
+                    }
+                    Scene::Quadrotor(q) => {
+                        if push.is_some() || pad_chunk.is_some() {
+                            return Err("push and pad_chunk apply to the lander only".into());
+                        }
+                        q.reset(seed)
+                    }
+                };
+                self.started = true;
+                let env = self.scene.env();
+                Ok(json!({
+                    "ok": true, "obs": obs, "reward": reward_json(&Reward::default()),
+                    "outcome": null, "goal": env.goal(), "steps": env.steps(),
+                }))
+            }
+            Request::Step { action } => {
+                if !self.started {
+                    return Err(
+                        "step before reset: send {\"cmd\":\"reset\",\"seed\":N} first".into(),
+                    );
+                }
+                let n = self.scene.env().action_space().len();
+                if action < 0 || action as usize >= n {
+                    return Err(format!("action {action} out of range 0..{n}"));
+                }
+                let env = self.scene.env_mut();
+                let step = env.step(action as usize);
+                Ok(json!({
+                    "ok": true, "obs": step.obs, "reward": reward_json(&step.reward),
+                    "outcome": step.outcome.map(|o| o.name()), "goal": env.goal(),
+                    "steps": env.steps(),
+                }))
+            }
+            Request::Info => Ok(self.info()),
+            Request::View => Ok(view_json(&self.scene.env().view())),
+        }
+    }
+
+    fn info(&self) -> Value {
+        let env = self.scene.env();
+        let space = env.action_space();
+        let actions: Vec<String> = (0..space.len()).map(|a| space.describe(a)).collect();
+        json!({
+            "ok": true, "scene": env.kind().name(), "obs_dim": env.obs_dim(),
+            "goal_dim": env.goal_dim(), "actions": actions, "noop": env.noop_action(),
+            "fps": env.fps(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ok(v: &str) -> Value {
+        let v: Value = serde_json::from_str(v).unwrap();
+        assert_eq!(v["ok"], true, "{v}");
+        v
+    }
+
+    fn err(v: &str) -> String {
+        let v: Value = serde_json::from_str(v).unwrap();
+        assert_eq!(v["ok"], false, "{v}");
+        v["error"].as_str().unwrap().to_string()
+    }
+
+    #[test]
+    fn reset_then_step_returns_reward_parts() {
+        let mut s = Session::default();
+        let r = ok(&s.handle(r#"{"cmd":"reset","seed":3}"#));
+        assert_eq!(r["obs"].as_array().unwrap().len(), 8);
+        let r = ok(&s.handle(r#"{"cmd":"step","action":4}"#));
+        assert!(r["reward"]["general"].is_number());
+        assert!(r["outcome"].is_null());
+        assert_eq!(r["steps"], 1);
+    }
+
+    #[test]
+    fn bad_requests_name_what_was_wrong_and_change_nothing() {
+        let mut s = Session::default();
+        assert!(err(&s.handle("not json")).contains("malformed"));
+        assert!(err(&s.handle(r#"{"cmd":"step","action":1}"#)).contains("before reset"));
+        ok(&s.handle(r#"{"cmd":"reset","seed":1}"#));
+        let before = ok(&s.handle(r#"{"cmd":"info"}"#));
+        assert!(err(&s.handle(r#"{"cmd":"step","action":6}"#)).contains("out of range"));
+        assert!(err(&s.handle(r#"{"cmd":"step","action":-1}"#)).contains("out of range"));
+        assert!(err(&s.handle(r#"{"cmd":"fly"}"#)).contains("malformed"));
+        assert!(err(&s.handle(r#"{"cmd":"make","scene":"moon"}"#)).contains("unknown scene"));
+        assert!(
+            err(&s.handle(r#"{"cmd":"make","scene":"lander","config":{"gravity":3}}"#))
+                .contains("bad lander config")
+        );
+        assert!(err(&s.handle(r#"{"cmd":"reset","seed":1,"pad_chunk":12}"#)).contains("1..=9"));
+        assert_eq!(ok(&s.handle(r#"{"cmd":"info"}"#)), before);
+        // The episode survived the bad lines.
+        let r = ok(&s.handle(r#"{"cmd":"step","action":1}"#));
+        assert_eq!(r["steps"], 1);
+    }
+
+    #[test]
+    fn make_switches_scene() {
+        let mut s = Session::default();
+        let info = ok(&s.handle(r#"{"cmd":"make","scene":"quadrotor"}"#));
+        assert_eq!(info["actions"].as_array().unwrap().len(), 18);
+        let info = ok(&s.handle(r#"{"cmd":"make","scene":"lander","config":{"task":"gym"}}"#));
+        assert_eq!(info["actions"].as_array().unwrap().len(), 4);
+    }
+}

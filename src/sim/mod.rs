@@ -1,0 +1,173 @@
+//! The scenes and the one small interface they share.
+//!
+//! Contract:
+//! - `reset(seed)` draws everything random for the episode from a portable generator seeded
+//!   with `seed` (and nothing else), so the same seed and the same actions give a
+//!   bit-identical trajectory on every platform, native and wasm32 alike.
+//! - `step(action)` advances one fixed tick and returns the copilot's observation, the reward
+//!   split into its general (known, dense) and feedback (terminal, user-dependent) parts, and
+//!   the terminal outcome if the episode ended on this tick.
+//! - The private information (the lander's pad, the quadrotor's target object) is never in the
+//!   observation; pilots read it through [`Env::goal`].
+//! - Rendering reads a scene through [`Env::view`], which never mutates it.
+//!
+//! No clocks, no global RNG, no platform code lives under this module.
+
+pub mod action;
+pub mod hash;
+pub mod lander;
+pub mod quadrotor;
+pub mod rng;
+
+pub use action::{ActionDim, ActionSpace};
+pub use lander::{Lander, LanderConfig, LanderTask, LanderView};
+pub use quadrotor::{Quadrotor, QuadrotorConfig, QuadrotorView};
+
+use serde::{Deserialize, Serialize};
+
+/// How an episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Landed at the goal (the pad between the flags; the pad facing the target object).
+    Success,
+    /// Hit the ground with the body (lander hull; quadrotor off the pad).
+    Crash,
+    /// Left the allowed region.
+    OutOfBounds,
+    /// Came to rest safely, but not at the user's goal.
+    LandedOffTarget,
+    /// Ran out of time without landing.
+    Timeout,
+}
+
+impl Outcome {
+    pub const ALL: [Outcome; 5] = [
+        Outcome::Success,
+        Outcome::Crash,
+        Outcome::OutOfBounds,
+        Outcome::LandedOffTarget,
+        Outcome::Timeout,
+    ];
+
+    /// The paper counts leaving the screen as a crash; so do our success/crash tables.
+    pub fn is_crash(self) -> bool {
+        matches!(self, Outcome::Crash | Outcome::OutOfBounds)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::Crash => "crash",
+            Outcome::OutOfBounds => "out_of_bounds",
+            Outcome::LandedOffTarget => "landed_off_target",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+/// One tick's reward, kept in parts because the copilot may only learn from some of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Reward {
+    /// Known to the copilot at every step: shaping that does not depend on the user's goal
+    /// (speed, tilt, leg contact, fuel) for the lander; progress toward the visible pad for
+    /// the quadrotor.
+    pub general: f32,
+    /// Terminal, user-dependent: +100 for reaching the goal, -100 for a crash or leaving.
+    pub feedback: f32,
+    /// Shaping that needs the private goal (the lander's distance-to-pad term). Only the
+    /// optimal pilot, which knows the goal, trains on it; Gymnasium's return is the sum of
+    /// all three parts.
+    pub goal_shaping: f32,
+}
+
+impl Reward {
+    pub fn total(&self) -> f32 {
+        self.general + self.feedback + self.goal_shaping
+    }
+}
+
+/// What one tick returns.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    pub obs: Vec<f32>,
+    pub reward: Reward,
+    /// `Some` on the tick the episode ended; stepping a finished episode is a no-op that
+    /// returns the same outcome again with zero reward.
+    pub outcome: Option<Outcome>,
+}
+
+/// Which scene, for files and the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SceneKind {
+    Lander,
+    Quadrotor,
+}
+
+impl SceneKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SceneKind::Lander => "lander",
+            SceneKind::Quadrotor => "quadrotor",
+        }
+    }
+}
+
+impl std::str::FromStr for SceneKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "lander" => Ok(SceneKind::Lander),
+            "quadrotor" | "quad" => Ok(SceneKind::Quadrotor),
+            other => Err(format!(
+                "unknown scene '{other}': expected 'lander' or 'quadrotor'"
+            )),
+        }
+    }
+}
+
+/// A read-only snapshot of a scene for drawing.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneView {
+    Lander(LanderView),
+    Quadrotor(QuadrotorView),
+}
+
+/// The environment interface both scenes implement. Object safe, so the caller (CLI, page,
+/// study) can hold a `Box<dyn Env>` chosen at run time.
+pub trait Env {
+    fn kind(&self) -> SceneKind;
+    /// The discrete actions, factored into named dimensions.
+    fn action_space(&self) -> &'static ActionSpace;
+    /// Length of the copilot's observation (the private goal excluded).
+    fn obs_dim(&self) -> usize;
+    /// Length of [`Env::goal`].
+    fn goal_dim(&self) -> usize;
+    /// The action that does nothing (the "none" pilot's only action).
+    fn noop_action(&self) -> usize;
+    /// Start a new episode; everything random in it comes from `seed`.
+    fn reset(&mut self, seed: u64) -> Vec<f32>;
+    /// Advance one tick. `action` must be below `action_space().len()`; an out-of-range
+    /// action is treated as the no-op (the protocol layer rejects it before it gets here).
+    fn step(&mut self, action: usize) -> Step;
+    /// The current observation, as the last `reset`/`step` returned it.
+    fn observe(&self) -> Vec<f32>;
+    /// The private information pilots may use: lander `[pad centre x, normalised]`; quadrotor
+    /// `[cos, sin]` of the bearing from the drone to the target object.
+    fn goal(&self) -> Vec<f32>;
+    /// Ticks since reset.
+    fn steps(&self) -> u32;
+    /// Ticks per simulated second.
+    fn fps(&self) -> u32;
+    fn outcome(&self) -> Option<Outcome>;
+    fn view(&self) -> SceneView;
+}
+
+/// Builds a scene of the given kind with its default configuration.
+pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
+    match kind {
+        SceneKind::Lander => Box::new(Lander::new(LanderConfig::default())),
+        SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
+    }
+}
