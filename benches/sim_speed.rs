@@ -1,1 +1,105 @@
-fn main() {}
+//! Simulation speed on one core, next to Gymnasium's LunarLander-v3 measured in the same run.
+//!
+//! `cargo bench --bench sim_speed` prints steps per second for our lander (random policy,
+//! episodes reset as they end, the same work as the Gymnasium loop), resets per second, the
+//! quadrotor's steps per second, and Gymnasium's rate with the ratio when a Python with
+//! Gymnasium is available (`.venv/bin/python`, made by `scripts/fidelity.sh`, or `$GYM_PYTHON`).
+//! The targets live here, not in tests: the machine is shared and noisy.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use shared_autonomy::sim::rng::SimRng;
+use shared_autonomy::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
+
+const WINDOW: Duration = Duration::from_secs(3);
+
+fn steps_per_second(env: &mut dyn Env, seed: u64) -> f64 {
+    let mut rng = SimRng::new(seed);
+    let n = env.action_space().len() as i64;
+    let mut episode = seed;
+    env.reset(episode);
+    let mut steps = 0u64;
+    let start = Instant::now();
+    while start.elapsed() < WINDOW {
+        for _ in 0..1000 {
+            let a = rng.int_inclusive(0, n - 1) as usize;
+            if env.step(a).outcome.is_some() {
+                episode += 1;
+                env.reset(episode);
+            }
+            steps += 1;
+        }
+    }
+    steps as f64 / start.elapsed().as_secs_f64()
+}
+
+fn resets_per_second(env: &mut dyn Env) -> f64 {
+    let mut n = 0u64;
+    let start = Instant::now();
+    while start.elapsed() < WINDOW {
+        for _ in 0..100 {
+            env.reset(n);
+            n += 1;
+        }
+    }
+    n as f64 / start.elapsed().as_secs_f64()
+}
+
+const GYM_LOOP: &str = r#"
+import time, gymnasium as gym, numpy as np
+env = gym.make("LunarLander-v3"); rng = np.random.default_rng(0)
+env.reset(seed=0); n = 0; t = time.perf_counter()
+while time.perf_counter() - t < 3.0:
+    for _ in range(1000):
+        _, _, te, tr, _ = env.step(int(rng.integers(0, 4))); n += 1
+        if te or tr: env.reset()
+print(n / (time.perf_counter() - t))
+"#;
+
+fn gymnasium_steps_per_second() -> Result<f64, String> {
+    let python = std::env::var("GYM_PYTHON").unwrap_or_else(|_| ".venv/bin/python".into());
+    let out = Command::new(&python)
+        .args(["-c", GYM_LOOP])
+        .output()
+        .map_err(|e| format!("cannot run {python}: {e}"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "{python} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ));
+    }
+    String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .map_err(|e| format!("unexpected output from {python}: {e}"))
+}
+
+fn main() {
+    // `cargo bench` passes --bench; anything else is ignored.
+    let mut gym_lander = Lander::new(LanderConfig::gym());
+    let ours = steps_per_second(&mut gym_lander, 0);
+    let mut paper_lander = Lander::new(LanderConfig::default());
+    let paper = steps_per_second(&mut paper_lander, 0);
+    let resets = resets_per_second(&mut paper_lander);
+    let mut quad = Quadrotor::new(QuadrotorConfig::default());
+    let quad_rate = steps_per_second(&mut quad, 0);
+
+    println!("lander (Gymnasium task), random policy: {ours:>12.0} steps/s");
+    println!("lander (paper task), random policy:     {paper:>12.0} steps/s");
+    println!("lander resets:                          {resets:>12.0} resets/s");
+    println!("quadrotor, random policy:               {quad_rate:>12.0} steps/s");
+    match gymnasium_steps_per_second() {
+        Ok(gym) => {
+            println!("Gymnasium LunarLander-v3, same loop:    {gym:>12.0} steps/s");
+            println!(
+                "ratio ours / Gymnasium:                 {:>12.1}x (target 20x)",
+                ours / gym
+            );
+        }
+        Err(e) => println!("Gymnasium not measured ({e}); run scripts/fidelity.sh to install it"),
+    }
+}

@@ -49,6 +49,8 @@ const SIDE_ENGINE_HEIGHT: f32 = 14.0;
 const SIDE_ENGINE_AWAY: f32 = 12.0;
 /// Box2D's skin on polygons and edges, 0.01 m each: shapes closer than this touch.
 const TOUCH_DISTANCE: f32 = 0.02;
+/// Gauss-Seidel iterations while the lander is far from the ground (see `tick`).
+const FLIGHT_PGS_ITERATIONS: usize = 2;
 /// The authors' human rule: both legs down this many ticks in a row counts as landed.
 const LEGS_DOWN_TICKS: u32 = 50;
 
@@ -208,6 +210,7 @@ struct Physics {
     ground: ColliderHandle,
     /// The impulse joints of the first tick; `None` once articulated.
     snap_joints: Option<[ImpulseJointHandle; 2]>,
+    multibody: Option<MultibodyJointHandle>,
 }
 
 pub struct Lander {
@@ -218,6 +221,8 @@ pub struct Lander {
     pad_x: [f32; 2],
     pad_y: f32,
     pad_center_norm: f32,
+    /// The highest terrain point, for choosing the solver's iteration count.
+    terrain_top: f32,
     obs: [f32; 8],
     prev_shaping: Option<f32>,
     prev_goal_shaping: Option<f32>,
@@ -230,7 +235,6 @@ pub struct Lander {
     last_side: i8,
     /// Box2D's angle is continuous; rapier's wraps at pi, so we unwrap it.
     angle: f32,
-    prev_com: Vector,
     rest_ticks: u32,
 }
 
@@ -244,6 +248,7 @@ impl Lander {
             pad_x: [8.0, 12.0],
             pad_y: HELIPAD_Y,
             pad_center_norm: 0.0,
+            terrain_top: H,
             obs: [0.0; 8],
             prev_shaping: None,
             prev_goal_shaping: None,
@@ -255,7 +260,6 @@ impl Lander {
             last_main: 0.0,
             last_side: 0,
             angle: 0.0,
-            prev_com: Vector::new(0.0, 0.0),
             rest_ticks: 0,
         };
         l.reset(0);
@@ -307,6 +311,7 @@ impl Lander {
         self.pad_x = [chunk_x(k - 1), chunk_x(k + 1)];
         self.pad_y = terrain[k][1];
         self.pad_center_norm = (chunk_x(k) - W / 2.0) / (W / 2.0);
+        self.terrain_top = terrain.iter().map(|p| p[1]).fold(0.0, f32::max);
         self.terrain = terrain;
 
         self.phys = build_physics(&self.terrain, &self.cfg);
@@ -330,14 +335,12 @@ impl Lander {
         self.outcome = None;
         self.angle = 0.0;
         self.rest_ticks = 0;
-        self.prev_com = self.phys.world.bodies[self.phys.hull].center_of_mass();
 
         // Gymnasium applies the push as a force for the first tick, which is a no-op step
         // whose observation reset returns; that tick does not count toward the time limit.
         self.phys.world.bodies[self.phys.hull].add_force(Vector::new(push[0], push[1]), true);
         let noop = self.noop_action();
         self.tick(noop);
-        self.phys.articulate();
         self.steps = 0;
         self.outcome = None;
         self.obs.to_vec()
@@ -428,6 +431,20 @@ impl Lander {
         self.last_main = m_power;
         self.last_side = side_dir;
 
+        // Contacts need the full Gauss-Seidel count; in free flight the only constraints are
+        // the legs resting on their limits, which two iterations hold exactly as well. The
+        // test is geometric and deterministic: the hull within reach of the highest terrain.
+        let hull = &p.world.bodies[p.hull];
+        let reach = 1.5 + 3.0 * p.hull_velocity().0.y.abs() / FPS as f32;
+        let near_ground = hull.translation().y - self.terrain_top < reach;
+        if near_ground {
+            p.articulate();
+        }
+        p.world.integration_parameters.num_internal_pgs_iterations = if near_ground {
+            self.cfg.pgs_iterations.max(1) as usize
+        } else {
+            FLIGHT_PGS_ITERATIONS
+        };
         p.world.step();
         // Box2D clears applied forces after every step; rapier keeps them until told.
         let hull = &mut p.world.bodies[p.hull];
@@ -442,19 +459,16 @@ impl Lander {
         ];
         let hull = &p.world.bodies[p.hull];
         let pos = hull.translation();
-        // Velocities by finite difference of the centre of mass and the angle. With one
-        // substep this is exactly the velocity Box2D reports in flight; rapier's multibody
-        // links report their pre-contact velocity while resting, so theirs cannot be used.
-        let com = hull.center_of_mass();
-        let vel = (com - self.prev_com) * FPS as f32;
-        self.prev_com = com;
+        // Once articulated, the hull's velocity is the multibody root's generalized velocity:
+        // the links' rigid-body velocities are written before the contact solve and read as
+        // still falling while the lander rests on its legs.
+        let (vel, omega) = p.hull_velocity();
         let speed = libm::sqrtf(vel.x * vel.x + vel.y * vel.y);
         let wrapped = hull.rotation().angle();
         let turn = (wrapped - self.angle + core::f32::consts::PI)
             .rem_euclid(2.0 * core::f32::consts::PI)
             - core::f32::consts::PI;
         self.angle += turn;
-        let omega = turn * FPS as f32;
         // Box2D's sleep test: below 0.01 m/s and 2 deg/s for half a second.
         let still = speed < 0.01 && omega.abs() < 2.0f32.to_radians();
         self.rest_ticks = if still { self.rest_ticks + 1 } else { 0 };
@@ -640,6 +654,7 @@ fn build_physics(terrain: &[[f32; 2]], cfg: &LanderConfig) -> Physics {
         leg_colliders,
         ground,
         snap_joints: Some(snap_joints),
+        multibody: None,
     }
 }
 
@@ -660,6 +675,18 @@ fn leg_joint(i: f32) -> RevoluteJointBuilder {
 }
 
 impl Physics {
+    /// The hull's centre-of-mass velocity and angular velocity.
+    fn hull_velocity(&self) -> (Vector, f32) {
+        if let Some(h) = self.multibody
+            && let Some((mb, _)) = self.world.multibody_joints.get(h)
+        {
+            let gv = mb.generalized_velocity();
+            return (Vector::new(gv[0], gv[1]), gv[2]);
+        }
+        let hull = &self.world.bodies[self.hull];
+        (hull.linvel(), hull.angvel())
+    }
+
     /// After the first tick, replace the impulse joints by multibody (reduced-coordinate)
     /// joints. The legs weigh 1.5% of the hull each; with impulse joints rapier's solver
     /// cannot carry the hull's weight through them to the ground at any iteration count we
@@ -671,11 +698,46 @@ impl Physics {
         let Some(snap) = self.snap_joints.take() else {
             return;
         };
+        let hull = &self.world.bodies[self.hull];
+        let (v, w) = (hull.linvel(), hull.angvel());
+        let mut handle = None;
         for (n, i) in [-1.0f32, 1.0].into_iter().enumerate() {
             self.world.remove_impulse_joint(snap[n]);
-            self.world
-                .insert_multibody_joint(self.hull, self.legs[n], leg_joint(i))
-                .expect("hull and legs form a tree");
+            handle = self
+                .world
+                .insert_multibody_joint(self.hull, self.legs[n], leg_joint(i));
+        }
+        // A new multibody starts at rest; carry the hull's velocity over to the root's three
+        // degrees of freedom.
+        let handle = handle.expect("hull and legs form a tree");
+        self.multibody = Some(handle);
+        if let Some((mb, _)) = self.world.multibody_joints.get_mut(handle) {
+            // rapier 0.36 sets a new free root's pose but not its angle coordinate, which the
+            // next integration turns back into the pose (the hull snapped to angle ~0); set the
+            // coordinate to the hull's angle.
+            let angle = self.world.bodies[self.hull].rotation().angle();
+            mb.forward_kinematics(&self.world.bodies, true);
+            let mut disp = vec![0.0; mb.ndofs()];
+            disp[2] = angle - mb.root().joint().coords()[2];
+            // The same holds for the legs' joint angles.
+            for link in mb.links().skip(1) {
+                let leg = &self.world.bodies[link.rigid_body_handle()];
+                let rel = leg.rotation().angle() - angle;
+                let rel = (rel + core::f32::consts::PI).rem_euclid(2.0 * core::f32::consts::PI)
+                    - core::f32::consts::PI;
+                disp[link.assembly_id()] = rel - link.joint().coords()[2];
+            }
+            mb.apply_displacements(&disp);
+            mb.forward_kinematics(&self.world.bodies, false);
+            mb.update_rigid_bodies(&mut self.world.bodies, false);
+            let mut gv = mb.generalized_velocity_mut();
+            gv[0] = v.x;
+            gv[1] = v.y;
+            gv[2] = w;
+            // The snap leaves the legs spinning from the position correction; in Box2D the
+            // legs come out of it nearly at rest relative to the hull.
+            gv[3] = 0.0;
+            gv[4] = 0.0;
         }
     }
 }
