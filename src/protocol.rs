@@ -46,20 +46,20 @@ enum Request {
 }
 
 enum Scene {
-    Lander(Lander),
+    Lander(Box<Lander>),
     Quadrotor(Quadrotor),
 }
 
 impl Scene {
     fn env(&self) -> &dyn Env {
         match self {
-            Scene::Lander(l) => l,
+            Scene::Lander(l) => l.as_ref(),
             Scene::Quadrotor(q) => q,
         }
     }
     fn env_mut(&mut self) -> &mut dyn Env {
         match self {
-            Scene::Lander(l) => l,
+            Scene::Lander(l) => l.as_mut(),
             Scene::Quadrotor(q) => q,
         }
     }
@@ -74,7 +74,7 @@ pub struct Session {
 impl Default for Session {
     fn default() -> Self {
         Session {
-            scene: Scene::Lander(Lander::new(LanderConfig::default())),
+            scene: Scene::Lander(Box::new(Lander::new(LanderConfig::default()))),
             started: false,
         }
     }
@@ -126,7 +126,7 @@ impl Session {
                     SceneKind::Lander => {
                         let cfg: LanderConfig = serde_json::from_value(config)
                             .map_err(|e| format!("bad lander config: {e}"))?;
-                        Scene::Lander(Lander::new(cfg))
+                        Scene::Lander(Box::new(Lander::new(cfg)))
                     }
                     SceneKind::Quadrotor => {
                         let cfg: QuadrotorConfig = serde_json::from_value(config)

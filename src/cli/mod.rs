@@ -143,7 +143,7 @@ fn play(
         Policy::Script => parse_script(script.as_deref(), n_actions)?,
         _ => Vec::new(),
     };
-    let mut rng = SimRng::new(seed ^ 0x5eed_0f_a11);
+    let mut rng = SimRng::new(seed ^ 0x0005_eed0_fa11);
     let mut counts = [0u32; Outcome::ALL.len()];
     let mut total_return = 0.0f64;
     if !json {

@@ -20,7 +20,7 @@ pub mod quadrotor;
 pub mod rng;
 
 pub use action::{ActionDim, ActionSpace};
-pub use lander::{Lander, LanderConfig, LanderTask, LanderView};
+pub use lander::{Lander, LanderConfig, LanderTask, LanderView, Wind};
 pub use quadrotor::{Quadrotor, QuadrotorConfig, QuadrotorView};
 
 use serde::{Deserialize, Serialize};

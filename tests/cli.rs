@@ -1,0 +1,137 @@
+//! The `sa` binary: bad arguments and malformed protocol lines get clear messages, never a
+//! panic; good ones do the work.
+#![cfg(not(target_arch = "wasm32"))]
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn sa(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sa"))
+        .args(args)
+        .output()
+        .expect("run sa")
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn play_prints_one_line_per_episode_and_a_summary() {
+    let o = sa(&["play", "--episodes", "3", "--seed", "7"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.lines().count(), 1 + 3 + 1, "{out}");
+    assert!(out.contains("3 episodes, mean return"));
+}
+
+#[test]
+fn play_json_is_reproducible_for_a_seed() {
+    let a = sa(&[
+        "play",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    let b = sa(&[
+        "play",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    assert!(a.status.success());
+    assert_eq!(a.stdout, b.stdout);
+    for line in String::from_utf8_lossy(&a.stdout).lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(v["outcome"].is_string() && v["steps"].is_number());
+    }
+}
+
+#[test]
+fn bad_arguments_are_named_and_exit_2() {
+    for (args, needle) in [
+        (&["play", "--scene", "moon"][..], "unknown scene 'moon'"),
+        (
+            &["play", "--policy", "script"][..],
+            "--policy script needs --script",
+        ),
+        (
+            &["play", "--policy", "script", "--script", "1,x"][..],
+            "'x' is not an action index",
+        ),
+        (
+            &["play", "--policy", "script", "--script", "9"][..],
+            "action 9 out of range 0..6",
+        ),
+        (
+            &["play", "--scene", "quadrotor", "--gym"][..],
+            "--gym applies to the lander only",
+        ),
+        (
+            &["play", "--episodes", "many"][..],
+            "invalid value 'many' for '--episodes",
+        ),
+        (&["fly"][..], "unrecognized subcommand 'fly'"),
+    ] {
+        let o = sa(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(needle), "{args:?}: expected '{needle}' in: {e}");
+        assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
+    }
+}
+
+#[test]
+fn protocol_answers_every_line_in_order_even_bad_ones() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sa"))
+        .arg("protocol")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let input = concat!(
+        "{\"cmd\":\"make\",\"scene\":\"quadrotor\"}\n",
+        "{\"cmd\":\"reset\",\"seed\":1}\n",
+        "{oops\n",
+        "\n",
+        "{\"cmd\":\"step\",\"action\":17}\n",
+        "{\"cmd\":\"step\",\"action\":18}\n",
+        "{\"cmd\":\"step\",\"action\":4}\n",
+    );
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let ok: Vec<bool> = lines.iter().map(|v| v["ok"] == true).collect();
+    assert_eq!(ok, [true, true, false, true, false, true]);
+    assert!(
+        lines[2]["error"]
+            .as_str()
+            .unwrap()
+            .contains("malformed request")
+    );
+    assert!(
+        lines[4]["error"]
+            .as_str()
+            .unwrap()
+            .contains("out of range 0..18")
+    );
+    assert_eq!(lines[5]["steps"], 2);
+}

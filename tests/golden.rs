@@ -1,0 +1,105 @@
+//! Golden trajectory hashes: fixed seeds and action scripts, every observation, reward part and
+//! outcome hashed bit for bit, compared to committed constants. The same file runs natively
+//! (`cargo test`) and on wasm32 in Node (`scripts/test.sh` runs it with wasm-bindgen-test), so
+//! a platform difference in any last bit fails here.
+//!
+//! If a deliberate change to the simulation moves a hash, re-mint the constants with
+//! `cargo test --test golden -- --nocapture print_golden_hashes` and commit them with the change
+//! that explains why.
+
+use shared_autonomy::sim::hash::TrajectoryHash;
+use shared_autonomy::sim::rng::SimRng;
+use shared_autonomy::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Wind};
+
+#[cfg(target_arch = "wasm32")]
+use wasm_bindgen_test::wasm_bindgen_test as test;
+
+/// Plays `episodes` episodes from consecutive seeds with actions from a seeded stream, biased
+/// toward the main engine so the lander reaches the ground and rests sometimes.
+fn trajectory_hash(env: &mut dyn Env, seed: u64, episodes: u32, max_steps: u32) -> u64 {
+    let mut h = TrajectoryHash::default();
+    let mut actions = SimRng::new(seed ^ 0xa5a5);
+    let n = env.action_space().len() as i64;
+    for ep in 0..episodes {
+        h.f32s(&env.reset(seed + ep as u64));
+        h.f32s(&env.goal());
+        for _ in 0..max_steps {
+            let a = actions.int_inclusive(0, n - 1) as usize;
+            let step = env.step(a);
+            h.f32s(&step.obs);
+            h.f32(step.reward.general);
+            h.f32(step.reward.feedback);
+            h.f32(step.reward.goal_shaping);
+            if let Some(o) = step.outcome {
+                h.bytes(o.name().as_bytes());
+                break;
+            }
+        }
+        h.u32(env.steps());
+    }
+    h.finish()
+}
+
+fn paper_lander() -> u64 {
+    trajectory_hash(&mut Lander::new(LanderConfig::default()), 11, 4, 1000)
+}
+
+fn gym_lander_with_wind() -> u64 {
+    let cfg = LanderConfig {
+        wind: Some(Wind::default()),
+        ..LanderConfig::gym()
+    };
+    trajectory_hash(&mut Lander::new(cfg), 5, 4, 1000)
+}
+
+fn quadrotor() -> u64 {
+    trajectory_hash(&mut Quadrotor::new(QuadrotorConfig::default()), 3, 20, 450)
+}
+
+const PAPER_LANDER: u64 = 0xf68381c8ddc479a3;
+const GYM_LANDER_WIND: u64 = 0x1897feb5a64e4d16;
+const QUADROTOR: u64 = 0x1a95a988ab2a729e;
+
+fn check(name: &str, got: u64, want: u64) {
+    assert_eq!(
+        got, want,
+        "golden hash for {name} changed: got {got:#018x}, committed {want:#018x}. If the \
+         simulation changed on purpose, re-mint with `cargo test --test golden -- --nocapture \
+         print_golden_hashes`; if not, determinism broke."
+    );
+}
+
+#[test]
+fn golden_paper_lander() {
+    check("paper lander", paper_lander(), PAPER_LANDER);
+}
+
+#[test]
+fn golden_gym_lander_with_wind() {
+    check(
+        "gym lander with wind",
+        gym_lander_with_wind(),
+        GYM_LANDER_WIND,
+    );
+}
+
+#[test]
+fn golden_quadrotor() {
+    check("quadrotor", quadrotor(), QUADROTOR);
+}
+
+#[test]
+fn same_seed_same_trajectory_twice_in_one_process() {
+    assert_eq!(paper_lander(), paper_lander());
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+#[test]
+fn print_golden_hashes() {
+    println!("const PAPER_LANDER: u64 = {:#018x};", paper_lander());
+    println!(
+        "const GYM_LANDER_WIND: u64 = {:#018x};",
+        gym_lander_with_wind()
+    );
+    println!("const QUADROTOR: u64 = {:#018x};", quadrotor());
+}

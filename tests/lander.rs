@@ -1,0 +1,254 @@
+//! Behaviour of the lander scene: faithful to Gymnasium where it should be, the paper's task
+//! where it differs, and the interface's promises (reward split, private goal, finished
+//! episodes).
+
+use shared_autonomy::pilots::HeuristicLander;
+use shared_autonomy::sim::lander::{ResetOptions, W};
+use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView};
+
+fn no_dispersion_gym() -> Lander {
+    Lander::new(LanderConfig {
+        dispersion: false,
+        ..LanderConfig::gym()
+    })
+}
+
+/// Reference values from Gymnasium 1.4.0 LunarLander-v3 (Box2D 2.3.10) with the initial push
+/// pinned to (600, -400) N and dispersion zeroed, exactly as `scripts/fidelity.py` drives it:
+/// the first observation, and the one after 30 main-engine ticks.
+const GYM_FIRST_OBS: [f32; 6] = [0.00479, 1.40548, 0.48514, -0.24177, -0.00554, -0.10989];
+const GYM_AFTER_30_MAIN: [f32; 6] = [0.16736, 1.45043, 0.66057, 0.34986, -0.16779, -0.10783];
+
+fn assert_close(got: &[f32], want: &[f32], tol: &[f32], what: &str) {
+    for i in 0..want.len() {
+        assert!(
+            (got[i] - want[i]).abs() <= tol[i],
+            "{what}: component {i} is {} but Gymnasium gives {} (tolerance {})",
+            got[i],
+            want[i],
+            tol[i]
+        );
+    }
+}
+
+#[test]
+fn matches_gymnasium_in_flight_from_the_same_push() {
+    let mut env = no_dispersion_gym();
+    let obs = env.reset_with(
+        0,
+        ResetOptions {
+            push: Some([600.0, -400.0]),
+            pad_chunk: None,
+        },
+    );
+    // Position to a few mm, velocity to 1%, angle and spin loosely: the first tick's leg snap is
+    // solved differently by the two engines (see docs/fidelity.md).
+    let tol = [2e-4, 6e-4, 5e-3, 5e-3, 6e-3, 2e-2];
+    assert_close(&obs, &GYM_FIRST_OBS, &tol, "first observation");
+    let mut last = obs;
+    for _ in 0..30 {
+        last = env.step(2).obs;
+    }
+    assert_close(
+        &last,
+        &GYM_AFTER_30_MAIN,
+        &[2e-3, 1e-3, 1e-2, 1e-2, 1e-2, 1e-2],
+        "after 30 ticks",
+    );
+}
+
+#[test]
+fn free_fall_crashes_and_is_penalised() {
+    let mut env = Lander::new(LanderConfig::default());
+    env.reset(4);
+    let noop = env.noop_action();
+    let last = loop {
+        let s = env.step(noop);
+        if s.outcome.is_some() {
+            break s;
+        }
+    };
+    assert_eq!(last.outcome, Some(Outcome::Crash));
+    assert_eq!(last.reward.feedback, -100.0);
+    assert!(env.steps() < 200, "a free fall from 13 m takes under 4 s");
+}
+
+#[test]
+fn a_finished_episode_stays_finished_with_zero_reward() {
+    let mut env = Lander::new(LanderConfig::default());
+    env.reset(4);
+    while env.step(1).outcome.is_none() {}
+    let steps = env.steps();
+    let again = env.step(4);
+    assert_eq!(again.outcome, Some(Outcome::Crash));
+    assert_eq!(again.reward.total(), 0.0);
+    assert_eq!(env.steps(), steps);
+}
+
+#[test]
+fn time_limit_ends_in_timeout() {
+    let mut env = Lander::new(LanderConfig {
+        max_steps: 20,
+        ..LanderConfig::default()
+    });
+    env.reset(0);
+    let mut outcome = None;
+    for _ in 0..20 {
+        outcome = env.step(4).outcome;
+    }
+    assert_eq!(outcome, Some(Outcome::Timeout));
+    assert_eq!(env.steps(), 20);
+}
+
+#[test]
+fn leaving_the_screen_is_out_of_bounds() {
+    let mut env = Lander::new(LanderConfig::default());
+    env.reset_with(
+        2,
+        ResetOptions {
+            push: Some([1000.0, 1000.0]),
+            pad_chunk: Some(5),
+        },
+    );
+    // Steer right under full thrust: the lander tips over to the right and flies off.
+    let right_main = 5;
+    let mut outcome = None;
+    for _ in 0..1000 {
+        outcome = env.step(right_main).outcome;
+        if outcome.is_some() {
+            break;
+        }
+    }
+    assert!(
+        matches!(outcome, Some(Outcome::OutOfBounds | Outcome::Crash)),
+        "{outcome:?}"
+    );
+    let x = env.observe()[0];
+    if outcome == Some(Outcome::OutOfBounds) {
+        assert!(x.abs() >= 1.0);
+    }
+}
+
+#[test]
+fn pad_takes_nine_places_and_its_terrain_is_flat() {
+    let mut env = Lander::new(LanderConfig::default());
+    let mut seen = std::collections::BTreeSet::new();
+    for seed in 0..200 {
+        env.reset(seed);
+        let pad = env.goal()[0];
+        seen.insert((pad * 10.0).round() as i32);
+        let SceneView::Lander(v) = env.view() else {
+            unreachable!()
+        };
+        assert!((v.pad_x[1] - v.pad_x[0] - 4.0).abs() < 1e-5);
+        assert!(((v.pad_x[0] + v.pad_x[1]) / 2.0 - (pad + 1.0) * W / 2.0).abs() < 1e-4);
+        for p in &v.terrain {
+            if p[0] >= v.pad_x[0] - 1e-4 && p[0] <= v.pad_x[1] + 1e-4 {
+                assert!((p[1] - v.pad_y).abs() < 1e-5, "pad not flat at {p:?}");
+            }
+        }
+    }
+    assert_eq!(
+        seen.into_iter().collect::<Vec<_>>(),
+        vec![-8, -6, -4, -2, 0, 2, 4, 6, 8]
+    );
+}
+
+#[test]
+fn general_reward_does_not_depend_on_the_pad() {
+    // Same seed, same push, pads at opposite ends: in flight, the copilot's reward is the same
+    // and only the goal shaping (which needs the pad) differs.
+    let run = |chunk| {
+        let mut env = no_dispersion_gym_paper();
+        env.reset_with(
+            3,
+            ResetOptions {
+                push: Some([100.0, 0.0]),
+                pad_chunk: Some(chunk),
+            },
+        );
+        (0..40)
+            .map(|t| env.step([4, 1, 3][t % 3]).reward)
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (run(1), run(9));
+    for (ra, rb) in a.iter().zip(&b) {
+        assert_eq!(ra.general, rb.general);
+    }
+    assert!(
+        a.iter()
+            .zip(&b)
+            .any(|(ra, rb)| ra.goal_shaping != rb.goal_shaping)
+    );
+}
+
+fn no_dispersion_gym_paper() -> Lander {
+    Lander::new(LanderConfig {
+        dispersion: false,
+        ..LanderConfig::default()
+    })
+}
+
+#[test]
+fn observation_never_contains_the_pad() {
+    let mut env = Lander::new(LanderConfig::default());
+    let a = env.reset_with(
+        8,
+        ResetOptions {
+            push: None,
+            pad_chunk: Some(2),
+        },
+    );
+    let b = env.reset_with(
+        8,
+        ResetOptions {
+            push: None,
+            pad_chunk: Some(8),
+        },
+    );
+    assert_eq!(a.len(), env.obs_dim());
+    // The terrain differs, the lander does not: the first observation is identical.
+    assert_eq!(a, b);
+}
+
+#[test]
+fn the_heuristic_pilot_lands_most_episodes_on_the_pad() {
+    let mut env = Lander::new(LanderConfig::default());
+    let mut success = 0;
+    for seed in 0..30 {
+        let mut obs = env.reset(seed);
+        loop {
+            let a = HeuristicLander.act(&obs, env.goal()[0], env.action_space());
+            let s = env.step(a);
+            obs = s.obs;
+            if let Some(o) = s.outcome {
+                success += (o == Outcome::Success) as u32;
+                break;
+            }
+        }
+    }
+    assert!(success >= 24, "{success}/30 landings");
+}
+
+#[test]
+fn gym_task_comes_to_rest_like_box2d() {
+    let mut env = Lander::new(LanderConfig::gym());
+    let mut at_rest = 0;
+    for seed in 0..10 {
+        let mut obs = env.reset(seed);
+        loop {
+            let a = HeuristicLander.act(&obs, 0.0, env.action_space());
+            let s = env.step(a);
+            obs = s.obs;
+            if let Some(o) = s.outcome {
+                // Gymnasium ends an episode at rest with +100 wherever it rests.
+                if matches!(o, Outcome::Success | Outcome::LandedOffTarget) {
+                    assert_eq!(s.reward.feedback, 100.0);
+                    at_rest += 1;
+                }
+                break;
+            }
+        }
+    }
+    assert!(at_rest >= 6, "{at_rest}/10 came to rest");
+}
