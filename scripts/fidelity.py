@@ -147,6 +147,39 @@ def our_random_episodes(sa, n, seed):
     return out
 
 
+def heuristic_episodes(ours, n, seed):
+    """Gymnasium's own heuristic controller flying both simulators (its land-and-rest test)."""
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+    env = gym.make("LunarLander-v3")
+    gout = []
+    for i in range(n):
+        o, _ = env.reset(seed=seed + i)
+        ret, steps = 0.0, 0
+        while True:
+            o, r, term, trunc, _ = env.step(heuristic(env.unwrapped, o))
+            ret += r
+            steps += 1
+            if term or trunc:
+                outcome = "timeout" if trunc else ("at_rest" if r == 100 else "crash")
+                break
+        gout.append((steps, outcome, ret))
+    ours.ask({"cmd": "make", "scene": "lander", "config": {"task": "gym"}})
+    oout = []
+    for i in range(n):
+        o = ours.ask({"cmd": "reset", "seed": seed + i})["obs"]
+        ret = 0.0
+        while True:
+            r = ours.ask({"cmd": "step", "action": int(heuristic(env.unwrapped, np.array(o)))})
+            o = r["obs"]
+            ret += sum(r["reward"].values())
+            if r["outcome"]:
+                outcome = {"crash": "crash", "out_of_bounds": "crash",
+                           "timeout": "timeout"}.get(r["outcome"], "at_rest")
+                break
+        oout.append((r["steps"], outcome, ret))
+    return gout, oout
+
+
 def summarize(eps):
     steps = np.array([e[0] for e in eps], dtype=float)
     rets = np.array([e[2] for e in eps], dtype=float)
@@ -193,6 +226,17 @@ def main():
     se = math.sqrt(g[1].var() / len(g[1]) + o[1].var() / len(o[1]))
     print(f"\nDifference of mean returns: {o[1].mean() - g[1].mean():.2f} "
           f"(standard error {se:.2f}).")
+
+    n_h = max(args.episodes // 10, 10)
+    gh, oh = heuristic_episodes(ours, n_h, 0)
+    g, o = summarize(gh), summarize(oh)
+    print(f"\n## Gymnasium's heuristic controller, {n_h} episodes each\n")
+    print("| measure | Gymnasium | ours | ratio |")
+    print("|---|---|---|---|")
+    row("mean episode length (ticks)", g[0].mean(), o[0].mean())
+    row("mean return", g[1].mean(), o[1].mean())
+    for k in ("crash", "at_rest", "timeout"):
+        row(f"fraction {k}", g[2][k], o[2][k])
     return 0
 
 
