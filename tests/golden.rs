@@ -56,9 +56,9 @@ fn quadrotor() -> u64 {
     trajectory_hash(&mut Quadrotor::new(QuadrotorConfig::default()), 3, 20, 450)
 }
 
-const PAPER_LANDER: u64 = 0xf68381c8ddc479a3;
-const GYM_LANDER_WIND: u64 = 0x1897feb5a64e4d16;
-const QUADROTOR: u64 = 0x1a95a988ab2a729e;
+const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
+const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
+const QUADROTOR: u64 = 0xacb4cb0441d44f06;
 
 fn check(name: &str, got: u64, want: u64) {
     assert_eq!(

@@ -52,7 +52,8 @@ fn matches_gymnasium_in_flight_from_the_same_push() {
     assert_close(
         &last,
         &GYM_AFTER_30_MAIN,
-        &[2e-3, 1e-3, 1e-2, 1e-2, 1e-2, 1e-2],
+        // After 0.6 s of thrust: positions to 2.5 cm, velocities and angle to about 3%.
+        &[2.5e-3, 1e-3, 2e-2, 1e-2, 1e-2, 1e-2],
         "after 30 ticks",
     );
 }

@@ -49,8 +49,11 @@ const SIDE_ENGINE_HEIGHT: f32 = 14.0;
 const SIDE_ENGINE_AWAY: f32 = 12.0;
 /// Box2D's skin on polygons and edges, 0.01 m each: shapes closer than this touch.
 const TOUCH_DISTANCE: f32 = 0.02;
-/// Gauss-Seidel iterations while the lander is far from the ground (see `tick`).
+/// Gauss-Seidel iterations while rapier carries the lander away from the ground (see `tick`).
 const FLIGHT_PGS_ITERATIONS: usize = 2;
+/// Height of the hull's origin above the terrain below which rapier takes over from the rigid
+/// free flight (the legs reach 0.55 m below the origin); two ticks of fall are added.
+const NEAR_GROUND: f32 = 0.8;
 /// The authors' human rule: both legs down this many ticks in a row counts as landed.
 const LEGS_DOWN_TICKS: u32 = 50;
 
@@ -221,8 +224,6 @@ pub struct Lander {
     pad_x: [f32; 2],
     pad_y: f32,
     pad_center_norm: f32,
-    /// The highest terrain point, for choosing the solver's iteration count.
-    terrain_top: f32,
     obs: [f32; 8],
     prev_shaping: Option<f32>,
     prev_goal_shaping: Option<f32>,
@@ -236,6 +237,8 @@ pub struct Lander {
     /// Box2D's angle is continuous; rapier's wraps at pi, so we unwrap it.
     angle: f32,
     rest_ticks: u32,
+    /// Set while the lander flies as one rigid body (see [`FreeFlight`]).
+    flight: Option<FreeFlight>,
 }
 
 impl Lander {
@@ -248,7 +251,6 @@ impl Lander {
             pad_x: [8.0, 12.0],
             pad_y: HELIPAD_Y,
             pad_center_norm: 0.0,
-            terrain_top: H,
             obs: [0.0; 8],
             prev_shaping: None,
             prev_goal_shaping: None,
@@ -261,6 +263,7 @@ impl Lander {
             last_side: 0,
             angle: 0.0,
             rest_ticks: 0,
+            flight: None,
         };
         l.reset(0);
         l
@@ -311,7 +314,6 @@ impl Lander {
         self.pad_x = [chunk_x(k - 1), chunk_x(k + 1)];
         self.pad_y = terrain[k][1];
         self.pad_center_norm = (chunk_x(k) - W / 2.0) / (W / 2.0);
-        self.terrain_top = terrain.iter().map(|p| p[1]).fold(0.0, f32::max);
         self.terrain = terrain;
 
         self.phys = build_physics(&self.terrain, &self.cfg);
@@ -335,6 +337,7 @@ impl Lander {
         self.outcome = None;
         self.angle = 0.0;
         self.rest_ticks = 0;
+        self.flight = None;
 
         // Gymnasium applies the push as a force for the first tick, which is a no-op step
         // whose observation reset returns; that tick does not count toward the time limit.
@@ -344,6 +347,47 @@ impl Lander {
         self.steps = 0;
         self.outcome = None;
         self.obs.to_vec()
+    }
+
+    fn hull_origin(&self) -> Vector {
+        match &self.flight {
+            Some(f) => f.hull_origin(),
+            None => self.phys.world.bodies[self.phys.hull].translation(),
+        }
+    }
+
+    /// The hull's centre-of-mass velocity and its angular velocity.
+    fn velocity(&self) -> (Vector, f32) {
+        match &self.flight {
+            Some(f) => (f.hull_com_velocity(), f.omega),
+            None => self.phys.hull_velocity(),
+        }
+    }
+
+    /// The highest terrain under a lander at `x` (its legs span about 1.1 m either side).
+    fn terrain_top_near(&self, x: f32) -> f32 {
+        let spacing = W / (CHUNKS - 1) as f32;
+        self.terrain
+            .iter()
+            .filter(|p| (p[0] - x).abs() <= 1.2 + spacing)
+            .map(|p| p[1])
+            .fold(0.0, f32::max)
+    }
+
+    fn poses(&self) -> (Pose2, [Pose2; 2]) {
+        match &self.flight {
+            Some(f) => f.poses(),
+            None => {
+                let w = &self.phys.world;
+                (
+                    pose_of(&w.bodies[self.phys.hull]),
+                    [
+                        pose_of(&w.bodies[self.phys.legs[0]]),
+                        pose_of(&w.bodies[self.phys.legs[1]]),
+                    ],
+                )
+            }
+        }
     }
 
     fn action_space_static(&self) -> &'static ActionSpace {
@@ -364,20 +408,24 @@ impl Lander {
         let side_dir: i8 = comp[0] as i8 - 1;
         let main_on = comp[1] == 1;
 
-        let p = &mut self.phys;
         let legs_touching = self.obs[6] > 0.5 || self.obs[7] > 0.5;
-        if let Some(wind) = self.cfg.wind {
-            let hull = &mut p.world.bodies[p.hull];
-            if !legs_touching {
-                let wave = |k: i64| {
-                    let k = k as f32;
-                    libm::tanhf(libm::sinf(0.02 * k) + libm::sinf(core::f32::consts::PI * 0.01 * k))
-                };
-                hull.add_force(Vector::new(wave(self.wind_idx) * wind.power, 0.0), true);
-                hull.add_torque(wave(self.torque_idx) * wind.turbulence, true);
-                self.wind_idx += 1;
-                self.torque_idx += 1;
-            }
+        // Everything pushing the lander this tick, collected first and applied to whichever
+        // model carries it (rapier, or the rigid free flight).
+        let mut pushes: [(Vector, Vector); 2] = [(Vector::ZERO, Vector::ZERO); 2];
+        let mut n_pushes = 0;
+        let mut wind_force = Vector::ZERO;
+        let mut wind_torque = 0.0;
+        if let Some(wind) = self.cfg.wind
+            && !legs_touching
+        {
+            let wave = |k: i64| {
+                let k = k as f32;
+                libm::tanhf(libm::sinf(0.02 * k) + libm::sinf(core::f32::consts::PI * 0.01 * k))
+            };
+            wind_force = Vector::new(wave(self.wind_idx) * wind.power, 0.0);
+            wind_torque = wave(self.torque_idx) * wind.turbulence;
+            self.wind_idx += 1;
+            self.torque_idx += 1;
         }
 
         // Two dispersion draws every tick, whatever the action, as in Gymnasium.
@@ -389,17 +437,11 @@ impl Lander {
         } else {
             (0.0, 0.0)
         };
-        let hull = &mut p.world.bodies[p.hull];
         let angle = self.angle;
         let tip = [libm::sinf(angle), libm::cosf(angle)];
         let side = [-tip[1], tip[0]];
-        let pos = hull.translation();
+        let pos = self.hull_origin();
 
-        // Box2D applies engine impulses to the velocities before its step. rapier's multibody
-        // links take their velocities from the articulation, not from impulses, so the same
-        // impulse is applied as a force over the one-substep tick: the velocity change and the
-        // position update that follow are Box2D's.
-        let inv_dt = FPS as f32;
         let mut m_power = 0.0;
         if main_on {
             m_power = 1.0;
@@ -410,7 +452,8 @@ impl Lander {
                 -ox * MAIN_ENGINE_POWER * m_power,
                 -oy * MAIN_ENGINE_POWER * m_power,
             );
-            hull.add_force_at_point(impulse * inv_dt, Vector::new(pos.x + ox, pos.y + oy), true);
+            pushes[n_pushes] = (impulse, Vector::new(pos.x + ox, pos.y + oy));
+            n_pushes += 1;
         }
         let mut s_power = 0.0;
         if side_dir != 0 {
@@ -426,49 +469,80 @@ impl Lander {
                 -ox * SIDE_ENGINE_POWER * s_power,
                 -oy * SIDE_ENGINE_POWER * s_power,
             );
-            hull.add_force_at_point(impulse * inv_dt, at, true);
+            pushes[n_pushes] = (impulse, at);
+            n_pushes += 1;
         }
+        let pushes = &pushes[..n_pushes];
         self.last_main = m_power;
         self.last_side = side_dir;
 
-        // Contacts need the full Gauss-Seidel count; in free flight the only constraints are
-        // the legs resting on their limits, which two iterations hold exactly as well. The
-        // test is geometric and deterministic: the hull within reach of the highest terrain.
-        let hull = &p.world.bodies[p.hull];
-        let reach = 1.5 + 3.0 * p.hull_velocity().0.y.abs() / FPS as f32;
-        let near_ground = hull.translation().y - self.terrain_top < reach;
+        // Which model carries this tick. Near the ground: rapier with multibody legs and the
+        // full Gauss-Seidel count. Just after reset: rapier with impulse joints while the legs
+        // settle onto their limits. In between: the lander is one rigid body in free fall.
+        let (vel_now, _) = self.velocity();
+        let reach = NEAR_GROUND + 2.0 * vel_now.y.abs() / FPS as f32;
+        let near_ground = pos.y - self.terrain_top_near(pos.x) < reach;
         if near_ground {
-            p.articulate();
+            if let Some(flight) = self.flight.take() {
+                flight.restore(&mut self.phys);
+            }
+        } else if self.flight.is_none() && self.steps > 0 && self.phys.multibody.is_none() {
+            self.flight = Some(FreeFlight::capture(&self.phys));
         }
-        p.world.integration_parameters.num_internal_pgs_iterations = if near_ground {
-            self.cfg.pgs_iterations.max(1) as usize
+
+        let (hull_contact, leg_contact) = if let Some(flight) = &mut self.flight {
+            flight.advance(pushes, wind_force, wind_torque);
+            (false, [false, false])
         } else {
-            FLIGHT_PGS_ITERATIONS
+            let p = &mut self.phys;
+            if near_ground {
+                p.articulate();
+            }
+            p.world.integration_parameters.num_internal_pgs_iterations = if near_ground {
+                self.cfg.pgs_iterations.max(1) as usize
+            } else {
+                FLIGHT_PGS_ITERATIONS
+            };
+            // Box2D applies engine impulses to the velocities before its step. rapier's
+            // multibody links take their velocities from the articulation, not from impulses,
+            // so each impulse is applied as a force over the one-substep tick: the velocity
+            // change and the position update that follow are Box2D's.
+            let inv_dt = FPS as f32;
+            let hull = &mut p.world.bodies[p.hull];
+            for &(impulse, at) in pushes {
+                hull.add_force_at_point(impulse * inv_dt, at, true);
+            }
+            hull.add_force(wind_force, true);
+            hull.add_torque(wind_torque, true);
+            p.world.step();
+            // Box2D clears applied forces after every step; rapier keeps them until told.
+            let hull = &mut p.world.bodies[p.hull];
+            hull.reset_forces(false);
+            hull.reset_torques(false);
+            (
+                touching(&p.world, p.hull_collider, p.ground),
+                [
+                    touching(&p.world, p.leg_colliders[0], p.ground),
+                    touching(&p.world, p.leg_colliders[1], p.ground),
+                ],
+            )
         };
-        p.world.step();
-        // Box2D clears applied forces after every step; rapier keeps them until told.
-        let hull = &mut p.world.bodies[p.hull];
-        hull.reset_forces(false);
-        hull.reset_torques(false);
         self.steps += 1;
 
-        let hull_contact = touching(&p.world, p.hull_collider, p.ground);
-        let leg_contact = [
-            touching(&p.world, p.leg_colliders[0], p.ground),
-            touching(&p.world, p.leg_colliders[1], p.ground),
-        ];
-        let hull = &p.world.bodies[p.hull];
-        let pos = hull.translation();
-        // Once articulated, the hull's velocity is the multibody root's generalized velocity:
-        // the links' rigid-body velocities are written before the contact solve and read as
-        // still falling while the lander rests on its legs.
-        let (vel, omega) = p.hull_velocity();
+        let pos = self.hull_origin();
+        let (vel, omega) = self.velocity();
         let speed = libm::sqrtf(vel.x * vel.x + vel.y * vel.y);
-        let wrapped = hull.rotation().angle();
-        let turn = (wrapped - self.angle + core::f32::consts::PI)
-            .rem_euclid(2.0 * core::f32::consts::PI)
-            - core::f32::consts::PI;
-        self.angle += turn;
+        match &self.flight {
+            // The free flight integrates the angle itself, unwrapped like Box2D's.
+            Some(f) => self.angle = f.angle,
+            None => {
+                let wrapped = self.phys.world.bodies[self.phys.hull].rotation().angle();
+                let turn = (wrapped - self.angle + core::f32::consts::PI)
+                    .rem_euclid(2.0 * core::f32::consts::PI)
+                    - core::f32::consts::PI;
+                self.angle += turn;
+            }
+        }
         // Box2D's sleep test: below 0.01 m/s and 2 deg/s for half a second.
         let still = speed < 0.01 && omega.abs() < 2.0f32.to_radians();
         self.rest_ticks = if still { self.rest_ticks + 1 } else { 0 };
@@ -742,6 +816,205 @@ impl Physics {
     }
 }
 
+fn rotate(v: Vector, angle: f32) -> Vector {
+    let (s, c) = (libm::sinf(angle), libm::cosf(angle));
+    Vector::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// The velocity of a point at offset `r` from a centre moving at `v` and turning at `w`.
+fn point_velocity(v: Vector, w: f32, r: Vector) -> Vector {
+    Vector::new(v.x - w * r.y, v.y + w * r.x)
+}
+
+/// The lander in free flight, as one rigid body: hull and legs with the legs resting on
+/// their limits, which is what the motors hold them to whenever nothing touches the ground
+/// (the inertial torques of flight are two orders of magnitude below the motors' cap). It is
+/// integrated exactly as Box2D integrates each body: impulses, then forces and gravity into
+/// the velocity, then the velocity into the pose. Handing the rigid system to rapier's
+/// solver every tick would cost a dozen microseconds for nothing; rapier takes over again
+/// (`restore`) before anything can touch the ground.
+#[derive(Clone, Debug)]
+struct FreeFlight {
+    /// Hull, left leg, right leg: masses and inertias about their own centres.
+    masses: [f32; 3],
+    own_inertia: [f32; 3],
+    mass: f32,
+    inertia: f32,
+    /// The system's centre of mass (world) and its velocity.
+    com: Vector,
+    vel: Vector,
+    omega: f32,
+    /// The hull's angle, unwrapped.
+    angle: f32,
+    /// In the hull's frame, relative to its origin: the system's centre of mass, the hull's
+    /// centre of mass, and each leg's origin and angle.
+    com_in_hull: Vector,
+    hull_com_in_hull: Vector,
+    legs_in_hull: [(Vector, f32); 2],
+}
+
+impl FreeFlight {
+    /// Takes the lander over from rapier.
+    fn capture(p: &Physics) -> Self {
+        let w = &p.world;
+        let hull = &w.bodies[p.hull];
+        let angle = hull.rotation().angle();
+        let origin = hull.translation();
+        let legs_in_hull = p.legs.map(|h| {
+            let leg = &w.bodies[h];
+            let rel = leg.rotation().angle() - angle;
+            let rel = (rel + core::f32::consts::PI).rem_euclid(2.0 * core::f32::consts::PI)
+                - core::f32::consts::PI;
+            (rotate(leg.translation() - origin, -angle), rel)
+        });
+        let bodies = [p.hull, p.legs[0], p.legs[1]].map(|h| &w.bodies[h]);
+        let mass: f32 = bodies.iter().map(|b| b.mass()).sum();
+        let com = bodies
+            .iter()
+            .fold(Vector::ZERO, |acc, b| acc + b.center_of_mass() * b.mass())
+            / mass;
+        let vel = bodies
+            .iter()
+            .fold(Vector::ZERO, |acc, b| acc + b.linvel() * b.mass())
+            / mass;
+        let mut inertia = 0.0;
+        let mut momentum = 0.0;
+        for b in bodies {
+            let own = 1.0 / b.mass_properties().effective_world_inv_inertia;
+            let r = b.center_of_mass() - com;
+            inertia += own + b.mass() * r.length_squared();
+            momentum += own * b.angvel() + b.mass() * r.perp_dot(b.linvel() - vel);
+        }
+        let own_inertia = bodies.map(|b| 1.0 / b.mass_properties().effective_world_inv_inertia);
+        FreeFlight {
+            masses: bodies.map(|b| b.mass()),
+            own_inertia,
+            mass,
+            inertia,
+            com,
+            vel,
+            omega: momentum / inertia,
+            angle,
+            com_in_hull: rotate(com - origin, -angle),
+            hull_com_in_hull: hull.local_center_of_mass(),
+            legs_in_hull,
+        }
+    }
+
+    fn hull_origin(&self) -> Vector {
+        self.com - rotate(self.com_in_hull, self.angle)
+    }
+
+    fn hull_com_velocity(&self) -> Vector {
+        let r = rotate(self.hull_com_in_hull - self.com_in_hull, self.angle);
+        point_velocity(self.vel, self.omega, r)
+    }
+
+    fn advance(&mut self, impulses: &[(Vector, Vector)], force: Vector, torque: f32) {
+        let dt = 1.0 / FPS as f32;
+        for &(j, at) in impulses {
+            self.vel += j / self.mass;
+            self.omega += (at - self.com).perp_dot(j) / self.inertia;
+        }
+        // Wind acts at the hull's centre of mass, turbulence as a torque.
+        let r = rotate(self.hull_com_in_hull - self.com_in_hull, self.angle);
+        self.vel += (force / self.mass + Vector::new(0.0, -10.0)) * dt;
+        self.omega += (r.perp_dot(force) + torque) / self.inertia * dt;
+        self.com += self.vel * dt;
+        self.angle += self.omega * dt;
+        self.settle_legs(dt);
+    }
+
+    /// Just after reset the legs are still folding onto their limits, driven by the motors at
+    /// 0.3 rad/s. They fold symmetrically, so they exert no net torque on the hull; what moves
+    /// is the system's mass distribution: the centre of mass stays put (the hull shifts
+    /// against the legs) and the angular momentum is kept.
+    fn settle_legs(&mut self, dt: f32) {
+        let mut moved = false;
+        for (n, (i, limit)) in [(-1.0f32, 0.4f32), (1.0, -0.4)].into_iter().enumerate() {
+            let (at, rel) = self.legs_in_hull[n];
+            // The motor turns the leg at 0.3 rad/s toward its limit and stops there.
+            let target = if i < 0.0 && rel > limit {
+                (rel - 0.3 * dt).max(limit)
+            } else if i > 0.0 && rel < limit {
+                (rel + 0.3 * dt).min(limit)
+            } else {
+                rel
+            };
+            if target == rel {
+                continue;
+            }
+            // The leg turns about its pin at the hull's origin.
+            self.legs_in_hull[n] = (rotate(at, target - rel), target);
+            moved = true;
+        }
+        if !moved {
+            return;
+        }
+        let momentum = self.inertia * self.omega;
+        let local = [
+            self.hull_com_in_hull,
+            self.legs_in_hull[0].0,
+            self.legs_in_hull[1].0,
+        ];
+        let com_local = local
+            .iter()
+            .zip(self.masses)
+            .fold(Vector::ZERO, |acc, (r, m)| acc + *r * m)
+            / self.mass;
+        self.inertia = local
+            .iter()
+            .zip(self.masses)
+            .zip(self.own_inertia)
+            .map(|((r, m), own)| own + m * (*r - com_local).length_squared())
+            .sum();
+        self.omega = momentum / self.inertia;
+        // The system's centre of mass stays where it was; the hull's origin moves instead.
+        self.com_in_hull = com_local;
+    }
+
+    fn poses(&self) -> (Pose2, [Pose2; 2]) {
+        let o = self.hull_origin();
+        let leg = |n: usize| {
+            let (at, rel) = self.legs_in_hull[n];
+            let p = o + rotate(at, self.angle);
+            Pose2 {
+                x: p.x,
+                y: p.y,
+                angle: self.angle + rel,
+            }
+        };
+        (
+            Pose2 {
+                x: o.x,
+                y: o.y,
+                angle: self.angle,
+            },
+            [leg(0), leg(1)],
+        )
+    }
+
+    /// Hands the lander back to rapier at this pose and velocity.
+    fn restore(&self, p: &mut Physics) {
+        let (hull_pose, legs) = self.poses();
+        let set = |b: &mut RigidBody, pose: Pose2, com: Vector| {
+            b.set_translation(Vector::new(pose.x, pose.y), true);
+            b.set_rotation(Rotation::new(pose.angle), true);
+            b.set_linvel(point_velocity(self.vel, self.omega, com - self.com), true);
+            b.set_angvel(self.omega, true);
+        };
+        let hull_com = self.hull_origin() + rotate(self.hull_com_in_hull, self.angle);
+        set(&mut p.world.bodies[p.hull], hull_pose, hull_com);
+        for (n, pose) in legs.into_iter().enumerate() {
+            set(
+                &mut p.world.bodies[p.legs[n]],
+                pose,
+                Vector::new(pose.x, pose.y),
+            );
+        }
+    }
+}
+
 /// Whether two colliders are within Box2D's touching distance.
 fn touching(world: &PhysicsWorld, a: ColliderHandle, b: ColliderHandle) -> bool {
     world
@@ -825,16 +1098,13 @@ impl Env for Lander {
     }
 
     fn view(&self) -> SceneView {
-        let w = &self.phys.world;
+        let (hull, legs) = self.poses();
         SceneView::Lander(LanderView {
             terrain: self.terrain.clone(),
             pad_x: self.pad_x,
             pad_y: self.pad_y,
-            hull: pose_of(&w.bodies[self.phys.hull]),
-            legs: [
-                pose_of(&w.bodies[self.phys.legs[0]]),
-                pose_of(&w.bodies[self.phys.legs[1]]),
-            ],
+            hull,
+            legs,
             leg_contact: [self.obs[6] > 0.5, self.obs[7] > 0.5],
             main_power: self.last_main,
             side_dir: self.last_side,

@@ -23,6 +23,8 @@ pub const LAND_Z: f32 = 0.5;
 pub const BOUND_XY: f32 = 2.0;
 pub const BOUND_Z: f32 = 2.5;
 pub const PAD_RADIUS: f32 = 0.3;
+/// 0.75 / 15 is not exact in f32: thirty descents from 2 m end a hair above 0.5 m.
+const HEIGHT_EPSILON: f32 = 1e-4;
 
 /// The four objects the camera may be asked to face, on the room's walls.
 pub const OBJECTS: [(&str, [f32; 2]); 4] = [
@@ -242,7 +244,7 @@ impl Env for Quadrotor {
             || self.pos[2] >= BOUND_Z;
         let outcome = if out {
             Some(Outcome::OutOfBounds)
-        } else if self.pos[2] <= LAND_Z {
+        } else if self.pos[2] <= LAND_Z + HEIGHT_EPSILON {
             let dx = self.pad[0] - self.pos[0];
             let dy = self.pad[1] - self.pos[1];
             if dx * dx + dy * dy > PAD_RADIUS * PAD_RADIUS {
@@ -309,7 +311,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn descending_straight_onto_the_pad_lands_on_it() {
+    fn descending_from_start_height_lands_after_exactly_thirty_ticks_despite_rounding() {
         let mut q = Quadrotor::new(QuadrotorConfig::default());
         q.reset(3);
         q.pad = [0.0, 0.0];
