@@ -67,8 +67,7 @@ impl HeuristicQuadrotor {
         let yaw = obs[6];
         let (fwd, left) = (obs[8], obs[9]);
         let bearing = libm::atan2f(goal[1], goal[0]);
-        let err = (bearing - yaw + core::f32::consts::PI).rem_euclid(2.0 * core::f32::consts::PI)
-            - core::f32::consts::PI;
+        let err = crate::sim::wrap_angle(bearing - yaw);
         let yaw_step = YAW_RATE / QUAD_FPS as f32;
         let yaw_cmd = if err > yaw_step / 2.0 {
             1

@@ -7,25 +7,27 @@
 //! tilt, legs, fuel) and a terminal feedback part. `LanderTask::Gym` keeps Gymnasium's fixed
 //! centre pad and four actions so the physics can be compared with Gymnasium itself.
 //!
-//! Differences from Box2D that remain (measured in `docs/fidelity.md`):
-//! - rapier's solver is substepped TGS with soft contacts, not Box2D's 180 velocity / 60
-//!   position Gauss-Seidel iterations; joints and resting contacts converge a little
-//!   differently, so trajectories agree to within a few millimetres before touch-down and
-//!   diverge after contact.
+//! How it is carried, and what differs from Box2D (measured in `docs/fidelity.md`):
+//! - Reset: hull and legs start where Gymnasium starts them, the legs 0.6 m off their joints;
+//!   the first tick runs rapier with impulse joints, which pull the legs in with a reaction on
+//!   the hull like Box2D's.
+//! - Free flight: the lander is one rigid body integrated like Box2D integrates a body
+//!   ([`FreeFlight`]), the legs folding onto their limits kinematically.
+//! - Near the ground: rapier, with the legs on multibody joints (impulse joints cannot carry
+//!   the hull through legs 1.5% of its mass), one substep (Box2D's integrator) and 20
+//!   Gauss-Seidel iterations. Velocities come from the multibody's generalized coordinates.
 //! - Box2D polygons and edges carry a 0.01 m skin each; rapier shapes have none. We count a
-//!   contact as touching within the same 0.02 m, so leg contact flags switch on at the same
+//!   contact as touching within the same 0.02 m, so leg flags and crashes switch at the same
 //!   geometric distance, but the lander rests about 1.5 cm lower.
-//! - Sleep: Box2D sleeps an island below 0.01 m/s and 2 deg/s for 0.5 s; rapier tests one
-//!   combined point speed per body, which we set to the equivalent bound for the hull's size.
-//! - The legs start at the pose their joints hold them in (Box2D starts them 0.6 m off and
-//!   lets the position iterations snap them there inside the first step).
+//! - Sleep: Box2D's island test (below 0.01 m/s and 2 deg/s for 0.5 s) is applied to the hull
+//!   here; rapier's own sleeping is off.
 
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::action::{ActionDim, ActionSpace};
 use super::rng::SimRng;
-use super::{Env, Outcome, Reward, SceneKind, SceneView, Step};
+use super::{Env, Outcome, Reward, SceneKind, SceneView, Step, wrap_angle};
 
 pub const FPS: u32 = 50;
 pub const SCALE: f32 = 30.0;
@@ -537,9 +539,7 @@ impl Lander {
             Some(f) => self.angle = f.angle,
             None => {
                 let wrapped = self.phys.world.bodies[self.phys.hull].rotation().angle();
-                let turn = (wrapped - self.angle + core::f32::consts::PI)
-                    .rem_euclid(2.0 * core::f32::consts::PI)
-                    - core::f32::consts::PI;
+                let turn = wrap_angle(wrapped - self.angle);
                 self.angle += turn;
             }
         }
@@ -699,8 +699,6 @@ fn build_physics(terrain: &[[f32; 2]], cfg: &LanderConfig) -> Physics {
         // Gymnasium's start: beside the hull, off its joint by LEG_DOWN; the joint pulls the
         // leg into place on the first tick, and the hull takes the reaction.
         let angle = 0.05 * i;
-        let anchor = Vector::new(i * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
-        let _ = anchor;
         let leg = world.insert_body(
             RigidBodyBuilder::dynamic()
                 .can_sleep(false)
@@ -797,8 +795,7 @@ impl Physics {
             for link in mb.links().skip(1) {
                 let leg = &self.world.bodies[link.rigid_body_handle()];
                 let rel = leg.rotation().angle() - angle;
-                let rel = (rel + core::f32::consts::PI).rem_euclid(2.0 * core::f32::consts::PI)
-                    - core::f32::consts::PI;
+                let rel = wrap_angle(rel);
                 disp[link.assembly_id()] = rel - link.joint().coords()[2];
             }
             mb.apply_displacements(&disp);
@@ -863,8 +860,7 @@ impl FreeFlight {
         let legs_in_hull = p.legs.map(|h| {
             let leg = &w.bodies[h];
             let rel = leg.rotation().angle() - angle;
-            let rel = (rel + core::f32::consts::PI).rem_euclid(2.0 * core::f32::consts::PI)
-                - core::f32::consts::PI;
+            let rel = wrap_angle(rel);
             (rotate(leg.translation() - origin, -angle), rel)
         });
         let bodies = [p.hull, p.legs[0], p.legs[1]].map(|h| &w.bodies[h]);

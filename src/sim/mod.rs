@@ -164,6 +164,12 @@ pub trait Env {
     fn view(&self) -> SceneView;
 }
 
+/// An angle brought into [-pi, pi).
+pub fn wrap_angle(a: f32) -> f32 {
+    use core::f32::consts::PI;
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
 /// Builds a scene of the given kind with its default configuration.
 pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
     match kind {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::action::{ActionDim, ActionSpace};
 use super::rng::SimRng;
-use super::{Env, Outcome, Reward, SceneKind, SceneView, Step};
+use super::{Env, Outcome, Reward, SceneKind, SceneView, Step, wrap_angle};
 
 pub const FPS: u32 = 15;
 pub const SPEED: f32 = 0.75;
@@ -98,11 +98,6 @@ pub struct Quadrotor {
     steps: u32,
     prev_dist: f32,
     outcome: Option<Outcome>,
-}
-
-fn wrap_angle(a: f32) -> f32 {
-    use core::f32::consts::PI;
-    (a + PI).rem_euclid(2.0 * PI) - PI
 }
 
 impl Quadrotor {
