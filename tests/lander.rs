@@ -253,3 +253,55 @@ fn gym_task_comes_to_rest_like_box2d() {
     }
     assert!(at_rest >= 6, "{at_rest}/10 came to rest");
 }
+
+#[test]
+fn forgiving_legs_only_change_episodes_that_touched_the_hull() {
+    // A hard vertical descent at about 2 m/s: the legs give and the hull touches down.
+    // Up to that touch the two configurations run the same trajectory; only an episode the
+    // strict rules ended as a crash may end differently with forgiving legs.
+    let play = |forgiving_legs: bool, seed: u64| {
+        let mut env = Lander::new(LanderConfig {
+            forgiving_legs,
+            ..LanderConfig::default()
+        });
+        let mut o = env.reset_with(
+            seed,
+            ResetOptions {
+                push: Some([0.0, 0.0]),
+                pad_chunk: Some(5),
+            },
+        );
+        loop {
+            let turn = -o[4] * 0.5 - o[5];
+            let steer = if turn > 0.05 {
+                0
+            } else if turn < -0.05 {
+                2
+            } else {
+                1
+            };
+            let main = usize::from(o[3] < -0.3);
+            let s = env.step(main * 3 + steer);
+            o = s.obs;
+            if let Some(outcome) = s.outcome {
+                return (outcome, env.steps());
+            }
+        }
+    };
+    let (mut strict_crashes, mut forgiving_crashes) = (0, 0);
+    for seed in 0..20 {
+        let strict = play(false, seed);
+        let forgiving = play(true, seed);
+        strict_crashes += u32::from(strict.0 == Outcome::Crash);
+        forgiving_crashes += u32::from(forgiving.0 == Outcome::Crash);
+        if strict.0 != Outcome::Crash {
+            assert_eq!(strict, forgiving, "seed {seed}");
+        } else {
+            assert!(forgiving.1 >= strict.1, "seed {seed}");
+        }
+    }
+    assert!(
+        strict_crashes >= 10 && forgiving_crashes + 10 <= strict_crashes,
+        "strict {strict_crashes} crashes, forgiving {forgiving_crashes}"
+    );
+}
