@@ -1,6 +1,7 @@
 //! Model-free shared autonomy via deep reinforcement learning (Reddy, Dragan, Levine):
 //! the simulation core, pilots and, on the web, the game and the study.
 
+pub mod agent;
 pub mod pilots;
 pub mod protocol;
 pub mod sim;

@@ -1,0 +1,170 @@
+//! Control sharing: the copilot executes the action closest to the pilot's among those it
+//! finds good enough (the paper's equation 3), with tolerance alpha.
+//!
+//! Contract: `Q' = Q - min Q`; an action is feasible when `Q'(a) >= (1 - alpha) max Q'`;
+//! among feasible actions the one agreeing with the pilot's in the most action dimensions is
+//! executed, ties broken by the higher Q (then the lower index). alpha = 0 gives the copilot's
+//! greedy action, alpha = 1 the pilot's. Works for any action factorization.
+
+use crate::sim::ActionSpace;
+
+/// Index of the largest value (the first of equal ones).
+pub fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in q.iter().enumerate() {
+        if v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+fn feasible(q: &[f32], alpha: f32) -> impl Fn(usize) -> bool + '_ {
+    let min = q.iter().copied().fold(f32::INFINITY, f32::min);
+    let max = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let threshold = (1.0 - alpha.clamp(0.0, 1.0)) * (max - min);
+    move |a| q[a] - min >= threshold
+}
+
+/// Equation 3: the feasible action most similar to the pilot's.
+pub fn shared_action(q: &[f32], pilot: usize, alpha: f32, space: &ActionSpace) -> usize {
+    debug_assert_eq!(q.len(), space.len());
+    let ok = feasible(q, alpha);
+    let mut best: Option<(usize, usize)> = None;
+    for a in 0..q.len() {
+        if !ok(a) {
+            continue;
+        }
+        let agree = space.agreement(a, pilot);
+        best = match best {
+            Some((b, b_agree)) if b_agree > agree || (b_agree == agree && q[b] >= q[a]) => {
+                Some((b, b_agree))
+            }
+            _ => Some((a, agree)),
+        };
+    }
+    best.map_or_else(|| argmax(q), |(a, _)| a)
+}
+
+/// The authors' released code realises the rule for two-dimensional actions as a cascade:
+/// the pilot's action if feasible; else the pilot's value in dimension `first` with the
+/// copilot's greedy values elsewhere; else the pilot's value in the other dimension; else the
+/// greedy action. It differs from equation 3 when the second candidate is infeasible or the
+/// third has the higher Q (see the tests); kept for reproducing their numbers.
+pub fn authors_cascade(
+    q: &[f32],
+    pilot: usize,
+    alpha: f32,
+    space: &ActionSpace,
+    first: usize,
+) -> usize {
+    assert_eq!(
+        space.dims.len(),
+        2,
+        "the cascade is defined for two action dimensions"
+    );
+    let ok = feasible(q, alpha);
+    let greedy = argmax(q);
+    if ok(pilot) {
+        return pilot;
+    }
+    let p = space.components(pilot);
+    let g = space.components(greedy);
+    let second = 1 - first;
+    for keep in [first, second] {
+        let mut c = [0u8; 2];
+        c[keep] = p[keep];
+        c[1 - keep] = g[1 - keep];
+        if let Some(a) = space.find(&c)
+            && ok(a)
+        {
+            return a;
+        }
+    }
+    greedy
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::lander::PAPER_ACTIONS;
+    use crate::sim::quadrotor::QUAD_ACTIONS;
+    use crate::sim::rng::SimRng;
+
+    fn random_q(rng: &mut SimRng, n: usize) -> Vec<f32> {
+        (0..n).map(|_| rng.uniform(-5.0, 5.0)).collect()
+    }
+
+    #[test]
+    fn alpha_zero_is_greedy_and_alpha_one_is_the_pilot() {
+        let mut rng = SimRng::new(1);
+        for space in [&PAPER_ACTIONS, &QUAD_ACTIONS] {
+            for _ in 0..500 {
+                let q = random_q(&mut rng, space.len());
+                let pilot = rng.int_inclusive(0, space.len() as i64 - 1) as usize;
+                assert_eq!(shared_action(&q, pilot, 0.0, space), argmax(&q));
+                assert_eq!(shared_action(&q, pilot, 1.0, space), pilot);
+            }
+        }
+    }
+
+    #[test]
+    fn executes_the_most_similar_feasible_action() {
+        // Lander: main = a / 3, steer = a % 3. Pilot: left + main (3).
+        // Q' = Q - 0: feasible at alpha 0.5 are those with Q >= 5: actions 0, 2, 5.
+        let q = [6.0, 0.0, 10.0, 1.0, 0.0, 5.5];
+        // 0 (left, off) agrees in steering; 5 (right, main) agrees in main; 2 agrees in none.
+        // Both 0 and 5 agree in one dimension; 0 has the higher Q.
+        assert_eq!(shared_action(&q, 3, 0.5, &PAPER_ACTIONS), 0);
+        // Tighter tolerance (Q >= 8): only the greedy action is left.
+        assert_eq!(shared_action(&q, 3, 0.2, &PAPER_ACTIONS), 2);
+    }
+
+    #[test]
+    fn feasible_set_grows_with_alpha() {
+        let mut rng = SimRng::new(4);
+        for _ in 0..200 {
+            let q = random_q(&mut rng, QUAD_ACTIONS.len());
+            let pilot = rng.int_inclusive(0, 17) as usize;
+            let mut last = 0;
+            for k in 0..=10 {
+                let a = shared_action(&q, pilot, k as f32 / 10.0, &QUAD_ACTIONS);
+                let agree = QUAD_ACTIONS.agreement(a, pilot);
+                assert!(agree >= last, "agreement fell as alpha grew");
+                last = agree;
+            }
+        }
+    }
+
+    #[test]
+    fn cascade_equals_equation_3_when_the_greedy_action_shares_the_pilots_main_bit() {
+        let mut rng = SimRng::new(9);
+        let mut compared = 0;
+        for _ in 0..5000 {
+            let q = random_q(&mut rng, 6);
+            let pilot = rng.int_inclusive(0, 5) as usize;
+            let alpha = rng.unit();
+            let g = PAPER_ACTIONS.components(argmax(&q));
+            if g[1] != PAPER_ACTIONS.components(pilot)[1] {
+                continue;
+            }
+            compared += 1;
+            assert_eq!(
+                authors_cascade(&q, pilot, alpha, &PAPER_ACTIONS, 1),
+                shared_action(&q, pilot, alpha, &PAPER_ACTIONS),
+                "q {q:?} pilot {pilot} alpha {alpha}"
+            );
+        }
+        assert!(compared > 1000);
+    }
+
+    #[test]
+    fn cascade_differs_from_equation_3_when_the_steering_candidate_has_the_higher_q() {
+        // Pilot: left, off (0). Greedy: right + main (5). Feasible at alpha 0.5: Q >= 5.
+        // Candidates agreeing in one dimension: keep main off with greedy steering -> 2
+        // (right, off), Q 6; keep steering left with greedy main -> 3 (left, main), Q 8.
+        let q = [0.0, 0.0, 6.0, 8.0, 0.0, 10.0];
+        assert_eq!(authors_cascade(&q, 0, 0.5, &PAPER_ACTIONS, 1), 2);
+        assert_eq!(shared_action(&q, 0, 0.5, &PAPER_ACTIONS), 3);
+    }
+}
