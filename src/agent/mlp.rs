@@ -101,23 +101,10 @@ impl Mlp {
             let y = &mut rest[0];
             y.clear();
             y.resize(batch * n_out, 0.0);
-            for r in 0..batch {
-                let yr = &mut y[r * n_out..(r + 1) * n_out];
-                yr.copy_from_slice(b);
-                let xr = &x[r * n_in..(r + 1) * n_in];
-                for (i, &xi) in xr.iter().enumerate() {
-                    if xi == 0.0 {
-                        continue;
-                    }
-                    let wi = &w[i * n_out..(i + 1) * n_out];
-                    for (yj, &wij) in yr.iter_mut().zip(wi) {
-                        *yj += xi * wij;
-                    }
-                }
-                if l + 1 < layers {
-                    for v in yr.iter_mut() {
-                        *v = v.max(0.0);
-                    }
+            affine(x, w, b, batch, n_in, n_out, y);
+            if l + 1 < layers {
+                for v in y.iter_mut() {
+                    *v = v.max(0.0);
                 }
             }
         }
@@ -148,21 +135,11 @@ impl Mlp {
             {
                 let (gw, gb) = grad[w_off..b_off + n_out].split_at_mut(n_in * n_out);
                 for r in 0..batch {
-                    let dyr = &dy[r * n_out..(r + 1) * n_out];
-                    for (gbj, &d) in gb.iter_mut().zip(dyr) {
+                    for (gbj, &d) in gb.iter_mut().zip(&dy[r * n_out..(r + 1) * n_out]) {
                         *gbj += d;
                     }
-                    let xr = &x[r * n_in..(r + 1) * n_in];
-                    for (i, &xi) in xr.iter().enumerate() {
-                        if xi == 0.0 {
-                            continue;
-                        }
-                        let gwi = &mut gw[i * n_out..(i + 1) * n_out];
-                        for (g, &d) in gwi.iter_mut().zip(dyr) {
-                            *g += xi * d;
-                        }
-                    }
                 }
+                outer_accumulate(x, dy, batch, n_in, n_out, gw);
             }
             if l == 0 {
                 break;
@@ -180,11 +157,130 @@ impl Mlp {
                         continue;
                     }
                     let wi = &w[i * n_out..(i + 1) * n_out];
-                    dxr[i] = wi.iter().zip(dyr).map(|(a, b)| a * b).sum();
+                    dxr[i] = dot(wi, dyr);
                 }
             }
         }
     }
+}
+
+/// Register block of the matrix kernels: rows (minibatch entries or inputs) by columns.
+const ROWS: usize = 4;
+const COLS: usize = 8;
+
+/// `Y = b + X W` for a minibatch, `W` row-major by input. Four rows by eight columns of `Y`
+/// are accumulated in registers while the inputs stream past, so each loaded weight serves
+/// four rows; the summation order per output is the plain one over inputs, on every platform.
+fn affine(x: &[f32], w: &[f32], b: &[f32], batch: usize, n_in: usize, n_out: usize, y: &mut [f32]) {
+    let mut r0 = 0;
+    while r0 < batch {
+        let rows = ROWS.min(batch - r0);
+        let mut j = 0;
+        while j < n_out {
+            let cols = COLS.min(n_out - j);
+            let mut acc = [[0.0f32; COLS]; ROWS];
+            for row in acc.iter_mut().take(rows) {
+                row[..cols].copy_from_slice(&b[j..j + cols]);
+            }
+            if rows == ROWS && cols == COLS {
+                for i in 0..n_in {
+                    let wr: &[f32; COLS] =
+                        w[i * n_out + j..i * n_out + j + COLS].try_into().unwrap();
+                    for (k, row) in acc.iter_mut().enumerate() {
+                        let xi = x[(r0 + k) * n_in + i];
+                        for c in 0..COLS {
+                            row[c] += xi * wr[c];
+                        }
+                    }
+                }
+            } else {
+                for i in 0..n_in {
+                    let wr = &w[i * n_out + j..i * n_out + j + cols];
+                    for (k, row) in acc.iter_mut().enumerate().take(rows) {
+                        let xi = x[(r0 + k) * n_in + i];
+                        for c in 0..cols {
+                            row[c] += xi * wr[c];
+                        }
+                    }
+                }
+            }
+            for (k, row) in acc.iter().enumerate().take(rows) {
+                y[(r0 + k) * n_out + j..(r0 + k) * n_out + j + cols].copy_from_slice(&row[..cols]);
+            }
+            j += cols;
+        }
+        r0 += rows;
+    }
+}
+
+/// `gW += X^T dY` over a minibatch, four inputs by eight columns of `gW` in registers.
+fn outer_accumulate(
+    x: &[f32],
+    dy: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    gw: &mut [f32],
+) {
+    let mut i0 = 0;
+    while i0 < n_in {
+        let rows = ROWS.min(n_in - i0);
+        let mut j = 0;
+        while j < n_out {
+            let cols = COLS.min(n_out - j);
+            let mut acc = [[0.0f32; COLS]; ROWS];
+            for (k, row) in acc.iter_mut().enumerate().take(rows) {
+                row[..cols].copy_from_slice(&gw[(i0 + k) * n_out + j..(i0 + k) * n_out + j + cols]);
+            }
+            if rows == ROWS && cols == COLS {
+                for r in 0..batch {
+                    let d: &[f32; COLS] =
+                        dy[r * n_out + j..r * n_out + j + COLS].try_into().unwrap();
+                    let xr: &[f32; ROWS] =
+                        x[r * n_in + i0..r * n_in + i0 + ROWS].try_into().unwrap();
+                    for (row, &xi) in acc.iter_mut().zip(xr) {
+                        for c in 0..COLS {
+                            row[c] += xi * d[c];
+                        }
+                    }
+                }
+            } else {
+                for r in 0..batch {
+                    let d = &dy[r * n_out + j..r * n_out + j + cols];
+                    for (k, row) in acc.iter_mut().enumerate().take(rows) {
+                        let xi = x[r * n_in + i0 + k];
+                        for c in 0..cols {
+                            row[c] += xi * d[c];
+                        }
+                    }
+                }
+            }
+            for (k, row) in acc.iter().enumerate().take(rows) {
+                gw[(i0 + k) * n_out + j..(i0 + k) * n_out + j + cols].copy_from_slice(&row[..cols]);
+            }
+            j += cols;
+        }
+        i0 += rows;
+    }
+}
+
+/// A dot product with eight independent partial sums: a plain sum is one long dependency
+/// chain the compiler may not reorder, this one vectorises. The order is fixed, so results
+/// are the same on every platform.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
 }
 
 fn param_count(sizes: &[usize]) -> usize {

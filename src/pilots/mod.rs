@@ -5,5 +5,7 @@
 //! scene's action space. Any randomness comes from a generator it was given a seed for.
 
 pub mod scripted;
+pub mod simulated;
 
 pub use scripted::{HeuristicLander, HeuristicQuadrotor};
+pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot, SensorPilot};

@@ -1,0 +1,95 @@
+//! Minibatch gradient steps per second of the double-DQN update (batch 32, 14-64-64-6, one
+//! core), next to PyTorch on one CPU thread doing the same update in the same run.
+//!
+//! `cargo bench --bench agent_speed`. PyTorch is looked for at `$TORCH_PYTHON`, then
+//! `.venv/bin/python`; without it only our figure is printed.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use shared_autonomy::agent::dqn::{Dqn, DqnConfig};
+use shared_autonomy::agent::replay::Transition;
+use shared_autonomy::sim::rng::SimRng;
+
+const TORCH_LOOP: &str = r#"
+import time, torch
+torch.set_num_threads(1)
+torch.manual_seed(0)
+def net():
+    return torch.nn.Sequential(torch.nn.Linear(14, 64), torch.nn.ReLU(), torch.nn.Linear(64, 64),
+                               torch.nn.ReLU(), torch.nn.Linear(64, 6))
+q, tq = net(), net()
+opt = torch.optim.Adam(q.parameters(), lr=1e-3)
+N = 50000
+s = torch.randn(N, 14); s2 = torch.randn(N, 14)
+a = torch.randint(0, 6, (N,)); r = torch.randn(N); d = torch.zeros(N)
+def step():
+    i = torch.randint(0, N, (32,))
+    with torch.no_grad():
+        an = q(s2[i]).argmax(1, keepdim=True)
+        y = r[i] + 0.99 * (1 - d[i]) * tq(s2[i]).gather(1, an).squeeze(1)
+    qa = q(s[i]).gather(1, a[i].unsqueeze(1)).squeeze(1)
+    loss = torch.nn.functional.smooth_l1_loss(qa, y)
+    opt.zero_grad(); loss.backward()
+    torch.nn.utils.clip_grad_norm_(q.parameters(), 10.0); opt.step()
+for _ in range(200): step()
+n, t = 0, time.perf_counter()
+while time.perf_counter() - t < 3.0:
+    for _ in range(100): step()
+    n += 100
+print(n / (time.perf_counter() - t))
+"#;
+
+fn torch_steps_per_second() -> Result<f64, String> {
+    let python = std::env::var("TORCH_PYTHON").unwrap_or_else(|_| ".venv/bin/python".into());
+    let out = Command::new(&python)
+        .args(["-c", TORCH_LOOP])
+        .output()
+        .map_err(|e| format!("cannot run {python}: {e}"))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!(
+            "{python}: {}",
+            err.lines().last().unwrap_or("failed")
+        ));
+    }
+    String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .map_err(|e| format!("unexpected output from {python}: {e}"))
+}
+
+fn main() {
+    let mut dqn = Dqn::new(14, 6, DqnConfig::default(), 0);
+    let mut rng = SimRng::new(1);
+    for _ in 0..50_000 {
+        let input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let next_input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        dqn.observe(Transition {
+            input,
+            action: rng.int_inclusive(0, 5) as u32,
+            reward: rng.uniform(-1.0, 1.0),
+            next_input,
+            done: false,
+        });
+    }
+    dqn.train(200);
+    let start = Instant::now();
+    let mut n = 0u64;
+    while start.elapsed() < Duration::from_secs(3) {
+        dqn.train(100);
+        n += 100;
+    }
+    let ours = n as f64 / start.elapsed().as_secs_f64();
+    println!("double-DQN update, batch 32, 14-64-64-6, ours:   {ours:>10.0} steps/s");
+    match torch_steps_per_second() {
+        Ok(t) => {
+            println!("same update, PyTorch CPU, one thread:          {t:>10.0} steps/s");
+            println!(
+                "ratio ours / PyTorch:                          {:>10.1}x (target 10x)",
+                ours / t
+            );
+        }
+        Err(e) => println!("PyTorch not measured ({e})"),
+    }
+}
