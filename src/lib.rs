@@ -2,6 +2,7 @@
 //! the simulation core, pilots and, on the web, the game and the study.
 
 pub mod agent;
+pub mod experiments;
 pub mod pilots;
 pub mod protocol;
 pub mod sim;

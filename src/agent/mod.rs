@@ -4,6 +4,7 @@
 //! factorization; plain f32 arithmetic, identical natively and in the browser.
 
 pub mod adam;
+pub mod copilot;
 pub mod dqn;
 pub mod mlp;
 pub mod replay;

@@ -7,11 +7,17 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
-use shared_autonomy::pilots::{HeuristicLander, HeuristicQuadrotor};
+use shared_autonomy::agent::copilot::{Copilot, PilotInput};
+use shared_autonomy::agent::dqn::DqnConfig;
+use shared_autonomy::experiments::{EpisodeRecord, run_episode};
+use shared_autonomy::pilots::{
+    HeuristicLander, HeuristicQuadrotor, LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot,
+    SensorPilot,
+};
 use shared_autonomy::protocol::Session;
 use shared_autonomy::sim::rng::SimRng;
 use shared_autonomy::sim::{
-    Env, Lander, LanderConfig, Outcome, Quadrotor, QuadrotorConfig, SceneKind,
+    Env, Lander, LanderConfig, Outcome, Quadrotor, QuadrotorConfig, SceneKind, make_env,
 };
 
 #[derive(Parser)]
@@ -62,6 +68,38 @@ enum Command {
     },
     /// Speak the line-delimited JSON protocol on stdin/stdout (see `protocol.rs`).
     Protocol,
+    /// Train a copilot online with a simulated pilot (Algorithm 1) and report its rates.
+    TrainCopilot {
+        #[arg(long, default_value = "lander")]
+        scene: SceneKind,
+        #[arg(long, value_enum, default_value = "laggy")]
+        pilot: PilotKind,
+        /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
+        #[arg(long, default_value_t = 0.8)]
+        alpha: f32,
+        #[arg(long, default_value_t = 500)]
+        episodes: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The copilot does not see the pilot's action (the solo copilot).
+        #[arg(long)]
+        no_pilot_input: bool,
+        /// Print one JSON record per episode.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PilotKind {
+    None,
+    Sensor,
+    /// The goal-aware heuristic, repeating its last action with probability 0.85.
+    Laggy,
+    /// The goal-aware heuristic, replaced by a random action with probability 0.3.
+    Noisy,
+    /// The goal-aware heuristic itself.
+    Heuristic,
 }
 
 pub fn main() -> ExitCode {
@@ -97,6 +135,15 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => play(scene, policy, script, episodes, seed, gym, json),
         Command::Protocol => protocol(),
+        Command::TrainCopilot {
+            scene,
+            pilot,
+            alpha,
+            episodes,
+            seed,
+            no_pilot_input,
+            json,
+        } => train_copilot(scene, pilot, alpha, episodes, seed, no_pilot_input, json),
     }
 }
 
@@ -227,4 +274,106 @@ fn protocol() -> Result<()> {
         out.flush()?;
     }
     Ok(())
+}
+
+fn make_pilot(scene: SceneKind, kind: PilotKind, noop: usize) -> Result<Box<dyn Pilot>> {
+    let heuristic = || -> Box<dyn Pilot> {
+        match scene {
+            SceneKind::Lander => Box::new(HeuristicLander),
+            SceneKind::Quadrotor => Box::new(HeuristicQuadrotor),
+        }
+    };
+    Ok(match kind {
+        PilotKind::None => Box::new(NonePilot { noop }),
+        PilotKind::Sensor => {
+            if scene != SceneKind::Lander {
+                bail!("the sensor pilot is defined for the lander only");
+            }
+            Box::new(SensorPilot)
+        }
+        PilotKind::Laggy => Box::new(LaggyPilot::new(heuristic(), 0.85)),
+        PilotKind::Noisy => Box::new(NoisyPilot::new(heuristic(), Noise::EpsilonGreedy(0.3))),
+        PilotKind::Heuristic => heuristic(),
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_copilot(
+    scene: SceneKind,
+    pilot_kind: PilotKind,
+    alpha: f32,
+    episodes: u32,
+    seed: u64,
+    no_pilot_input: bool,
+    json: bool,
+) -> Result<()> {
+    if !(0.0..=1.0).contains(&alpha) {
+        bail!("--alpha must be in [0, 1], got {alpha}");
+    }
+    let mut env = make_env(scene);
+    let mut pilot = make_pilot(scene, pilot_kind, env.noop_action())?;
+    let input = if no_pilot_input {
+        PilotInput::None
+    } else {
+        PilotInput::OneHot
+    };
+    let mut copilot = Copilot::new(
+        env.obs_dim(),
+        env.action_space(),
+        input,
+        alpha,
+        DqnConfig::default(),
+        seed,
+    );
+    let start = std::time::Instant::now();
+    let mut records = Vec::with_capacity(episodes as usize);
+    for ep in 0..episodes {
+        let ep_seed = seed.wrapping_mul(1_000_003).wrapping_add(ep as u64);
+        let r = run_episode(
+            env.as_mut(),
+            pilot.as_mut(),
+            Some(&mut copilot),
+            ep,
+            ep_seed,
+            true,
+        );
+        if json {
+            println!("{}", serde_json::to_string(&r)?);
+        }
+        records.push(r);
+        if !json && (ep + 1) % 50 == 0 {
+            let last = &records[records.len() - 50..];
+            eprintln!(
+                "episode {:>5}: last 50 success {:.2} crash {:.2}, mean return {:>8.1}, {:.0} s",
+                ep + 1,
+                rate(last, |r| r.success),
+                rate(last, |r| r.crash),
+                last.iter()
+                    .map(|r| r.return_general + r.return_feedback)
+                    .sum::<f64>()
+                    / 50.0,
+                start.elapsed().as_secs_f64()
+            );
+        }
+    }
+    let tail = &records[records.len().saturating_sub(100)..];
+    if !json {
+        println!(
+            "pilot {} + copilot (alpha {alpha}, seed {seed}): last {} episodes success {:.3}, crash {:.3}; {} episodes in {:.1} s",
+            pilot.name(),
+            tail.len(),
+            rate(tail, |r| r.success),
+            rate(tail, |r| r.crash),
+            episodes,
+            start.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+fn rate(records: &[EpisodeRecord], f: impl Fn(&EpisodeRecord) -> bool) -> f64 {
+    if records.is_empty() {
+        return 0.0;
+    }
+    records.iter().filter(|r| f(r)).count() as f64 / records.len() as f64
 }

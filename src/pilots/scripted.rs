@@ -91,3 +91,23 @@ impl HeuristicQuadrotor {
             .unwrap_or(crate::sim::quadrotor::NOOP)
     }
 }
+
+impl super::Pilot for HeuristicLander {
+    fn reset(&mut self, _seed: u64) {}
+    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize {
+        HeuristicLander::act(self, obs, goal[0], space)
+    }
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+}
+
+impl super::Pilot for HeuristicQuadrotor {
+    fn reset(&mut self, _seed: u64) {}
+    fn act(&mut self, obs: &[f32], goal: &[f32], _space: &ActionSpace) -> usize {
+        HeuristicQuadrotor::act(self, obs, goal)
+    }
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+}

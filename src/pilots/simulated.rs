@@ -14,6 +14,18 @@ pub trait Pilot {
     fn name(&self) -> String;
 }
 
+impl<P: Pilot + ?Sized> Pilot for Box<P> {
+    fn reset(&mut self, seed: u64) {
+        (**self).reset(seed)
+    }
+    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize {
+        (**self).act(obs, goal, space)
+    }
+    fn name(&self) -> String {
+        (**self).name()
+    }
+}
+
 /// Always the no-op.
 pub struct NonePilot {
     pub noop: usize,

@@ -1,0 +1,101 @@
+//! The copilot: a double-DQN on `[observation; embedding of the pilot's action]` that shares
+//! control with the pilot through equation 3.
+//!
+//! Contract: `act` returns the executed action and whether it overrode the pilot; with
+//! alpha = 0 the copilot explores epsilon-greedily (control sharing does not explore there),
+//! with alpha > 0 the sharing rule itself is the exploration. `record` stores the step in
+//! replay; `train_after_episode` runs the NFQI updates (as many as the episode had steps).
+
+use super::dqn::{Dqn, DqnConfig};
+use super::replay::Transition;
+use super::sharing::shared_action;
+use crate::sim::ActionSpace;
+
+/// What the copilot sees of the pilot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PilotInput {
+    /// The raw action embedding: a one-hot of the pilot's action (the paper's default).
+    OneHot,
+    /// Nothing: the solo copilot.
+    None,
+}
+
+pub struct Copilot {
+    pub dqn: Dqn,
+    pub alpha: f32,
+    pub space: &'static ActionSpace,
+    pub input_mode: PilotInput,
+    obs_dim: usize,
+}
+
+impl Copilot {
+    pub fn new(
+        obs_dim: usize,
+        space: &'static ActionSpace,
+        input_mode: PilotInput,
+        alpha: f32,
+        cfg: DqnConfig,
+        seed: u64,
+    ) -> Self {
+        let input_dim = obs_dim
+            + match input_mode {
+                PilotInput::OneHot => space.len(),
+                PilotInput::None => 0,
+            };
+        Copilot {
+            dqn: Dqn::new(input_dim, space.len(), cfg, seed),
+            alpha,
+            space,
+            input_mode,
+            obs_dim,
+        }
+    }
+
+    /// The network's input for this observation and pilot action.
+    pub fn input(&self, obs: &[f32], pilot: usize) -> Vec<f32> {
+        debug_assert_eq!(obs.len(), self.obs_dim);
+        let mut v = obs.to_vec();
+        if self.input_mode == PilotInput::OneHot {
+            v.extend((0..self.space.len()).map(|a| if a == pilot { 1.0 } else { 0.0 }));
+        }
+        v
+    }
+
+    /// The action to execute and whether it differs from the pilot's.
+    pub fn act(&mut self, input: &[f32], pilot: usize) -> (usize, bool) {
+        let a = if self.alpha <= 0.0 {
+            self.dqn.act_epsilon_greedy(input)
+        } else {
+            let q = self.dqn.q_values(input);
+            shared_action(&q, pilot, self.alpha, self.space)
+        };
+        (a, a != pilot)
+    }
+
+    /// The action without exploration, for evaluation.
+    pub fn act_greedy(&mut self, input: &[f32], pilot: usize) -> usize {
+        let q = self.dqn.q_values(input);
+        shared_action(&q, pilot, self.alpha, self.space)
+    }
+
+    pub fn record(
+        &mut self,
+        input: Vec<f32>,
+        action: usize,
+        reward: f32,
+        next: Vec<f32>,
+        done: bool,
+    ) {
+        self.dqn.observe(Transition {
+            input,
+            action: action as u32,
+            reward,
+            next_input: next,
+            done,
+        });
+    }
+
+    pub fn train_after_episode(&mut self, episode_steps: usize) -> Option<f32> {
+        self.dqn.train(episode_steps)
+    }
+}

@@ -1,0 +1,73 @@
+//! Pilot, copilot and scene together: reproducible for a seed, learning without NaNs, and
+//! the solo pilot path executing exactly the pilot's actions.
+
+use shared_autonomy::agent::copilot::{Copilot, PilotInput};
+use shared_autonomy::agent::dqn::DqnConfig;
+use shared_autonomy::experiments::{EpisodeRecord, run_episode};
+use shared_autonomy::pilots::{HeuristicLander, LaggyPilot, SensorPilot};
+use shared_autonomy::sim::{Env, Lander, LanderConfig};
+
+fn quick_cfg() -> DqnConfig {
+    DqnConfig {
+        learning_starts: 200,
+        total_steps: 5_000,
+        ..DqnConfig::default()
+    }
+}
+
+fn train(seed: u64, episodes: u32) -> (Vec<EpisodeRecord>, Copilot) {
+    let mut env = Lander::new(LanderConfig::default());
+    let mut pilot = LaggyPilot::new(HeuristicLander, 0.85);
+    let mut copilot = Copilot::new(
+        env.obs_dim(),
+        env.action_space(),
+        PilotInput::OneHot,
+        0.8,
+        quick_cfg(),
+        seed,
+    );
+    let records = (0..episodes)
+        .map(|ep| {
+            run_episode(
+                &mut env,
+                &mut pilot,
+                Some(&mut copilot),
+                ep,
+                seed + ep as u64,
+                true,
+            )
+        })
+        .collect();
+    (records, copilot)
+}
+
+#[test]
+fn same_seed_same_training_run() {
+    let (a, ca) = train(5, 6);
+    let (b, cb) = train(5, 6);
+    assert_eq!(a, b);
+    assert_eq!(ca.dqn.q.params(), cb.dqn.q.params());
+    assert!(a.iter().any(|r| r.loss.is_some()), "training never started");
+}
+
+#[test]
+fn training_keeps_weights_finite_and_counts_every_step() {
+    let (records, copilot) = train(1, 8);
+    let steps: u64 = records.iter().map(|r| r.steps as u64).sum();
+    assert_eq!(copilot.dqn.env_steps, steps);
+    assert!(copilot.dqn.q.params().iter().all(|p| p.is_finite()));
+    for r in &records {
+        assert!(r.return_general.is_finite());
+        assert!(r.overrides <= r.steps);
+    }
+}
+
+#[test]
+fn without_a_copilot_the_pilot_flies_alone() {
+    let mut env = Lander::new(LanderConfig::default());
+    let r = run_episode(&mut env, &mut SensorPilot, None, 0, 3, false);
+    assert_eq!(r.overrides, 0);
+    assert!(r.loss.is_none());
+    // The sensor pilot never fires the main engine: it falls and crashes.
+    assert!(r.crash, "{r:?}");
+}
