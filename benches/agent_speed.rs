@@ -4,7 +4,9 @@
 //! `cargo bench --bench agent_speed`. PyTorch is looked for at `$TORCH_PYTHON`, then
 //! `.venv/bin/python`; without it only our figure is printed.
 
-use std::process::Command;
+#[path = "common/mod.rs"]
+mod common;
+
 use std::time::{Duration, Instant};
 
 use shared_autonomy::agent::dqn::{Dqn, DqnConfig};
@@ -41,22 +43,7 @@ print(n / (time.perf_counter() - t))
 "#;
 
 fn torch_steps_per_second() -> Result<f64, String> {
-    let python = std::env::var("TORCH_PYTHON").unwrap_or_else(|_| ".venv/bin/python".into());
-    let out = Command::new(&python)
-        .args(["-c", TORCH_LOOP])
-        .output()
-        .map_err(|e| format!("cannot run {python}: {e}"))?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        return Err(format!(
-            "{python}: {}",
-            err.lines().last().unwrap_or("failed")
-        ));
-    }
-    String::from_utf8_lossy(&out.stdout)
-        .trim()
-        .parse()
-        .map_err(|e| format!("unexpected output from {python}: {e}"))
+    common::python_rate("TORCH_PYTHON", TORCH_LOOP)
 }
 
 fn main() {

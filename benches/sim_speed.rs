@@ -6,7 +6,9 @@
 //! Gymnasium is available (`.venv/bin/python`, made by `scripts/fidelity.sh`, or `$GYM_PYTHON`).
 //! The targets live here, not in tests: the machine is shared and noisy.
 
-use std::process::Command;
+#[path = "common/mod.rs"]
+mod common;
+
 use std::time::{Duration, Instant};
 
 use shared_autonomy::sim::rng::SimRng;
@@ -58,24 +60,7 @@ print(n / (time.perf_counter() - t))
 "#;
 
 fn gymnasium_steps_per_second() -> Result<f64, String> {
-    let python = std::env::var("GYM_PYTHON").unwrap_or_else(|_| ".venv/bin/python".into());
-    let out = Command::new(&python)
-        .args(["-c", GYM_LOOP])
-        .output()
-        .map_err(|e| format!("cannot run {python}: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "{python} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-        ));
-    }
-    String::from_utf8_lossy(&out.stdout)
-        .trim()
-        .parse()
-        .map_err(|e| format!("unexpected output from {python}: {e}"))
+    common::python_rate("GYM_PYTHON", GYM_LOOP)
 }
 
 fn main() {

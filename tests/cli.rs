@@ -27,7 +27,7 @@ fn play_prints_one_line_per_episode_and_a_summary() {
 
 #[test]
 fn play_json_is_reproducible_for_a_seed() {
-    let a = sa(&[
+    let args = [
         "play",
         "--policy",
         "random",
@@ -36,17 +36,8 @@ fn play_json_is_reproducible_for_a_seed() {
         "--seed",
         "3",
         "--json",
-    ]);
-    let b = sa(&[
-        "play",
-        "--policy",
-        "random",
-        "--episodes",
-        "2",
-        "--seed",
-        "3",
-        "--json",
-    ]);
+    ];
+    let (a, b) = (sa(&args), sa(&args));
     assert!(a.status.success());
     assert_eq!(a.stdout, b.stdout);
     for line in String::from_utf8_lossy(&a.stdout).lines() {

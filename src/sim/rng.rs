@@ -1,7 +1,7 @@
 //! The one seeded generator every scene draws from.
 //!
 //! PCG-64 (via `rand_pcg`) gives the same stream on 32-bit wasm and 64-bit native, which
-//! `SmallRng` does not. Uniform floats are built from the raw bits here rather than through
+//! rand's small default generator does not. Uniform floats are built from the raw bits here rather than through
 //! `rand`'s distributions so that the stream is pinned by this file alone.
 
 use rand::{RngCore, SeedableRng};
