@@ -126,3 +126,38 @@ fn protocol_answers_every_line_in_order_even_bad_ones() {
     );
     assert_eq!(lines[5]["steps"], 2);
 }
+
+#[test]
+fn saved_copilot_loads_back_and_a_corrupt_one_is_refused_by_name() {
+    let dir = std::env::temp_dir().join(format!("sa-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = dir.join("copilot");
+    let base_s = base.to_str().unwrap();
+    let o = sa(&[
+        "train-copilot",
+        "--pilot",
+        "sensor",
+        "--episodes",
+        "2",
+        "--save",
+        base_s,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let input = "--input=0,1,0,0,0,0,0,0,0,1,0,0,0,0";
+    let o = sa(&["copilot-q", "--weights", base_s, input]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let q: Vec<f32> = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(q.len(), 6);
+
+    let body = base.with_extension("safetensors");
+    let bytes = std::fs::read(&body).unwrap();
+    std::fs::write(&body, &bytes[..bytes.len() - 100]).unwrap();
+    let o = sa(&["copilot-q", "--weights", base_s, input]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("not a readable safetensors file"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

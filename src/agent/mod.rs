@@ -9,3 +9,4 @@ pub mod dqn;
 pub mod mlp;
 pub mod replay;
 pub mod sharing;
+pub mod weights;

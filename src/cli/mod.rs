@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::DqnConfig;
+use shared_autonomy::agent::weights;
 use shared_autonomy::experiments::{EpisodeRecord, run_episode};
 use shared_autonomy::pilots::{
     HeuristicLander, HeuristicQuadrotor, LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot,
@@ -87,6 +88,20 @@ enum Command {
         /// Print one JSON record per episode.
         #[arg(long)]
         json: bool,
+        /// Save the trained copilot as PATH.safetensors and PATH.json.
+        #[arg(long)]
+        save: Option<std::path::PathBuf>,
+    },
+    /// Load a saved copilot and print its Q values for one input.
+    CopilotQ {
+        /// PATH of PATH.safetensors and PATH.json.
+        #[arg(long)]
+        weights: std::path::PathBuf,
+        #[arg(long, default_value = "lander")]
+        scene: SceneKind,
+        /// Comma-separated network input (observation then pilot embedding).
+        #[arg(long)]
+        input: String,
     },
 }
 
@@ -143,7 +158,22 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             no_pilot_input,
             json,
-        } => train_copilot(scene, pilot, alpha, episodes, seed, no_pilot_input, json),
+            save,
+        } => train_copilot(
+            scene,
+            pilot,
+            alpha,
+            episodes,
+            seed,
+            no_pilot_input,
+            json,
+            save,
+        ),
+        Command::CopilotQ {
+            weights,
+            scene,
+            input,
+        } => copilot_q(&weights, scene, &input),
     }
 }
 
@@ -306,6 +336,7 @@ fn train_copilot(
     seed: u64,
     no_pilot_input: bool,
     json: bool,
+    save: Option<std::path::PathBuf>,
 ) -> Result<()> {
     if !(0.0..=1.0).contains(&alpha) {
         bail!("--alpha must be in [0, 1], got {alpha}");
@@ -368,6 +399,64 @@ fn train_copilot(
             start.elapsed().as_secs_f64()
         );
     }
+    if let Some(path) = save {
+        let (body, meta) = weights::save(&copilot, scene.name(), seed);
+        let (st, js) = (
+            path.with_extension("safetensors"),
+            path.with_extension("json"),
+        );
+        std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
+        std::fs::write(&js, meta).with_context(|| format!("writing {}", js.display()))?;
+        eprintln!("saved {} and {}", st.display(), js.display());
+    }
+    Ok(())
+}
+
+fn copilot_q(path: &std::path::Path, scene: SceneKind, input: &str) -> Result<()> {
+    let (st, js) = (
+        path.with_extension("safetensors"),
+        path.with_extension("json"),
+    );
+    let body = std::fs::read(&st).with_context(|| format!("reading {}", st.display()))?;
+    let json = std::fs::read_to_string(&js).with_context(|| format!("reading {}", js.display()))?;
+    let meta: weights::CopilotMeta = serde_json::from_str(&json)
+        .with_context(|| format!("{} is not a copilot record", js.display()))?;
+    let env = make_env(scene);
+    let input_mode = if meta.input_mode == "none" {
+        PilotInput::None
+    } else {
+        PilotInput::OneHot
+    };
+    let hidden = meta.sizes[1..meta.sizes.len() - 1].to_vec();
+    let cfg = DqnConfig {
+        hidden,
+        ..DqnConfig::default()
+    };
+    let mut copilot = Copilot::new(
+        env.obs_dim(),
+        env.action_space(),
+        input_mode,
+        meta.alpha,
+        cfg,
+        0,
+    );
+    weights::load_into(&mut copilot, scene.name(), &body, &json)?;
+    let x: Vec<f32> = input
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f32>()
+                .with_context(|| format!("--input: '{v}' is not a number"))
+        })
+        .collect::<Result<_>>()?;
+    if x.len() != copilot.dqn.input_dim() {
+        bail!(
+            "--input has {} values, the copilot takes {}",
+            x.len(),
+            copilot.dqn.input_dim()
+        );
+    }
+    println!("{}", serde_json::to_string(&copilot.dqn.q_values(&x))?);
     Ok(())
 }
 

@@ -1,0 +1,337 @@
+//! Saving and loading a copilot: weights and optimizer state in safetensors (so PyTorch can
+//! read them), plus a small JSON metadata record.
+//!
+//! Contract: a saved copilot is a `.safetensors` body and a `.json` record; the record is also
+//! embedded in the body's header, so the body alone is self-describing. Tensors are laid out
+//! as PyTorch's `nn.Linear` expects (`q.{l}.weight` is `[out, in]`, `q.{l}.bias` is `[out]`;
+//! the same for `target.`; Adam's moments as flat `adam.m` and `adam.v`). Loading checks
+//! everything (format, scene, architecture, shapes, finiteness) before touching the copilot:
+//! a refused file leaves the current weights exactly as they were.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::copilot::{Copilot, PilotInput};
+use super::mlp::Mlp;
+
+/// Bumped when the layout of saved files changes.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CopilotMeta {
+    pub format_version: u32,
+    pub scene: String,
+    /// `one_hot` or `none`.
+    pub input_mode: String,
+    /// Layer sizes, input first.
+    pub sizes: Vec<usize>,
+    pub alpha: f32,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub adam_t: u64,
+    pub seed: u64,
+    pub crate_version: String,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum WeightsError {
+    #[error("not a readable safetensors file: {0}")]
+    Format(String),
+    #[error("bad metadata record: {0}")]
+    Meta(String),
+    #[error("saved with format version {found}, this build reads version {FORMAT_VERSION}")]
+    Version { found: u32 },
+    #[error("these weights are for the {found} scene, not {expected}")]
+    Scene { expected: String, found: String },
+    #[error("architecture {found:?} does not match this copilot's {expected:?}")]
+    Architecture {
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("tensor {name}: {problem}")]
+    Tensor { name: String, problem: String },
+    #[error("the metadata record and the one inside the weights disagree")]
+    Mismatch,
+}
+
+fn input_mode_name(m: PilotInput) -> &'static str {
+    match m {
+        PilotInput::OneHot => "one_hot",
+        PilotInput::None => "none",
+    }
+}
+
+/// Weights of one network as PyTorch's `[out, in]` matrices and bias vectors, in bytes.
+fn export_net(prefix: &str, net: &Mlp, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
+    let sizes = net.sizes();
+    for l in 0..sizes.len() - 1 {
+        let (n_in, n_out) = (sizes[l], sizes[l + 1]);
+        let (w_off, b_off) = net.layer_offsets(l);
+        let w = &net.params()[w_off..b_off];
+        let mut t = Vec::with_capacity(n_in * n_out * 4);
+        for j in 0..n_out {
+            for i in 0..n_in {
+                t.extend_from_slice(&w[i * n_out + j].to_le_bytes());
+            }
+        }
+        out.push((format!("{prefix}.{l}.weight"), vec![n_out, n_in], t));
+        let b: Vec<u8> = net.params()[b_off..b_off + n_out]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        out.push((format!("{prefix}.{l}.bias"), vec![n_out], b));
+    }
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+/// Serialises the copilot: the safetensors body and the JSON record.
+pub fn save(copilot: &Copilot, scene: &str, seed: u64) -> (Vec<u8>, String) {
+    let meta = CopilotMeta {
+        format_version: FORMAT_VERSION,
+        scene: scene.to_string(),
+        input_mode: input_mode_name(copilot.input_mode).into(),
+        sizes: copilot.dqn.q.sizes().to_vec(),
+        alpha: copilot.alpha,
+        env_steps: copilot.dqn.env_steps,
+        updates: copilot.dqn.updates,
+        adam_t: copilot.dqn.adam.t,
+        seed,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+    };
+    let json = serde_json::to_string_pretty(&meta).expect("metadata serialises");
+    let mut tensors = Vec::new();
+    export_net("q", &copilot.dqn.q, &mut tensors);
+    export_net("target", &copilot.dqn.target, &mut tensors);
+    for (name, v) in [
+        ("adam.m", &copilot.dqn.adam.m),
+        ("adam.v", &copilot.dqn.adam.v),
+    ] {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        tensors.push((name.to_string(), vec![v.len()], bytes));
+    }
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(n, shape, data)| {
+            (
+                n.clone(),
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
+                    .expect("shape matches data"),
+            )
+        })
+        .collect();
+    let mut info = hashbrown::HashMap::new();
+    info.insert("copilot".to_string(), json.clone());
+    let body = safetensors::serialize(views, Some(info)).expect("tensors serialise");
+    (body, json)
+}
+
+/// Reads one network back from PyTorch's layout into ours, checking shapes and values.
+fn import_net(
+    st: &safetensors::SafeTensors<'_>,
+    prefix: &str,
+    sizes: &[usize],
+) -> Result<Vec<f32>, WeightsError> {
+    let mut params = Vec::new();
+    for l in 0..sizes.len() - 1 {
+        let (n_in, n_out) = (sizes[l], sizes[l + 1]);
+        let w = tensor(st, &format!("{prefix}.{l}.weight"), &[n_out, n_in])?;
+        let b = tensor(st, &format!("{prefix}.{l}.bias"), &[n_out])?;
+        let start = params.len();
+        params.resize(start + n_in * n_out, 0.0);
+        for j in 0..n_out {
+            for i in 0..n_in {
+                params[start + i * n_out + j] = w[j * n_in + i];
+            }
+        }
+        params.extend_from_slice(&b);
+    }
+    Ok(params)
+}
+
+fn tensor(
+    st: &safetensors::SafeTensors<'_>,
+    name: &str,
+    shape: &[usize],
+) -> Result<Vec<f32>, WeightsError> {
+    let problem = |p: String| WeightsError::Tensor {
+        name: name.to_string(),
+        problem: p,
+    };
+    let t = st.tensor(name).map_err(|e| problem(format!("{e}")))?;
+    if t.dtype() != safetensors::Dtype::F32 {
+        return Err(problem(format!("dtype {:?}, expected F32", t.dtype())));
+    }
+    if t.shape() != shape {
+        return Err(problem(format!(
+            "shape {:?}, expected {shape:?}",
+            t.shape()
+        )));
+    }
+    let v = f32s(t.data());
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(problem(format!("element {i} is not finite ({})", v[i])));
+    }
+    Ok(v)
+}
+
+/// Checks a saved copilot against `copilot` (scene, architecture, shapes, values) and, only
+/// if everything is right, replaces its weights, target, optimizer state and counters.
+pub fn load_into(
+    copilot: &mut Copilot,
+    scene: &str,
+    body: &[u8],
+    json: &str,
+) -> Result<CopilotMeta, WeightsError> {
+    let meta: CopilotMeta =
+        serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
+    let st = safetensors::SafeTensors::deserialize(body)
+        .map_err(|e| WeightsError::Format(e.to_string()))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(body)
+        .map_err(|e| WeightsError::Format(e.to_string()))?;
+    if let Some(embedded) = header.metadata().as_ref().and_then(|m| m.get("copilot")) {
+        let embedded: CopilotMeta =
+            serde_json::from_str(embedded).map_err(|e| WeightsError::Meta(e.to_string()))?;
+        if embedded != meta {
+            return Err(WeightsError::Mismatch);
+        }
+    }
+    if meta.format_version != FORMAT_VERSION {
+        return Err(WeightsError::Version {
+            found: meta.format_version,
+        });
+    }
+    if meta.scene != scene {
+        return Err(WeightsError::Scene {
+            expected: scene.into(),
+            found: meta.scene,
+        });
+    }
+    let expected = copilot.dqn.q.sizes().to_vec();
+    if meta.sizes != expected || meta.input_mode != input_mode_name(copilot.input_mode) {
+        return Err(WeightsError::Architecture {
+            expected,
+            found: meta.sizes,
+        });
+    }
+    let q = import_net(&st, "q", &expected)?;
+    let target = import_net(&st, "target", &expected)?;
+    let n = q.len();
+    let m = tensor(&st, "adam.m", &[n])?;
+    let v = tensor(&st, "adam.v", &[n])?;
+    // Everything checked: commit.
+    let dqn = &mut copilot.dqn;
+    dqn.q.params_mut().copy_from_slice(&q);
+    dqn.target.params_mut().copy_from_slice(&target);
+    dqn.adam.m = m;
+    dqn.adam.v = v;
+    dqn.adam.t = meta.adam_t;
+    dqn.env_steps = meta.env_steps;
+    dqn.updates = meta.updates;
+    copilot.alpha = meta.alpha;
+    Ok(meta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::dqn::DqnConfig;
+    use crate::sim::lander::PAPER_ACTIONS;
+
+    fn copilot(seed: u64) -> Copilot {
+        Copilot::new(
+            8,
+            &PAPER_ACTIONS,
+            PilotInput::OneHot,
+            0.6,
+            DqnConfig::default(),
+            seed,
+        )
+    }
+
+    #[test]
+    fn round_trip_restores_the_same_q_values() {
+        let mut a = copilot(1);
+        a.dqn.adam.m[3] = 0.25;
+        let (body, json) = save(&a, "lander", 1);
+        let mut b = copilot(2);
+        let meta = load_into(&mut b, "lander", &body, &json).unwrap();
+        assert_eq!(meta.sizes, vec![14, 64, 64, 6]);
+        assert_eq!(a.dqn.q.params(), b.dqn.q.params());
+        assert_eq!(a.dqn.target.params(), b.dqn.target.params());
+        assert_eq!(b.dqn.adam.m[3], 0.25);
+        let x = vec![0.1; 14];
+        assert_eq!(a.dqn.q_values(&x), b.dqn.q_values(&x));
+    }
+
+    #[test]
+    fn refused_files_leave_the_copilot_untouched() {
+        let good = copilot(1);
+        let (body, json) = save(&good, "lander", 1);
+        let mut target = copilot(2);
+        let before = target.dqn.q.params().to_vec();
+        let check = |target: &mut Copilot, body: &[u8], json: &str, scene: &str| {
+            let e = load_into(target, scene, body, json).unwrap_err();
+            assert_eq!(
+                target.dqn.q.params(),
+                &before[..],
+                "changed by a refused load: {e}"
+            );
+            e
+        };
+        // Truncated body.
+        assert!(matches!(
+            check(&mut target, &body[..body.len() / 2], &json, "lander"),
+            WeightsError::Format(_)
+        ));
+        // Not JSON.
+        assert!(matches!(
+            check(&mut target, &body, "{", "lander"),
+            WeightsError::Meta(_)
+        ));
+        // Another scene.
+        assert!(matches!(
+            check(&mut target, &body, &json, "quadrotor"),
+            WeightsError::Scene { .. }
+        ));
+        // A different architecture.
+        let mut small = Copilot::new(
+            8,
+            &PAPER_ACTIONS,
+            PilotInput::OneHot,
+            0.6,
+            DqnConfig {
+                hidden: vec![32],
+                ..DqnConfig::default()
+            },
+            3,
+        );
+        let before_small = small.dqn.q.params().to_vec();
+        assert!(matches!(
+            load_into(&mut small, "lander", &body, &json),
+            Err(WeightsError::Architecture { .. })
+        ));
+        assert_eq!(small.dqn.q.params(), &before_small[..]);
+        // A NaN weight.
+        let mut nan = copilot(1);
+        nan.dqn.q.params_mut()[10] = f32::NAN;
+        let (nan_body, nan_json) = save(&nan, "lander", 1);
+        assert!(matches!(
+            check(&mut target, &nan_body, &nan_json, "lander"),
+            WeightsError::Tensor { .. }
+        ));
+        // Metadata that does not belong to the body.
+        let other_json = json.replace("\"alpha\": 0.6", "\"alpha\": 0.9");
+        assert_ne!(other_json, json);
+        assert_eq!(
+            check(&mut target, &body, &other_json, "lander"),
+            WeightsError::Mismatch
+        );
+    }
+}
