@@ -405,6 +405,9 @@ fn train_copilot(
             path.with_extension("safetensors"),
             path.with_extension("json"),
         );
+        if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
         std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
         std::fs::write(&js, meta).with_context(|| format!("writing {}", js.display()))?;
         eprintln!("saved {} and {}", st.display(), js.display());
