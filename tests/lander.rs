@@ -2,6 +2,7 @@
 //! where it differs, and the interface's promises (reward split, private goal, finished
 //! episodes).
 
+use shared_autonomy::experiments::run_episode;
 use shared_autonomy::pilots::HeuristicLander;
 use shared_autonomy::sim::lander::{ResetOptions, W};
 use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView};
@@ -215,19 +216,9 @@ fn observation_never_contains_the_pad() {
 #[test]
 fn the_heuristic_pilot_lands_most_episodes_on_the_pad() {
     let mut env = Lander::new(LanderConfig::default());
-    let mut success = 0;
-    for seed in 0..30 {
-        let mut obs = env.reset(seed);
-        loop {
-            let a = HeuristicLander.act(&obs, env.goal()[0], env.action_space());
-            let s = env.step(a);
-            obs = s.obs;
-            if let Some(o) = s.outcome {
-                success += (o == Outcome::Success) as u32;
-                break;
-            }
-        }
-    }
+    let success = (0..30)
+        .filter(|&seed| run_episode(&mut env, &mut HeuristicLander, None, 0, seed, false).success)
+        .count();
     assert!(success >= 24, "{success}/30 landings");
 }
 
@@ -236,19 +227,11 @@ fn gym_task_comes_to_rest_like_box2d() {
     let mut env = Lander::new(LanderConfig::gym());
     let mut at_rest = 0;
     for seed in 0..10 {
-        let mut obs = env.reset(seed);
-        loop {
-            let a = HeuristicLander.act(&obs, 0.0, env.action_space());
-            let s = env.step(a);
-            obs = s.obs;
-            if let Some(o) = s.outcome {
-                // Gymnasium ends an episode at rest with +100 wherever it rests.
-                if matches!(o, Outcome::Success | Outcome::LandedOffTarget) {
-                    assert_eq!(s.reward.feedback, 100.0);
-                    at_rest += 1;
-                }
-                break;
-            }
+        let r = run_episode(&mut env, &mut HeuristicLander, None, 0, seed, false);
+        // Gymnasium ends an episode at rest with +100 wherever it rests.
+        if matches!(r.outcome, Outcome::Success | Outcome::LandedOffTarget) {
+            assert_eq!(r.return_feedback, 100.0);
+            at_rest += 1;
         }
     }
     assert!(at_rest >= 6, "{at_rest}/10 came to rest");

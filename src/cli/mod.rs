@@ -70,28 +70,7 @@ enum Command {
     /// Speak the line-delimited JSON protocol on stdin/stdout (see `protocol.rs`).
     Protocol,
     /// Train a copilot online with a simulated pilot (Algorithm 1) and report its rates.
-    TrainCopilot {
-        #[arg(long, default_value = "lander")]
-        scene: SceneKind,
-        #[arg(long, value_enum, default_value = "laggy")]
-        pilot: PilotKind,
-        /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
-        #[arg(long, default_value_t = 0.8)]
-        alpha: f32,
-        #[arg(long, default_value_t = 500)]
-        episodes: u32,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// The copilot does not see the pilot's action (the solo copilot).
-        #[arg(long)]
-        no_pilot_input: bool,
-        /// Print one JSON record per episode.
-        #[arg(long)]
-        json: bool,
-        /// Save the trained copilot as PATH.safetensors and PATH.json.
-        #[arg(long)]
-        save: Option<std::path::PathBuf>,
-    },
+    TrainCopilot(TrainArgs),
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -103,6 +82,30 @@ enum Command {
         #[arg(long)]
         input: String,
     },
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    #[arg(long, default_value = "lander")]
+    scene: SceneKind,
+    #[arg(long, value_enum, default_value = "laggy")]
+    pilot: PilotKind,
+    /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
+    #[arg(long, default_value_t = 0.8)]
+    alpha: f32,
+    #[arg(long, default_value_t = 500)]
+    episodes: u32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The copilot does not see the pilot's action (the solo copilot).
+    #[arg(long)]
+    no_pilot_input: bool,
+    /// Print one JSON record per episode.
+    #[arg(long)]
+    json: bool,
+    /// Save the trained copilot as PATH.safetensors and PATH.json.
+    #[arg(long)]
+    save: Option<std::path::PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -150,25 +153,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => play(scene, policy, script, episodes, seed, gym, json),
         Command::Protocol => protocol(),
-        Command::TrainCopilot {
-            scene,
-            pilot,
-            alpha,
-            episodes,
-            seed,
-            no_pilot_input,
-            json,
-            save,
-        } => train_copilot(
-            scene,
-            pilot,
-            alpha,
-            episodes,
-            seed,
-            no_pilot_input,
-            json,
-            save,
-        ),
+        Command::TrainCopilot(args) => train_copilot(args),
         Command::CopilotQ {
             weights,
             scene,
@@ -327,17 +312,17 @@ fn make_pilot(scene: SceneKind, kind: PilotKind, noop: usize) -> Result<Box<dyn 
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn train_copilot(
-    scene: SceneKind,
-    pilot_kind: PilotKind,
-    alpha: f32,
-    episodes: u32,
-    seed: u64,
-    no_pilot_input: bool,
-    json: bool,
-    save: Option<std::path::PathBuf>,
-) -> Result<()> {
+fn train_copilot(args: TrainArgs) -> Result<()> {
+    let TrainArgs {
+        scene,
+        pilot: pilot_kind,
+        alpha,
+        episodes,
+        seed,
+        no_pilot_input,
+        json,
+        save,
+    } = args;
     if !(0.0..=1.0).contains(&alpha) {
         bail!("--alpha must be in [0, 1], got {alpha}");
     }
