@@ -71,3 +71,49 @@ fn without_a_copilot_the_pilot_flies_alone() {
     // The sensor pilot never fires the main engine: it falls and crashes.
     assert!(r.crash, "{r:?}");
 }
+
+/// The short version of the 10,000-episode soak (`cargo bench --bench soak` runs the long
+/// one and prints memory): replay stays at its capacity, weights stay finite.
+#[test]
+fn long_run_keeps_replay_bounded_and_weights_finite() {
+    use shared_autonomy::pilots::PilotKind;
+    use shared_autonomy::sim::{Quadrotor, QuadrotorConfig};
+    let mut env = Quadrotor::new(QuadrotorConfig::default());
+    let mut pilot = PilotKind::Noisy.make(env.kind()).unwrap();
+    let cap = 1500;
+    let mut copilot = Copilot::new(
+        env.obs_dim(),
+        env.action_space(),
+        PilotInput::OneHot,
+        0.5,
+        DqnConfig {
+            buffer_size: cap,
+            learning_starts: 200,
+            ..DqnConfig::default()
+        },
+        9,
+    );
+    let mut steps = 0u64;
+    for ep in 0..40 {
+        let r = run_episode(
+            &mut env,
+            &mut pilot,
+            Some(&mut copilot),
+            ep,
+            ep as u64,
+            true,
+        );
+        steps += r.steps as u64;
+        assert!(copilot.dqn.replay_len() <= cap);
+        if let Some(loss) = r.loss {
+            assert!(loss.is_finite(), "episode {ep}: loss {loss}");
+        }
+    }
+    assert!(
+        steps > cap as u64,
+        "the buffer never wrapped ({steps} steps)"
+    );
+    assert_eq!(copilot.dqn.replay_len(), cap);
+    assert!(copilot.dqn.q.params().iter().all(|p| p.is_finite()));
+    assert!(copilot.dqn.adam.v.iter().all(|p| p.is_finite()));
+}

@@ -58,7 +58,7 @@ fn quadrotor() -> u64 {
 
 const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
-const QUADROTOR: u64 = 0xacb4cb0441d44f06;
+const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
 
 fn check(name: &str, got: u64, want: u64) {
     assert_eq!(

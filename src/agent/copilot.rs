@@ -18,6 +18,34 @@ pub enum PilotInput {
     OneHot,
     /// Nothing: the solo copilot.
     None,
+    /// The private goal itself instead of the pilot's action: what the optimal pilot is
+    /// trained on, and the slot a decoded goal fills.
+    Goal { dim: usize },
+}
+
+impl PilotInput {
+    /// The name saved in weight records.
+    pub fn name(self) -> &'static str {
+        match self {
+            PilotInput::OneHot => "one_hot",
+            PilotInput::None => "none",
+            PilotInput::Goal { .. } => "goal",
+        }
+    }
+
+    /// Values appended to the observation.
+    pub fn width(self, n_actions: usize) -> usize {
+        match self {
+            PilotInput::OneHot => n_actions,
+            PilotInput::None => 0,
+            PilotInput::Goal { dim } => dim,
+        }
+    }
+
+    /// Whether the network sees the goal, and so may learn from the goal's shaping reward.
+    pub fn sees_goal(self) -> bool {
+        matches!(self, PilotInput::Goal { .. })
+    }
 }
 
 pub struct Copilot {
@@ -37,11 +65,7 @@ impl Copilot {
         cfg: DqnConfig,
         seed: u64,
     ) -> Self {
-        let input_dim = obs_dim
-            + match input_mode {
-                PilotInput::OneHot => space.len(),
-                PilotInput::None => 0,
-            };
+        let input_dim = obs_dim + input_mode.width(space.len());
         Copilot {
             dqn: Dqn::new(input_dim, space.len(), cfg, seed),
             alpha,
@@ -51,14 +75,26 @@ impl Copilot {
         }
     }
 
-    /// The network's input for this observation and pilot action.
-    pub fn input(&self, obs: &[f32], pilot: usize) -> Vec<f32> {
+    /// The network's input for this observation, pilot action and goal (the goal is read
+    /// only in [`PilotInput::Goal`] mode).
+    pub fn input(&self, obs: &[f32], pilot: usize, goal: &[f32]) -> Vec<f32> {
         debug_assert_eq!(obs.len(), self.obs_dim);
         let mut v = obs.to_vec();
-        if self.input_mode == PilotInput::OneHot {
-            v.extend((0..self.space.len()).map(|a| if a == pilot { 1.0 } else { 0.0 }));
+        match self.input_mode {
+            PilotInput::OneHot => {
+                v.extend((0..self.space.len()).map(|a| if a == pilot { 1.0 } else { 0.0 }))
+            }
+            PilotInput::None => {}
+            PilotInput::Goal { dim } => {
+                debug_assert_eq!(goal.len(), dim);
+                v.extend_from_slice(goal)
+            }
         }
         v
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
     }
 
     /// The action to execute and whether it differs from the pilot's.

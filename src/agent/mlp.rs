@@ -148,18 +148,7 @@ impl Mlp {
             let dx = &mut g_lo[l];
             dx.clear();
             dx.resize(batch * n_in, 0.0);
-            for r in 0..batch {
-                let dyr = &dy[r * n_out..(r + 1) * n_out];
-                let xr = &x[r * n_in..(r + 1) * n_in];
-                let dxr = &mut dx[r * n_in..(r + 1) * n_in];
-                for i in 0..n_in {
-                    if xr[i] <= 0.0 {
-                        continue;
-                    }
-                    let wi = &w[i * n_out..(i + 1) * n_out];
-                    dxr[i] = dot(wi, dyr);
-                }
-            }
+            input_grad(dy, x, w, batch, n_in, n_out, dx);
         }
     }
 }
@@ -171,7 +160,16 @@ const COLS: usize = 8;
 /// `Y = b + X W` for a minibatch, `W` row-major by input. Four rows by eight columns of `Y`
 /// are accumulated in registers while the inputs stream past, so each loaded weight serves
 /// four rows; the summation order per output is the plain one over inputs, on every platform.
-fn affine(x: &[f32], w: &[f32], b: &[f32], batch: usize, n_in: usize, n_out: usize, y: &mut [f32]) {
+#[inline(always)]
+fn affine_body(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
     let mut r0 = 0;
     while r0 < batch {
         let rows = ROWS.min(batch - r0);
@@ -214,7 +212,8 @@ fn affine(x: &[f32], w: &[f32], b: &[f32], batch: usize, n_in: usize, n_out: usi
 }
 
 /// `gW += X^T dY` over a minibatch, four inputs by eight columns of `gW` in registers.
-fn outer_accumulate(
+#[inline(always)]
+fn outer_accumulate_body(
     x: &[f32],
     dy: &[f32],
     batch: usize,
@@ -264,10 +263,35 @@ fn outer_accumulate(
     }
 }
 
+/// `dX = dY W^T`, zero where the layer's input (a ReLU output) was not positive.
+#[inline(always)]
+fn input_grad_body(
+    dy: &[f32],
+    x: &[f32],
+    w: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    dx: &mut [f32],
+) {
+    for r in 0..batch {
+        let dyr = &dy[r * n_out..(r + 1) * n_out];
+        let xr = &x[r * n_in..(r + 1) * n_in];
+        let dxr = &mut dx[r * n_in..(r + 1) * n_in];
+        for i in 0..n_in {
+            if xr[i] <= 0.0 {
+                continue;
+            }
+            dxr[i] = dot_body(&w[i * n_out..(i + 1) * n_out], dyr);
+        }
+    }
+}
+
 /// A dot product with eight independent partial sums: a plain sum is one long dependency
 /// chain the compiler may not reorder, this one vectorises. The order is fixed, so results
 /// are the same on every platform.
-fn dot(a: &[f32], b: &[f32]) -> f32 {
+#[inline(always)]
+fn dot_body(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ra, rb) = (ca.remainder(), cb.remainder());
@@ -281,6 +305,117 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         tail += x * y;
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
+// The kernels are compiled twice on x86-64: for the baseline and for AVX2, picked once per
+// call by runtime detection. AVX2 only widens the registers; without FMA (never enabled) and
+// with the summation order written out above, both give bit-identical results, equal to
+// wasm32's.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    #[target_feature(enable = "avx2")]
+    pub(super) fn affine(
+        x: &[f32],
+        w: &[f32],
+        b: &[f32],
+        batch: usize,
+        n_in: usize,
+        n_out: usize,
+        y: &mut [f32],
+    ) {
+        super::affine_body(x, w, b, batch, n_in, n_out, y)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn outer_accumulate(
+        x: &[f32],
+        dy: &[f32],
+        batch: usize,
+        n_in: usize,
+        n_out: usize,
+        gw: &mut [f32],
+    ) {
+        super::outer_accumulate_body(x, dy, batch, n_in, n_out, gw)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn input_grad(
+        dy: &[f32],
+        x: &[f32],
+        w: &[f32],
+        batch: usize,
+        n_in: usize,
+        n_out: usize,
+        dx: &mut [f32],
+    ) {
+        super::input_grad_body(dy, x, w, batch, n_in, n_out, dx)
+    }
+
+    pub(super) fn available() -> bool {
+        std::is_x86_feature_detected!("avx2")
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod wide {
+    pub(super) fn available() -> bool {
+        false
+    }
+    pub(super) use super::{
+        affine_body as affine, input_grad_body as input_grad,
+        outer_accumulate_body as outer_accumulate,
+    };
+}
+
+fn affine(x: &[f32], w: &[f32], b: &[f32], batch: usize, n_in: usize, n_out: usize, y: &mut [f32]) {
+    if wide::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unused_unsafe)]
+        unsafe {
+            wide::affine(x, w, b, batch, n_in, n_out, y)
+        }
+    } else {
+        affine_body(x, w, b, batch, n_in, n_out, y)
+    }
+}
+
+fn outer_accumulate(
+    x: &[f32],
+    dy: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    gw: &mut [f32],
+) {
+    if wide::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unused_unsafe)]
+        unsafe {
+            wide::outer_accumulate(x, dy, batch, n_in, n_out, gw)
+        }
+    } else {
+        outer_accumulate_body(x, dy, batch, n_in, n_out, gw)
+    }
+}
+
+fn input_grad(
+    dy: &[f32],
+    x: &[f32],
+    w: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    dx: &mut [f32],
+) {
+    if wide::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unused_unsafe)]
+        unsafe {
+            wide::input_grad(dy, x, w, batch, n_in, n_out, dx)
+        }
+    } else {
+        input_grad_body(dy, x, w, batch, n_in, n_out, dx)
+    }
 }
 
 fn param_count(sizes: &[usize]) -> usize {

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::copilot::{Copilot, PilotInput};
+use super::dqn::DqnConfig;
 use super::mlp::Mlp;
+use crate::sim::ActionSpace;
 
 /// Bumped when the layout of saved files changes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -22,7 +24,7 @@ pub const FORMAT_VERSION: u32 = 1;
 pub struct CopilotMeta {
     pub format_version: u32,
     pub scene: String,
-    /// `one_hot` or `none`.
+    /// `one_hot`, `none` or `goal`.
     pub input_mode: String,
     /// Layer sizes, input first.
     pub sizes: Vec<usize>,
@@ -53,13 +55,6 @@ pub enum WeightsError {
     Tensor { name: String, problem: String },
     #[error("the metadata record and the one inside the weights disagree")]
     Mismatch,
-}
-
-fn input_mode_name(m: PilotInput) -> &'static str {
-    match m {
-        PilotInput::OneHot => "one_hot",
-        PilotInput::None => "none",
-    }
 }
 
 /// Weights of one network as PyTorch's `[out, in]` matrices and bias vectors, in bytes.
@@ -96,7 +91,7 @@ pub fn save(copilot: &Copilot, scene: &str, seed: u64) -> (Vec<u8>, String) {
     let meta = CopilotMeta {
         format_version: FORMAT_VERSION,
         scene: scene.to_string(),
-        input_mode: input_mode_name(copilot.input_mode).into(),
+        input_mode: copilot.input_mode.name().into(),
         sizes: copilot.dqn.q.sizes().to_vec(),
         alpha: copilot.alpha,
         env_steps: copilot.dqn.env_steps,
@@ -214,7 +209,7 @@ pub fn load_into(
         });
     }
     let expected = copilot.dqn.q.sizes().to_vec();
-    if meta.sizes != expected || meta.input_mode != input_mode_name(copilot.input_mode) {
+    if meta.sizes != expected || meta.input_mode != copilot.input_mode.name() {
         return Err(WeightsError::Architecture {
             expected,
             found: meta.sizes,
@@ -236,6 +231,56 @@ pub fn load_into(
     dqn.updates = meta.updates;
     copilot.alpha = meta.alpha;
     Ok(meta)
+}
+
+/// The record embedded in a safetensors body, for when only the body is at hand (the
+/// shipped assets, a file picked in the browser).
+pub fn embedded_meta(body: &[u8]) -> Result<String, WeightsError> {
+    let (_, header) = safetensors::SafeTensors::read_metadata(body)
+        .map_err(|e| WeightsError::Format(e.to_string()))?;
+    header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("copilot"))
+        .cloned()
+        .ok_or_else(|| WeightsError::Meta("the file holds no copilot record".into()))
+}
+
+/// Builds a copilot of the saved architecture and input mode for a scene with this
+/// observation size and action space, then loads the file into it (same checks as
+/// [`load_into`]).
+pub fn load_new(
+    scene: &str,
+    obs_dim: usize,
+    space: &'static ActionSpace,
+    body: &[u8],
+    json: &str,
+) -> Result<Copilot, WeightsError> {
+    let meta: CopilotMeta =
+        serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
+    let bad = |why: &str| WeightsError::Meta(format!("sizes {:?}: {why}", meta.sizes));
+    if meta.sizes.len() < 2 || meta.sizes.contains(&0) {
+        return Err(bad("need an input and an output layer"));
+    }
+    if *meta.sizes.last().unwrap() != space.len() {
+        return Err(bad("the output does not match the scene's actions"));
+    }
+    let input_mode = match meta.input_mode.as_str() {
+        "one_hot" => PilotInput::OneHot,
+        "none" => PilotInput::None,
+        "goal" if meta.sizes[0] > obs_dim => PilotInput::Goal {
+            dim: meta.sizes[0] - obs_dim,
+        },
+        "goal" => return Err(bad("a goal input needs more values than the observation")),
+        other => return Err(WeightsError::Meta(format!("unknown input mode '{other}'"))),
+    };
+    let cfg = DqnConfig {
+        hidden: meta.sizes[1..meta.sizes.len() - 1].to_vec(),
+        ..DqnConfig::default()
+    };
+    let mut copilot = Copilot::new(obs_dim, space, input_mode, meta.alpha, cfg, meta.seed);
+    load_into(&mut copilot, scene, body, json)?;
+    Ok(copilot)
 }
 
 #[cfg(test)]
@@ -268,6 +313,35 @@ mod tests {
         assert_eq!(b.dqn.adam.m[3], 0.25);
         let x = vec![0.1; 14];
         assert_eq!(a.dqn.q_values(&x), b.dqn.q_values(&x));
+    }
+
+    #[test]
+    fn load_new_rebuilds_a_goal_input_network_from_the_body_alone() {
+        let mut a = Copilot::new(
+            8,
+            &PAPER_ACTIONS,
+            PilotInput::Goal { dim: 1 },
+            0.0,
+            DqnConfig {
+                hidden: vec![16, 8],
+                ..DqnConfig::default()
+            },
+            4,
+        );
+        let (body, _) = save(&a, "lander", 4);
+        let json = embedded_meta(&body).unwrap();
+        let mut b = load_new("lander", 8, &PAPER_ACTIONS, &body, &json).unwrap();
+        assert_eq!(b.input_mode, PilotInput::Goal { dim: 1 });
+        let x = vec![0.3; 9];
+        assert_eq!(a.dqn.q_values(&x), b.dqn.q_values(&x));
+        assert!(matches!(
+            load_new("lander", 9, &PAPER_ACTIONS, &body, &json),
+            Err(WeightsError::Meta(_))
+        ));
+        assert!(matches!(
+            embedded_meta(b"junk"),
+            Err(WeightsError::Format(_))
+        ));
     }
 
     #[test]

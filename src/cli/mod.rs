@@ -1,6 +1,9 @@
 //! Subcommands of the native CLI. Errors surface as `anyhow` messages with exit code 2;
 //! nothing here panics on bad input.
 
+mod experiments;
+mod plot;
+
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
 
@@ -10,11 +13,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::DqnConfig;
 use shared_autonomy::agent::weights;
-use shared_autonomy::experiments::{EpisodeRecord, run_episode};
-use shared_autonomy::pilots::{
-    HeuristicLander, HeuristicQuadrotor, LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot,
-    SensorPilot,
+use shared_autonomy::experiments::{
+    EpisodeRecord, Selection, episode_seed, run_episode, train_optimal_pilot,
 };
+use shared_autonomy::pilots::{HeuristicLander, HeuristicQuadrotor, PilotKind};
 use shared_autonomy::protocol::Session;
 use shared_autonomy::sim::rng::SimRng;
 use shared_autonomy::sim::{
@@ -71,6 +73,24 @@ enum Command {
     Protocol,
     /// Train a copilot online with a simulated pilot (Algorithm 1) and report its rates.
     TrainCopilot(TrainArgs),
+    /// Train the optimal pilot (a DQN that sees the goal, with distance shaping) and save it.
+    TrainPilot {
+        #[arg(long, default_value = "lander")]
+        scene: SceneKind,
+        #[arg(long, default_value_t = 3000)]
+        episodes: u32,
+        /// Environment steps at most (the authors' budget is 500k).
+        #[arg(long, default_value_t = 500_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Save as PATH.safetensors and PATH.json (the shipped ones are
+        /// assets/pilots/SCENE-optimal).
+        #[arg(long)]
+        save: std::path::PathBuf,
+    },
+    /// Reproduce one of the paper's simulation results (tables, curves, alpha sweep).
+    Experiment(experiments::ExperimentArgs),
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -88,7 +108,8 @@ enum Command {
 struct TrainArgs {
     #[arg(long, default_value = "lander")]
     scene: SceneKind,
-    #[arg(long, value_enum, default_value = "laggy")]
+    /// none, sensor, goal-signal, laggy, noisy, optimal or heuristic.
+    #[arg(long, default_value = "laggy")]
     pilot: PilotKind,
     /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
     #[arg(long, default_value_t = 0.8)]
@@ -106,18 +127,6 @@ struct TrainArgs {
     /// Save the trained copilot as PATH.safetensors and PATH.json.
     #[arg(long)]
     save: Option<std::path::PathBuf>,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum PilotKind {
-    None,
-    Sensor,
-    /// The goal-aware heuristic, repeating its last action with probability 0.85.
-    Laggy,
-    /// The goal-aware heuristic, replaced by a random action with probability 0.3.
-    Noisy,
-    /// The goal-aware heuristic itself.
-    Heuristic,
 }
 
 pub fn main() -> ExitCode {
@@ -154,6 +163,14 @@ fn run(cli: Cli) -> Result<()> {
         } => play(scene, policy, script, episodes, seed, gym, json),
         Command::Protocol => protocol(),
         Command::TrainCopilot(args) => train_copilot(args),
+        Command::TrainPilot {
+            scene,
+            episodes,
+            steps,
+            seed,
+            save,
+        } => train_pilot(scene, episodes, steps, seed, &save),
+        Command::Experiment(args) => experiments::experiment(args),
         Command::CopilotQ {
             weights,
             scene,
@@ -291,27 +308,6 @@ fn protocol() -> Result<()> {
     Ok(())
 }
 
-fn make_pilot(scene: SceneKind, kind: PilotKind, noop: usize) -> Result<Box<dyn Pilot>> {
-    let heuristic = || -> Box<dyn Pilot> {
-        match scene {
-            SceneKind::Lander => Box::new(HeuristicLander),
-            SceneKind::Quadrotor => Box::new(HeuristicQuadrotor),
-        }
-    };
-    Ok(match kind {
-        PilotKind::None => Box::new(NonePilot { noop }),
-        PilotKind::Sensor => {
-            if scene != SceneKind::Lander {
-                bail!("the sensor pilot is defined for the lander only");
-            }
-            Box::new(SensorPilot)
-        }
-        PilotKind::Laggy => Box::new(LaggyPilot::new(heuristic(), 0.85)),
-        PilotKind::Noisy => Box::new(NoisyPilot::new(heuristic(), Noise::EpsilonGreedy(0.3))),
-        PilotKind::Heuristic => heuristic(),
-    })
-}
-
 fn train_copilot(args: TrainArgs) -> Result<()> {
     let TrainArgs {
         scene,
@@ -327,7 +323,7 @@ fn train_copilot(args: TrainArgs) -> Result<()> {
         bail!("--alpha must be in [0, 1], got {alpha}");
     }
     let mut env = make_env(scene);
-    let mut pilot = make_pilot(scene, pilot_kind, env.noop_action())?;
+    let mut pilot = pilot_kind.make(scene)?;
     let input = if no_pilot_input {
         PilotInput::None
     } else {
@@ -344,7 +340,7 @@ fn train_copilot(args: TrainArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let mut records = Vec::with_capacity(episodes as usize);
     for ep in 0..episodes {
-        let ep_seed = seed.wrapping_mul(1_000_003).wrapping_add(ep as u64);
+        let ep_seed = episode_seed(seed, ep);
         let r = run_episode(
             env.as_mut(),
             pilot.as_mut(),
@@ -385,19 +381,88 @@ fn train_copilot(args: TrainArgs) -> Result<()> {
         );
     }
     if let Some(path) = save {
-        let (body, meta) = weights::save(&copilot, scene.name(), seed);
-        let (st, js) = (
-            path.with_extension("safetensors"),
-            path.with_extension("json"),
-        );
-        if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
-        std::fs::write(&js, meta).with_context(|| format!("writing {}", js.display()))?;
-        eprintln!("saved {} and {}", st.display(), js.display());
+        save_copilot(&copilot, scene, seed, &path)?;
     }
     Ok(())
+}
+
+/// Writes PATH.safetensors and PATH.json, creating the folder.
+fn save_copilot(
+    copilot: &Copilot,
+    scene: SceneKind,
+    seed: u64,
+    path: &std::path::Path,
+) -> Result<()> {
+    let (body, meta) = weights::save(copilot, scene.name(), seed);
+    let (st, js) = (
+        path.with_extension("safetensors"),
+        path.with_extension("json"),
+    );
+    if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
+    std::fs::write(&js, meta).with_context(|| format!("writing {}", js.display()))?;
+    eprintln!("saved {} and {}", st.display(), js.display());
+    Ok(())
+}
+
+fn train_pilot(
+    scene: SceneKind,
+    episodes: u32,
+    steps: u64,
+    seed: u64,
+    path: &std::path::Path,
+) -> Result<()> {
+    let cfg = DqnConfig {
+        total_steps: steps,
+        ..DqnConfig::default()
+    };
+    let start = std::time::Instant::now();
+    let mut window: Vec<EpisodeRecord> = Vec::new();
+    let mut done = 0u32;
+    let select = Selection {
+        every: 100,
+        episodes: 100,
+    };
+    let net = train_optimal_pilot(
+        scene,
+        episodes,
+        seed,
+        cfg,
+        select,
+        |r| {
+            window.push(r.clone());
+            done += 1;
+            if window.len() == 100 {
+                eprintln!(
+                    "episode {done:>5}: last 100 success {:.2} crash {:.2}, return {:>7.1}, {:.0} s",
+                    rate(&window, |r| r.success),
+                    rate(&window, |r| r.crash),
+                    window
+                        .iter()
+                        .map(|r| r.return_general + r.return_feedback)
+                        .sum::<f64>()
+                        / 100.0,
+                    start.elapsed().as_secs_f64()
+                );
+                window.clear();
+            }
+        },
+        |ep, r| {
+            eprintln!(
+                "  check after {ep} episodes, greedy on held-out seeds: success {:.2} crash {:.2}",
+                r.success, r.crash
+            )
+        },
+    );
+    println!(
+        "trained the {} optimal pilot: {done} episodes, {} steps, {:.0} s",
+        scene.name(),
+        net.dqn.env_steps,
+        start.elapsed().as_secs_f64()
+    );
+    save_copilot(&net, scene, seed, path)
 }
 
 fn copilot_q(path: &std::path::Path, scene: SceneKind, input: &str) -> Result<()> {
@@ -407,28 +472,15 @@ fn copilot_q(path: &std::path::Path, scene: SceneKind, input: &str) -> Result<()
     );
     let body = std::fs::read(&st).with_context(|| format!("reading {}", st.display()))?;
     let json = std::fs::read_to_string(&js).with_context(|| format!("reading {}", js.display()))?;
-    let meta: weights::CopilotMeta = serde_json::from_str(&json)
-        .with_context(|| format!("{} is not a copilot record", js.display()))?;
     let env = make_env(scene);
-    let input_mode = if meta.input_mode == "none" {
-        PilotInput::None
-    } else {
-        PilotInput::OneHot
-    };
-    let hidden = meta.sizes[1..meta.sizes.len() - 1].to_vec();
-    let cfg = DqnConfig {
-        hidden,
-        ..DqnConfig::default()
-    };
-    let mut copilot = Copilot::new(
+    let mut copilot = weights::load_new(
+        scene.name(),
         env.obs_dim(),
         env.action_space(),
-        input_mode,
-        meta.alpha,
-        cfg,
-        0,
-    );
-    weights::load_into(&mut copilot, scene.name(), &body, &json)?;
+        &body,
+        &json,
+    )
+    .with_context(|| format!("loading {}", st.display()))?;
     let x: Vec<f32> = input
         .split(',')
         .map(|v| {

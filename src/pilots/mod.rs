@@ -4,8 +4,149 @@
 //! Contract: a pilot sees the observation and the goal and returns an action index of the
 //! scene's action space. Any randomness comes from a generator it was given a seed for.
 
+pub mod optimal;
 pub mod scripted;
 pub mod simulated;
 
-pub use scripted::{HeuristicLander, HeuristicQuadrotor};
+use core::fmt;
+use core::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+pub use optimal::OptimalPilot;
+pub use scripted::{GoalSignalQuadrotor, HeuristicLander, HeuristicQuadrotor};
 pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot, SensorPilot};
+
+use crate::sim::SceneKind;
+
+/// The named simulated pilots of the experiments and the page.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PilotKind {
+    /// Always the no-op.
+    None,
+    /// Lander only: steers toward the pad, never fires the main engine.
+    Sensor,
+    /// Quadrotor only: hovers and yaws toward the target.
+    GoalSignal,
+    /// The optimal pilot repeating its previous action with probability 0.85.
+    Laggy,
+    /// The optimal pilot replaced by a uniformly random action with probability 0.3.
+    Noisy,
+    /// The shipped DQN that sees the goal.
+    Optimal,
+    /// The hand-written goal-aware controller.
+    Heuristic,
+}
+
+/// The probabilities of reference section 4.
+pub const LAG_REPEAT: f32 = 0.85;
+pub const NOISE_EPSILON: f32 = 0.3;
+
+impl PilotKind {
+    pub const ALL: [PilotKind; 7] = [
+        PilotKind::None,
+        PilotKind::Sensor,
+        PilotKind::GoalSignal,
+        PilotKind::Laggy,
+        PilotKind::Noisy,
+        PilotKind::Optimal,
+        PilotKind::Heuristic,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PilotKind::None => "none",
+            PilotKind::Sensor => "sensor",
+            PilotKind::GoalSignal => "goal-signal",
+            PilotKind::Laggy => "laggy",
+            PilotKind::Noisy => "noisy",
+            PilotKind::Optimal => "optimal",
+            PilotKind::Heuristic => "heuristic",
+        }
+    }
+
+    /// The paper's pilots of Table 1 for a scene (the quadrotor's goal-signalling pilot
+    /// takes the sensor pilot's place).
+    pub fn table(scene: SceneKind) -> [PilotKind; 4] {
+        match scene {
+            SceneKind::Lander => [
+                PilotKind::None,
+                PilotKind::Sensor,
+                PilotKind::Laggy,
+                PilotKind::Noisy,
+            ],
+            SceneKind::Quadrotor => [
+                PilotKind::None,
+                PilotKind::GoalSignal,
+                PilotKind::Laggy,
+                PilotKind::Noisy,
+            ],
+        }
+    }
+
+    /// The alpha the paper used with this pilot (Table 1); the quadrotor reuses the
+    /// lander's choices, the goal-signalling pilot the sensor pilot's.
+    pub fn paper_alpha(self) -> f32 {
+        match self {
+            PilotKind::None => 0.0,
+            PilotKind::Sensor | PilotKind::GoalSignal => 0.2,
+            PilotKind::Laggy => 0.8,
+            PilotKind::Noisy => 0.5,
+            PilotKind::Optimal | PilotKind::Heuristic => 1.0,
+        }
+    }
+
+    /// Builds the pilot for a scene; refuses a pilot the scene has no definition for.
+    pub fn make(self, scene: SceneKind) -> Result<Box<dyn Pilot + Send>, PilotError> {
+        let noop = crate::sim::make_env(scene).noop_action();
+        Ok(match (self, scene) {
+            (PilotKind::None, _) => Box::new(NonePilot { noop }),
+            (PilotKind::Sensor, SceneKind::Lander) => Box::new(SensorPilot),
+            (PilotKind::GoalSignal, SceneKind::Quadrotor) => Box::new(GoalSignalQuadrotor),
+            (PilotKind::Sensor | PilotKind::GoalSignal, _) => {
+                return Err(PilotError::NotForScene {
+                    pilot: self.name(),
+                    scene: scene.name(),
+                });
+            }
+            (PilotKind::Laggy, _) => {
+                Box::new(LaggyPilot::new(OptimalPilot::shipped(scene), LAG_REPEAT))
+            }
+            (PilotKind::Noisy, _) => Box::new(NoisyPilot::new(
+                OptimalPilot::shipped(scene),
+                Noise::EpsilonGreedy(NOISE_EPSILON),
+            )),
+            (PilotKind::Optimal, _) => Box::new(OptimalPilot::shipped(scene)),
+            (PilotKind::Heuristic, SceneKind::Lander) => Box::new(HeuristicLander),
+            (PilotKind::Heuristic, SceneKind::Quadrotor) => Box::new(HeuristicQuadrotor),
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PilotError {
+    #[error("unknown pilot '{0}' (none, sensor, goal-signal, laggy, noisy, optimal, heuristic)")]
+    Unknown(String),
+    #[error("the {pilot} pilot is not defined for the {scene} scene")]
+    NotForScene {
+        pilot: &'static str,
+        scene: &'static str,
+    },
+}
+
+impl FromStr for PilotKind {
+    type Err = PilotError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        PilotKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| PilotError::Unknown(s.to_string()))
+    }
+}
+
+impl fmt::Display for PilotKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}

@@ -111,3 +111,21 @@ impl super::Pilot for HeuristicQuadrotor {
         "heuristic".into()
     }
 }
+
+/// The quadrotor's goal-signalling pilot: hovers and only yaws toward the target, so its
+/// actions carry the goal and nothing else; flying to the pad is left to the copilot.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GoalSignalQuadrotor;
+
+impl super::Pilot for GoalSignalQuadrotor {
+    fn reset(&mut self, _seed: u64) {}
+    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize {
+        let full = HeuristicQuadrotor.act(obs, goal);
+        let yaw = space.components(full)[1];
+        // Move component 5 is hover.
+        space.find(&[5, yaw]).unwrap_or(crate::sim::quadrotor::NOOP)
+    }
+    fn name(&self) -> String {
+        "goal-signal".into()
+    }
+}

@@ -97,6 +97,8 @@ pub struct Quadrotor {
     target: usize,
     steps: u32,
     prev_dist: f32,
+    /// |yaw - target bearing| after the last tick, for the goal shaping.
+    prev_yaw_err: f32,
     outcome: Option<Outcome>,
 }
 
@@ -112,6 +114,7 @@ impl Quadrotor {
             target: 0,
             steps: 0,
             prev_dist: 0.0,
+            prev_yaw_err: 0.0,
             outcome: None,
         };
         q.reset(0);
@@ -130,6 +133,10 @@ impl Quadrotor {
     }
 
     /// Bearing (world frame) from the drone to the target object.
+    fn yaw_error(&self) -> f32 {
+        wrap_angle(self.yaw - self.target_bearing()).abs()
+    }
+
     fn target_bearing(&self) -> f32 {
         let o = OBJECTS[self.target].1;
         libm::atan2f(o[1] - self.pos[1], o[0] - self.pos[0])
@@ -186,6 +193,7 @@ impl Env for Quadrotor {
         self.steps = 0;
         self.outcome = None;
         self.prev_dist = self.dist_to_pad();
+        self.prev_yaw_err = self.yaw_error();
         self.observe()
     }
 
@@ -227,12 +235,15 @@ impl Env for Quadrotor {
         self.steps += 1;
 
         let dist = self.dist_to_pad();
+        let yaw_err = self.yaw_error();
         let mut reward = Reward {
             general: 10.0 * (self.prev_dist - dist),
             feedback: 0.0,
-            goal_shaping: 0.0,
+            // Progress toward facing the target, known only to whoever knows the target.
+            goal_shaping: 10.0 * (self.prev_yaw_err - yaw_err),
         };
         self.prev_dist = dist;
+        self.prev_yaw_err = yaw_err;
 
         let out = self.pos[0].abs() >= BOUND_XY
             || self.pos[1].abs() >= BOUND_XY
@@ -244,7 +255,7 @@ impl Env for Quadrotor {
             let dy = self.pad[1] - self.pos[1];
             if dx * dx + dy * dy > PAD_RADIUS * PAD_RADIUS {
                 Some(Outcome::Crash)
-            } else if wrap_angle(self.yaw - self.target_bearing()).abs() <= self.cfg.yaw_tolerance {
+            } else if yaw_err <= self.cfg.yaw_tolerance {
                 Some(Outcome::Success)
             } else {
                 Some(Outcome::LandedOffTarget)

@@ -1,0 +1,545 @@
+//! `sa experiment ...`: the paper's simulation results, one command each.
+//!
+//! Contract: an experiment is a list of [`RunSpec`]s (every seed written in the spec), run
+//! in parallel on all cores with a progress line; every run's episodes go to
+//! `OUT/runs/NAME.jsonl`, the tables to `OUT/*.md`, the figures to `OUT/*.svg`, and
+//! `OUT/summary.json` holds the specs' sizes, the rows and the wall time.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use serde_json::json;
+
+use shared_autonomy::experiments::stats::{band, mean, moving_average, std_err};
+use shared_autonomy::experiments::{CopilotSpec, Rates, RunResult, RunSpec, run};
+use shared_autonomy::pilots::PilotKind;
+use shared_autonomy::sim::SceneKind;
+
+use super::plot::{Series, line_chart};
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Which {
+    /// Each pilot alone, with the copilot, and the solo copilot (the paper's Table 1).
+    Table1,
+    /// Copilots trained with one pilot, evaluated with each other pilot (Table 2).
+    Table2,
+    /// Reward and success over training episodes, 10 seeds (Figure 2).
+    Curves,
+    /// Success of the assisted pilots against alpha.
+    AlphaSweep,
+}
+
+#[derive(clap::Args)]
+pub struct ExperimentArgs {
+    #[arg(value_enum)]
+    which: Which,
+    #[arg(long, default_value = "lander")]
+    scene: SceneKind,
+    /// Seeds per configuration (the paper: 10).
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// Training episodes per run (the paper: 500).
+    #[arg(long, default_value_t = 500)]
+    episodes: u32,
+    /// Episodes for each solo pilot and each evaluation (and the training tail that
+    /// Table 1's assisted rates are read from).
+    #[arg(long, default_value_t = 100)]
+    eval_episodes: u32,
+    /// Alphas of the sweep, comma-separated.
+    #[arg(long, default_value = "0,0.2,0.4,0.6,0.8,1")]
+    alphas: String,
+    /// The size the tests use: 2 seeds, 12 episodes, 6 evaluation episodes.
+    #[arg(long)]
+    quick: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// First seed; run k of a configuration uses seed + k.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value = "out/experiments")]
+    out: PathBuf,
+}
+
+pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
+    if a.quick {
+        a.seeds = 2;
+        a.episodes = 12;
+        a.eval_episodes = 6;
+    }
+    if a.seeds == 0 || a.episodes == 0 || a.eval_episodes == 0 {
+        bail!("--seeds, --episodes and --eval-episodes must be positive");
+    }
+    let alphas = parse_alphas(&a.alphas)?;
+    let pilots = PilotKind::table(a.scene);
+    let seeds: Vec<u64> = (0..a.seeds).map(|k| a.seed + k).collect();
+    let specs = plan(&a, &pilots, &seeds, &alphas);
+    let dir = a
+        .out
+        .join(format!("{}-{}", a.scene.name(), which_name(a.which)));
+    std::fs::create_dir_all(dir.join("runs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    let threads = a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    eprintln!(
+        "{} on {}: {} runs ({} seeds, {} episodes), {} threads -> {}",
+        which_name(a.which),
+        a.scene.name(),
+        specs.len(),
+        a.seeds,
+        a.episodes,
+        threads,
+        dir.display()
+    );
+    let start = Instant::now();
+    let results = run_all(&specs, threads, &dir)?;
+    let wall = start.elapsed().as_secs_f64();
+    let tail = a.eval_episodes as usize;
+    let (rows, markdown) = match a.which {
+        Which::Table1 => table1(&results, &pilots, tail),
+        Which::Table2 => table2(&results, &pilots),
+        Which::Curves => (json!(null), String::new()),
+        Which::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
+    };
+    if matches!(a.which, Which::Table1 | Which::Curves) {
+        curves(&results, &pilots, &dir)?;
+    }
+    let md_path = dir.join(format!("{}.md", which_name(a.which)));
+    if !markdown.is_empty() {
+        std::fs::write(&md_path, &markdown)
+            .with_context(|| format!("writing {}", md_path.display()))?;
+        println!("{markdown}");
+    }
+    let summary = json!({
+        "experiment": which_name(a.which),
+        "scene": a.scene.name(),
+        "seeds": seeds,
+        "episodes": a.episodes,
+        "eval_episodes": a.eval_episodes,
+        "threads": threads,
+        "wall_seconds": wall,
+        "runs": specs.iter().map(RunSpec::name).collect::<Vec<_>>(),
+        "rows": rows,
+    });
+    let path = dir.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "wall time {wall:.1} s for {} runs on {threads} threads; records in {}",
+        specs.len(),
+        dir.join("runs").display()
+    );
+    Ok(())
+}
+
+fn which_name(w: Which) -> &'static str {
+    match w {
+        Which::Table1 => "table1",
+        Which::Table2 => "table2",
+        Which::Curves => "curves",
+        Which::AlphaSweep => "alpha-sweep",
+    }
+}
+
+fn parse_alphas(s: &str) -> Result<Vec<f32>> {
+    s.split(',')
+        .map(|v| {
+            let a: f32 = v
+                .trim()
+                .parse()
+                .with_context(|| format!("--alphas: '{v}' is not a number"))?;
+            if !(0.0..=1.0).contains(&a) {
+                bail!("--alphas: {a} is outside [0, 1]");
+            }
+            Ok(a)
+        })
+        .collect()
+}
+
+fn assisted(
+    scene: SceneKind,
+    pilot: PilotKind,
+    alpha: f32,
+    a: &ExperimentArgs,
+    seed: u64,
+) -> RunSpec {
+    RunSpec {
+        scene,
+        pilot,
+        copilot: Some(CopilotSpec {
+            alpha,
+            pilot_input: true,
+        }),
+        episodes: a.episodes,
+        seed,
+        eval: Vec::new(),
+        eval_episodes: 0,
+    }
+}
+
+/// The runs of an experiment, every seed spelled out.
+fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32]) -> Vec<RunSpec> {
+    let mut specs = Vec::new();
+    for &seed in seeds {
+        for &p in pilots {
+            match a.which {
+                Which::Table1 | Which::Curves => {
+                    specs.push(assisted(a.scene, p, p.paper_alpha(), a, seed))
+                }
+                Which::Table2 => specs.push(RunSpec {
+                    eval: pilots.to_vec(),
+                    eval_episodes: a.eval_episodes,
+                    ..assisted(a.scene, p, p.paper_alpha(), a, seed)
+                }),
+                Which::AlphaSweep => {
+                    for &alpha in alphas {
+                        specs.push(assisted(a.scene, p, alpha, a, seed));
+                    }
+                }
+            }
+        }
+        if matches!(a.which, Which::Table1) {
+            for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
+                specs.push(RunSpec {
+                    scene: a.scene,
+                    pilot: p,
+                    copilot: None,
+                    episodes: a.eval_episodes,
+                    seed,
+                    eval: Vec::new(),
+                    eval_episodes: 0,
+                });
+            }
+        }
+    }
+    // Longest first, so the last worker is not left with a long run alone.
+    specs.sort_by_key(|s| std::cmp::Reverse(s.copilot.is_some()));
+    specs
+}
+
+/// Runs the specs on `threads` workers, writing each run's records as it finishes.
+fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResult>> {
+    let total: usize = specs
+        .iter()
+        .map(|s| s.episodes as usize + s.eval.len() * s.eval_episodes as usize)
+        .sum();
+    let done = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<RunResult>>>> =
+        Mutex::new((0..specs.len()).map(|_| None).collect());
+    let finished = AtomicUsize::new(0);
+    let start = Instant::now();
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= specs.len() {
+                        break;
+                    }
+                    let tick = || {
+                        done.fetch_add(1, Ordering::Relaxed);
+                    };
+                    let r = run(&specs[i], &tick)
+                        .map_err(anyhow::Error::from)
+                        .and_then(|r| write_records(&r, dir).map(|()| r));
+                    results.lock().unwrap()[i] = Some(r);
+                    finished.fetch_add(1, Ordering::Relaxed);
+                }
+            });
+        }
+        scope.spawn(|| progress(&done, total, &finished, specs.len(), start));
+    });
+    eprintln!();
+    results
+        .into_inner()
+        .unwrap()
+        .into_iter()
+        .map(|r| r.expect("every run was taken by a worker"))
+        .collect()
+}
+
+/// A progress line with an ETA, redrawn in place on a terminal and every tenth otherwise.
+fn progress(done: &AtomicUsize, total: usize, finished: &AtomicUsize, runs: usize, start: Instant) {
+    let tty = std::io::stderr().is_terminal();
+    let mut last_decile = 0;
+    loop {
+        let d = done.load(Ordering::Relaxed);
+        let f = finished.load(Ordering::Relaxed);
+        let frac = d as f64 / total.max(1) as f64;
+        let elapsed = start.elapsed().as_secs_f64();
+        let eta = if d > 0 {
+            elapsed * (1.0 - frac) / frac
+        } else {
+            f64::NAN
+        };
+        let width = 30;
+        let filled = (frac * width as f64) as usize;
+        let line = format!(
+            "[{}{}] {:>3.0}%  {d}/{total} episodes, {f}/{runs} runs, {:.0} s elapsed, ETA {}",
+            "#".repeat(filled),
+            "-".repeat(width - filled),
+            frac * 100.0,
+            elapsed,
+            if eta.is_finite() {
+                format!("{eta:.0} s")
+            } else {
+                "?".into()
+            }
+        );
+        let decile = (frac * 10.0) as usize;
+        if tty {
+            eprint!("\r{line}");
+            let _ = std::io::stderr().flush();
+        } else if decile > last_decile || f == runs {
+            eprintln!("{line}");
+            last_decile = decile;
+        }
+        if f == runs {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(if tty { 250 } else { 1000 }));
+    }
+}
+
+fn write_records(r: &RunResult, dir: &Path) -> Result<()> {
+    let write = |name: String, records: &[shared_autonomy::experiments::EpisodeRecord]| {
+        let path = dir.join("runs").join(format!("{name}.jsonl"));
+        let mut text = String::new();
+        for rec in records {
+            text.push_str(&serde_json::to_string(rec)?);
+            text.push('\n');
+        }
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write(r.spec.name(), &r.records)?;
+    for (pilot, recs) in &r.evals {
+        write(format!("{}-eval-{pilot}", r.spec.name()), recs)?;
+    }
+    Ok(())
+}
+
+/// Mean and standard error over seeds of one rate.
+#[derive(Serialize, Clone, Copy)]
+struct Cell {
+    mean: f64,
+    se: f64,
+}
+
+fn cell(per_seed: &[Rates], f: impl Fn(&Rates) -> f64) -> Cell {
+    let xs: Vec<f64> = per_seed.iter().map(f).collect();
+    Cell {
+        mean: mean(&xs),
+        se: std_err(&xs),
+    }
+}
+
+fn fmt_cell(c: Cell) -> String {
+    format!("{:.3} ± {:.3}", c.mean, c.se)
+}
+
+/// The rates of each matching run's last `tail` training episodes (all of them when solo).
+fn rates_where(results: &[RunResult], tail: usize, keep: impl Fn(&RunSpec) -> bool) -> Vec<Rates> {
+    results
+        .iter()
+        .filter(|r| keep(&r.spec))
+        .map(|r| Rates::of(&r.records[r.records.len().saturating_sub(tail)..]))
+        .collect()
+}
+
+/// The paper's Table 1 for the lander (reference section 7), for the side-by-side column.
+fn paper_table1(p: PilotKind) -> Option<(&'static str, &'static str)> {
+    match p {
+        PilotKind::None => Some(("-", "0.026 / 0.156")),
+        PilotKind::Sensor => Some(("0.000 / 1.000", "0.060 / 0.650")),
+        PilotKind::Laggy => Some(("0.150 / 0.750", "0.287 / 0.186")),
+        PilotKind::Noisy => Some(("0.150 / 0.700", "0.240 / 0.160")),
+        PilotKind::Optimal => Some(("0.720 / 0.030", "-")),
+        _ => None,
+    }
+}
+
+fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_json::Value, String) {
+    let scene = results[0].spec.scene;
+    let mut md = String::from(
+        "| pilot | alpha | solo success | solo crash | +copilot success | +copilot crash | +copilot reward | paper solo (s / c) | paper +copilot (s / c) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut rows = Vec::new();
+    for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
+        let solo = rates_where(results, usize::MAX, |s| s.pilot == p && s.copilot.is_none());
+        let with = rates_where(results, tail, |s| s.pilot == p && s.copilot.is_some());
+        let alpha = p.paper_alpha();
+        let (ps, pc) = match scene {
+            SceneKind::Lander => paper_table1(p).unwrap_or(("-", "-")),
+            SceneKind::Quadrotor => ("-", "-"),
+        };
+        let f = |v: &[Rates], g: fn(&Rates) -> f64| {
+            if v.is_empty() {
+                "-".to_string()
+            } else {
+                fmt_cell(cell(v, g))
+            }
+        };
+        md.push_str(&format!(
+            "| {p} | {} | {} | {} | {} | {} | {} | {ps} | {pc} |\n",
+            if with.is_empty() {
+                "-".into()
+            } else {
+                format!("{alpha:.1}")
+            },
+            f(&solo, |r| r.success),
+            f(&solo, |r| r.crash),
+            f(&with, |r| r.success),
+            f(&with, |r| r.crash),
+            f(&with, |r| r.reward),
+        ));
+        rows.push(json!({
+            "pilot": p, "alpha": alpha,
+            "solo": solo, "copilot": with,
+        }));
+    }
+    md.push_str(&format!(
+        "\nMean ± standard error over seeds; assisted rates over each run's last {tail} training episodes; solo rates over {tail} episodes per seed. The none row with the copilot is the copilot flying alone (alpha 0).\n"
+    ));
+    (json!(rows), md)
+}
+
+fn table2(results: &[RunResult], pilots: &[PilotKind]) -> (serde_json::Value, String) {
+    let mut md = String::from("| trained on \\ evaluated with |");
+    for p in pilots {
+        md.push_str(&format!(" {p} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(pilots.len()));
+    md.push('\n');
+    let mut rows = Vec::new();
+    for &trained in pilots {
+        md.push_str(&format!("| {trained} |"));
+        for &eval in pilots {
+            let per_seed: Vec<Rates> = results
+                .iter()
+                .filter(|r| r.spec.pilot == trained)
+                .flat_map(|r| r.evals.iter().filter(|(p, _)| *p == eval))
+                .map(|(_, recs)| Rates::of(recs))
+                .collect();
+            let (s, c) = (cell(&per_seed, |r| r.success), cell(&per_seed, |r| r.crash));
+            md.push_str(&format!(" {:.2} / {:.2} |", s.mean, c.mean));
+            rows.push(json!({"trained": trained, "evaluated": eval, "success": s, "crash": c}));
+        }
+        md.push('\n');
+    }
+    md.push_str("\nSuccess / crash, mean over seeds; each evaluation runs without learning, at the evaluating pilot's alpha.\n");
+    (json!(rows), md)
+}
+
+fn alpha_sweep(
+    results: &[RunResult],
+    pilots: &[PilotKind],
+    alphas: &[f32],
+    tail: usize,
+    dir: &Path,
+) -> Result<(serde_json::Value, String)> {
+    let mut md = String::from("| pilot |");
+    for a in alphas {
+        md.push_str(&format!(" alpha {a:.1} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(alphas.len()));
+    md.push('\n');
+    let mut rows = Vec::new();
+    let mut series = Vec::new();
+    for &p in pilots {
+        md.push_str(&format!("| {p} |"));
+        let mut points = Vec::new();
+        for &alpha in alphas {
+            let per_seed = rates_where(results, tail, |s| {
+                s.pilot == p && s.copilot.is_some_and(|c| c.alpha == alpha)
+            });
+            let c = cell(&per_seed, |r| r.success);
+            md.push_str(&format!(" {:.3} |", c.mean));
+            points.push((alpha as f64, c.mean, c.se));
+            rows.push(json!({"pilot": p, "alpha": alpha, "success": c,
+                "crash": cell(&per_seed, |r| r.crash)}));
+        }
+        md.push('\n');
+        series.push(Series {
+            name: p.name().into(),
+            points,
+        });
+    }
+    md.push_str(&format!(
+        "\nSuccess over each run's last {tail} training episodes, mean over seeds.\n"
+    ));
+    line_chart(
+        &dir.join("alpha-sweep.svg"),
+        "Success rate against alpha",
+        "alpha",
+        "success rate",
+        &series,
+    )?;
+    Ok((json!(rows), md))
+}
+
+/// Figure 2: reward and success against training episode, moving average of 20, mean and
+/// standard-error band over seeds, one line per pilot.
+fn curves(results: &[RunResult], pilots: &[PilotKind], dir: &Path) -> Result<()> {
+    let mut csv = String::from("pilot,episode,reward_mean,reward_se,success_mean,success_se\n");
+    let (mut reward, mut success) = (Vec::new(), Vec::new());
+    for &p in pilots {
+        let runs: Vec<&RunResult> = results
+            .iter()
+            .filter(|r| r.spec.pilot == p && r.spec.copilot.is_some())
+            .collect();
+        let ma = |f: &dyn Fn(&shared_autonomy::experiments::EpisodeRecord) -> f64| {
+            band(
+                &runs
+                    .iter()
+                    .map(|r| moving_average(&r.records.iter().map(f).collect::<Vec<_>>(), 20))
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let rw = ma(&|r| r.return_general + r.return_feedback);
+        let sc = ma(&|r| f64::from(u8::from(r.success)));
+        for (i, ((rm, rs), (sm, ss))) in rw.iter().zip(&sc).enumerate() {
+            csv.push_str(&format!("{p},{i},{rm:.4},{rs:.4},{sm:.4},{ss:.4}\n"));
+        }
+        let pts = |b: &[(f64, f64)]| -> Vec<(f64, f64, f64)> {
+            b.iter()
+                .enumerate()
+                .map(|(i, &(m, s))| (i as f64, m, s))
+                .collect()
+        };
+        reward.push(Series {
+            name: p.name().into(),
+            points: pts(&rw),
+        });
+        success.push(Series {
+            name: p.name().into(),
+            points: pts(&sc),
+        });
+    }
+    let path = dir.join("curves.csv");
+    std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
+    line_chart(
+        &dir.join("figure2-reward.svg"),
+        "Reward with the copilot (moving average 20, ± SE over seeds)",
+        "episode",
+        "reward",
+        &reward,
+    )?;
+    line_chart(
+        &dir.join("figure2-success.svg"),
+        "Success with the copilot (moving average 20, ± SE over seeds)",
+        "episode",
+        "success rate",
+        &success,
+    )
+}

@@ -1,0 +1,92 @@
+//! The optimal pilot: a DQN that sees the observation and the private goal, trained with the
+//! goal's distance shaping (reference section 4), acting greedily.
+//!
+//! Contract: wraps a network with a [`PilotInput::Goal`] input; `act` is the argmax of its Q
+//! values and draws no randomness, so laggy and noisy pilots built on it stay seeded by their
+//! own generators. Trained weights for both scenes ship in `assets/pilots/` and are compiled
+//! in, so tests and the browser never retrain; `sa train-pilot` retrains them.
+
+use crate::agent::copilot::{Copilot, PilotInput};
+use crate::agent::sharing::argmax;
+use crate::agent::weights::{self, WeightsError};
+use crate::sim::{ActionSpace, SceneKind, make_env};
+
+pub struct OptimalPilot {
+    net: Copilot,
+}
+
+const LANDER: &[u8] = include_bytes!("../../assets/pilots/lander-optimal.safetensors");
+const QUADROTOR: &[u8] = include_bytes!("../../assets/pilots/quadrotor-optimal.safetensors");
+
+impl OptimalPilot {
+    /// Wraps a trained network; refuses one that does not see the goal.
+    pub fn new(net: Copilot) -> Result<Self, WeightsError> {
+        match net.input_mode {
+            PilotInput::Goal { .. } => Ok(OptimalPilot { net }),
+            other => Err(WeightsError::Meta(format!(
+                "an optimal pilot's network must see the goal, this one's input is '{}'",
+                other.name()
+            ))),
+        }
+    }
+
+    /// Loads a saved pilot network (the body alone: the record is embedded in it).
+    pub fn from_body(scene: SceneKind, body: &[u8]) -> Result<Self, WeightsError> {
+        let env = make_env(scene);
+        let json = weights::embedded_meta(body)?;
+        let net = weights::load_new(scene.name(), env.obs_dim(), env.action_space(), body, &json)?;
+        Self::new(net)
+    }
+
+    /// The pilot shipped for this scene.
+    pub fn shipped(scene: SceneKind) -> Self {
+        let body = match scene {
+            SceneKind::Lander => LANDER,
+            SceneKind::Quadrotor => QUADROTOR,
+        };
+        // The assets are checked by this module's tests; a failure here is a build defect.
+        Self::from_body(scene, body).expect("shipped optimal pilot loads")
+    }
+
+    pub fn network(&self) -> &Copilot {
+        &self.net
+    }
+}
+
+impl super::Pilot for OptimalPilot {
+    fn reset(&mut self, _seed: u64) {}
+    fn act(&mut self, obs: &[f32], goal: &[f32], _space: &ActionSpace) -> usize {
+        let input = self.net.input(obs, 0, goal);
+        argmax(&self.net.dqn.q_values(&input))
+    }
+    fn name(&self) -> String {
+        "optimal".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_pilots_load_for_both_scenes() {
+        for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
+            let p = OptimalPilot::shipped(scene);
+            assert!(matches!(p.network().input_mode, PilotInput::Goal { .. }));
+        }
+    }
+
+    #[test]
+    fn a_pilot_network_must_see_the_goal() {
+        let env = make_env(SceneKind::Lander);
+        let net = Copilot::new(
+            env.obs_dim(),
+            env.action_space(),
+            PilotInput::OneHot,
+            0.0,
+            Default::default(),
+            0,
+        );
+        assert!(OptimalPilot::new(net).is_err());
+    }
+}

@@ -1,0 +1,102 @@
+//! The experiment commands at their quick size: every output file is written, the tables
+//! have a row per pilot, records hold one line per episode, and a run is reproducible.
+#![cfg(not(target_arch = "wasm32"))]
+
+use std::path::Path;
+use std::process::Command;
+
+fn experiment(which: &str, scene: &str, out: &Path, extra: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_sa"))
+        .args(["experiment", which, "--quick", "--scene", scene, "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("run sa");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .count()
+}
+
+#[test]
+fn table1_quick_writes_records_table_summary_and_figures() {
+    let out = tempdir("table1");
+    let stdout = experiment("table1", "lander", &out, &[]);
+    let dir = out.join("lander-table1");
+    for pilot in ["none", "sensor", "laggy", "noisy", "optimal"] {
+        assert!(stdout.contains(&format!("| {pilot} |")), "{stdout}");
+    }
+    // Quick size: 12 training episodes, 6 solo episodes, 2 seeds.
+    assert_eq!(lines(&dir.join("runs/laggy-copilot-a0.80-seed1.jsonl")), 12);
+    assert_eq!(lines(&dir.join("runs/optimal-solo-seed0.jsonl")), 6);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["seeds"], serde_json::json!([0, 1]));
+    assert!(summary["wall_seconds"].as_f64().unwrap() > 0.0);
+    for svg in ["figure2-reward.svg", "figure2-success.svg"] {
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(text.starts_with("<svg") && text.contains("laggy"), "{svg}");
+    }
+    assert!(lines(&dir.join("curves.csv")) > 1);
+}
+
+#[test]
+fn the_same_experiment_gives_the_same_records() {
+    let (a, b) = (tempdir("repro-a"), tempdir("repro-b"));
+    experiment("table2", "quadrotor", &a, &["--seeds", "1"]);
+    experiment(
+        "table2",
+        "quadrotor",
+        &b,
+        &["--seeds", "1", "--threads", "1"],
+    );
+    let name = "quadrotor-table2/runs/laggy-copilot-a0.80-seed0-eval-noisy.jsonl";
+    let read = |d: &Path| std::fs::read_to_string(d.join(name)).unwrap();
+    assert_eq!(read(&a), read(&b));
+    let table = std::fs::read_to_string(a.join("quadrotor-table2/table2.md")).unwrap();
+    assert!(table.contains("| goal-signal |"), "{table}");
+}
+
+#[test]
+fn alpha_sweep_quick_draws_its_figure() {
+    let out = tempdir("sweep");
+    experiment(
+        "alpha-sweep",
+        "quadrotor",
+        &out,
+        &["--alphas", "0,1", "--seeds", "1"],
+    );
+    let dir = out.join("quadrotor-alpha-sweep");
+    assert!(dir.join("alpha-sweep.svg").exists());
+    assert!(lines(&dir.join("alpha-sweep.md")) >= 4);
+}
+
+#[test]
+fn bad_experiment_arguments_are_refused_before_anything_runs() {
+    let out = tempdir("bad");
+    for args in [
+        vec!["experiment", "table1", "--alphas", "0,2"],
+        vec!["experiment", "table1", "--seeds", "0"],
+        vec!["experiment", "nonsense"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sa"))
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(!out.join("lander-table1").exists(), "{args:?} wrote output");
+    }
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("sa-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
