@@ -5,4 +5,5 @@ pub mod agent;
 pub mod experiments;
 pub mod pilots;
 pub mod protocol;
+pub mod render;
 pub mod sim;

@@ -3,6 +3,7 @@
 
 mod experiments;
 mod plot;
+mod render;
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
@@ -91,6 +92,8 @@ enum Command {
     },
     /// Reproduce one of the paper's simulation results (tables, curves, alpha sweep).
     Experiment(experiments::ExperimentArgs),
+    /// Draw one episode into PNG frames with the page's renderer (offscreen, e.g. lavapipe).
+    Render(render::RenderArgs),
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -171,6 +174,7 @@ fn run(cli: Cli) -> Result<()> {
             save,
         } => train_pilot(scene, episodes, steps, seed, &save),
         Command::Experiment(args) => experiments::experiment(args),
+        Command::Render(args) => render::render(args),
         Command::CopilotQ {
             weights,
             scene,

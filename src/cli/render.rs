@@ -1,0 +1,119 @@
+//! `sa render`: one episode drawn by the page's renderer into PNG frames, offscreen.
+//!
+//! Contract: frames go to `OUT/frame-NNNNN.png` every `--every` ticks plus the last one; the
+//! pilot is one of the simulated pilots, optionally assisted by a saved copilot.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use shared_autonomy::agent::weights;
+use shared_autonomy::pilots::PilotKind;
+use shared_autonomy::render::offscreen::Offscreen;
+use shared_autonomy::render::{Exhaust, draw};
+use shared_autonomy::sim::{SceneKind, make_env};
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    #[arg(long, default_value = "lander")]
+    scene: SceneKind,
+    /// none, sensor, goal-signal, laggy, noisy, optimal or heuristic.
+    #[arg(long, default_value = "optimal")]
+    pilot: PilotKind,
+    /// A saved copilot (PATH.safetensors and PATH.json) that assists the pilot.
+    #[arg(long)]
+    copilot: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value_t = 5)]
+    every: u32,
+    #[arg(long, default_value_t = 600)]
+    width: u32,
+    #[arg(long, default_value_t = 400)]
+    height: u32,
+    #[arg(long, default_value = "out/frames")]
+    out: PathBuf,
+}
+
+pub fn render(a: RenderArgs) -> Result<()> {
+    if a.every == 0 || a.width == 0 || a.height == 0 || a.width > 4096 || a.height > 4096 {
+        bail!("--every must be positive and the size within 1..=4096 pixels");
+    }
+    let mut env = make_env(a.scene);
+    let mut pilot = a.pilot.make(a.scene)?;
+    let mut copilot = match &a.copilot {
+        Some(path) => {
+            let (st, js) = (
+                path.with_extension("safetensors"),
+                path.with_extension("json"),
+            );
+            let body = std::fs::read(&st).with_context(|| format!("reading {}", st.display()))?;
+            let json = std::fs::read_to_string(&js)
+                .with_context(|| format!("reading {}", js.display()))?;
+            Some(
+                weights::load_new(
+                    a.scene.name(),
+                    env.obs_dim(),
+                    env.action_space(),
+                    &body,
+                    &json,
+                )
+                .with_context(|| format!("loading {}", st.display()))?,
+            )
+        }
+        None => None,
+    };
+    let mut gpu = Offscreen::new(a.width, a.height)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut exhaust = Exhaust::new(a.seed);
+    let mut obs = env.reset(a.seed);
+    pilot.reset(a.seed);
+    let dt = 1.0 / env.fps() as f32;
+    let mut written = 0;
+    loop {
+        let goal = env.goal();
+        let p = pilot.act(&obs, &goal, env.action_space());
+        let action = match copilot.as_mut() {
+            Some(c) => {
+                let input = c.input(&obs, p, &goal);
+                c.act_greedy(&input, p)
+            }
+            None => p,
+        };
+        let step = env.step(action);
+        obs = step.obs;
+        let view = env.view();
+        exhaust.update(&view, dt);
+        let last = step.outcome.is_some();
+        if env.steps().is_multiple_of(a.every) || last {
+            let pixels = gpu.draw(&draw(&view, Some(&exhaust), a.width, a.height))?;
+            save_png(
+                &a.out.join(format!("frame-{:05}.png", env.steps())),
+                a.width,
+                a.height,
+                &pixels,
+            )?;
+            written += 1;
+        }
+        if let Some(o) = step.outcome {
+            println!(
+                "{} frames of {} ticks ({o:?}) on {} -> {}",
+                written,
+                env.steps(),
+                gpu.adapter_name,
+                a.out.display()
+            );
+            return Ok(());
+        }
+    }
+}
+
+pub fn save_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Rgba);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(rgba)?;
+    Ok(())
+}

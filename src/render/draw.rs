@@ -1,0 +1,453 @@
+//! Scene state -> coloured triangles in clip space. Pure: no GPU, no clock, no platform.
+//!
+//! Contract: [`draw`] reads a [`SceneView`] (and the cosmetic [`Exhaust`]) and returns a
+//! [`Frame`] of triangles, the world letterboxed into the target's aspect ratio so nothing is
+//! stretched at any canvas size. Everything here is a pure function of its inputs, so the
+//! same state draws the same pixels on every backend.
+
+use crate::sim::lander::{H, HULL_POLY, LEG_HALF, LanderView, SCALE, W};
+use crate::sim::quadrotor::{BOUND_XY, LAND_Z, OBJECTS, PAD_RADIUS, QuadrotorView, START_Z};
+use crate::sim::rng::SimRng;
+use crate::sim::{Outcome, SceneView};
+
+/// Floats per vertex: x, y (clip space), r, g, b, a.
+pub const VERTEX_FLOATS: usize = 6;
+
+pub type Rgba = [f32; 4];
+
+pub const SKY: Rgba = [0.02, 0.02, 0.06, 1.0];
+const TERRAIN: Rgba = [0.93, 0.93, 0.93, 1.0];
+const HULL: Rgba = [0.50, 0.40, 0.90, 1.0];
+const HULL_EDGE: Rgba = [0.30, 0.30, 0.50, 1.0];
+const LEG: Rgba = [0.50, 0.40, 0.90, 1.0];
+const LEG_TOUCH: Rgba = [0.35, 0.85, 0.35, 1.0];
+const FLAG_POLE: Rgba = [0.9, 0.9, 0.9, 1.0];
+const FLAG: Rgba = [0.8, 0.8, 0.0, 1.0];
+const FLAME: Rgba = [1.0, 0.55, 0.1, 1.0];
+const SUCCESS: Rgba = [0.2, 0.8, 0.3, 1.0];
+const FAILURE: Rgba = [0.85, 0.2, 0.2, 1.0];
+const BAR_BG: Rgba = [0.25, 0.25, 0.3, 1.0];
+const BAR: Rgba = [0.6, 0.7, 0.95, 1.0];
+
+/// Triangles ready for the GPU, plus the clear colour (the sky, tinted by the outcome).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Frame {
+    pub vertices: Vec<f32>,
+    pub clear: Rgba,
+}
+
+impl Frame {
+    pub fn vertex_count(&self) -> usize {
+        self.vertices.len() / VERTEX_FLOATS
+    }
+}
+
+/// Maps world coordinates (a `w x h` box with its lower-left corner at the origin) into clip
+/// space, letterboxed into a `target_w x target_h` target.
+#[derive(Clone, Copy, Debug)]
+struct Mapper {
+    sx: f32,
+    sy: f32,
+    w: f32,
+    h: f32,
+}
+
+impl Mapper {
+    fn new(w: f32, h: f32, target_w: u32, target_h: u32) -> Self {
+        let (tw, th) = (target_w.max(1) as f32, target_h.max(1) as f32);
+        let (world, target) = (w / h, tw / th);
+        // Fraction of each clip axis the world covers.
+        let (sx, sy) = if target > world {
+            (world / target, 1.0)
+        } else {
+            (1.0, target / world)
+        };
+        Mapper { sx, sy, w, h }
+    }
+
+    fn map(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            (p[0] / self.w * 2.0 - 1.0) * self.sx,
+            (p[1] / self.h * 2.0 - 1.0) * self.sy,
+        ]
+    }
+}
+
+struct Painter {
+    m: Mapper,
+    out: Vec<f32>,
+}
+
+impl Painter {
+    fn tri(&mut self, a: [f32; 2], b: [f32; 2], c: [f32; 2], col: Rgba) {
+        for p in [a, b, c] {
+            let q = self.m.map(p);
+            self.out
+                .extend_from_slice(&[q[0], q[1], col[0], col[1], col[2], col[3]]);
+        }
+    }
+
+    /// A convex polygon as a fan.
+    fn convex(&mut self, pts: &[[f32; 2]], col: Rgba) {
+        for i in 1..pts.len().saturating_sub(1) {
+            self.tri(pts[0], pts[i], pts[i + 1], col);
+        }
+    }
+
+    fn rect(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, col: Rgba) {
+        self.convex(&[[x0, y0], [x1, y0], [x1, y1], [x0, y1]], col);
+    }
+
+    /// A thick line segment.
+    fn line(&mut self, a: [f32; 2], b: [f32; 2], width: f32, col: Rgba) {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = (dx * dx + dy * dy).sqrt().max(1e-6);
+        let (nx, ny) = (-dy / len * width / 2.0, dx / len * width / 2.0);
+        self.convex(
+            &[
+                [a[0] + nx, a[1] + ny],
+                [b[0] + nx, b[1] + ny],
+                [b[0] - nx, b[1] - ny],
+                [a[0] - nx, a[1] - ny],
+            ],
+            col,
+        );
+    }
+
+    fn disc(&mut self, c: [f32; 2], r: f32, col: Rgba) {
+        let n = 20;
+        let pts: Vec<[f32; 2]> = (0..n)
+            .map(|k| {
+                let a = k as f32 / n as f32 * core::f32::consts::TAU;
+                [c[0] + r * libm::cosf(a), c[1] + r * libm::sinf(a)]
+            })
+            .collect();
+        self.convex(&pts, col);
+    }
+}
+
+/// Cosmetic exhaust particles: born where an engine fires, drift and fade. Not part of the
+/// simulation; the caller advances them once per drawn tick with [`Exhaust::update`].
+#[derive(Clone, Debug)]
+pub struct Exhaust {
+    rng: SimRng,
+    particles: Vec<Particle>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Particle {
+    pos: [f32; 2],
+    vel: [f32; 2],
+    life: f32,
+}
+
+impl Exhaust {
+    pub fn new(seed: u64) -> Self {
+        Exhaust {
+            rng: SimRng::new(seed),
+            particles: Vec::new(),
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.particles.clear();
+    }
+
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// Advances by `dt` seconds and spawns particles for the engines `view` says fired.
+    pub fn update(&mut self, view: &SceneView, dt: f32) {
+        for p in &mut self.particles {
+            p.pos[0] += p.vel[0] * dt;
+            p.pos[1] += p.vel[1] * dt;
+            p.vel[1] -= 2.0 * dt;
+            p.life -= dt / 0.6;
+        }
+        self.particles.retain(|p| p.life > 0.0);
+        let SceneView::Lander(v) = view else { return };
+        if v.outcome.is_some() {
+            return;
+        }
+        let (s, c) = (libm::sinf(v.hull.angle), libm::cosf(v.hull.angle));
+        // Hull-frame offset -> world.
+        let at = |dx: f32, dy: f32| [v.hull.x + c * dx - s * dy, v.hull.y + s * dx + c * dy];
+        let dir = |dx: f32, dy: f32| [c * dx - s * dy, s * dx + c * dy];
+        if v.main_power > 0.0 {
+            for _ in 0..3 {
+                let spread = self.rng.uniform(-0.8, 0.8);
+                let d = dir(spread, -4.0 - self.rng.unit() * 2.0);
+                self.particles.push(Particle {
+                    pos: at(0.0, -0.5),
+                    vel: d,
+                    life: 1.0,
+                });
+            }
+        }
+        if v.side_dir != 0 {
+            let side = f32::from(v.side_dir);
+            let d = dir(-side * 4.0, self.rng.uniform(-0.6, 0.6));
+            self.particles.push(Particle {
+                pos: at(side * 0.45, 0.2),
+                vel: d,
+                life: 0.7,
+            });
+        }
+        // A bound, so a held key can never grow the buffer without limit.
+        let excess = self.particles.len().saturating_sub(400);
+        self.particles.drain(..excess);
+    }
+}
+
+/// Draws a scene into a target of `width x height` pixels.
+pub fn draw(view: &SceneView, exhaust: Option<&Exhaust>, width: u32, height: u32) -> Frame {
+    match view {
+        SceneView::Lander(v) => lander(v, exhaust, width, height),
+        SceneView::Quadrotor(v) => quadrotor(v, width, height),
+    }
+}
+
+fn outcome_tint(outcome: Option<Outcome>) -> Rgba {
+    match outcome {
+        Some(Outcome::Success) => [0.04, 0.18, 0.06, 1.0],
+        Some(_) => [0.22, 0.03, 0.03, 1.0],
+        None => SKY,
+    }
+}
+
+fn time_bar(p: &mut Painter, steps: u32, max_steps: u32, w: f32, h: f32, outcome: Option<Outcome>) {
+    let frac = (steps as f32 / max_steps.max(1) as f32).clamp(0.0, 1.0);
+    let (x0, x1, y0, y1) = (0.02 * w, 0.98 * w, 0.965 * h, 0.985 * h);
+    p.rect(x0, y0, x1, y1, BAR_BG);
+    let col = match outcome {
+        Some(Outcome::Success) => SUCCESS,
+        Some(_) => FAILURE,
+        None => BAR,
+    };
+    p.rect(x0, y0, x0 + (x1 - x0) * frac, y1, col);
+}
+
+fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) -> Frame {
+    let mut p = Painter {
+        m: Mapper::new(W, H, width, height),
+        out: Vec::new(),
+    };
+    // The sky fills the letterbox; this quad marks the world's own box.
+    p.rect(0.0, 0.0, W, H, outcome_tint(v.outcome));
+    // Terrain: a strip from each surface segment down to the bottom.
+    for seg in v.terrain.windows(2) {
+        let (a, b) = (seg[0], seg[1]);
+        p.convex(&[[a[0], 0.0], [b[0], 0.0], b, a], TERRAIN);
+    }
+    // Flags at the pad's edges.
+    for &x in &v.pad_x {
+        let (y0, y1) = (v.pad_y, v.pad_y + 50.0 / SCALE);
+        p.line([x, y0], [x, y1], 2.0 / SCALE, FLAG_POLE);
+        p.convex(
+            &[
+                [x, y1],
+                [x, y1 - 10.0 / SCALE],
+                [x + 25.0 / SCALE, y1 - 5.0 / SCALE],
+            ],
+            FLAG,
+        );
+    }
+    if let Some(ex) = exhaust {
+        for q in &ex.particles {
+            let a = q.life.clamp(0.0, 1.0);
+            let col = [FLAME[0], FLAME[1] * a + 0.2 * (1.0 - a), FLAME[2], a];
+            let r = 0.06 + 0.1 * (1.0 - a);
+            p.rect(q.pos[0] - r, q.pos[1] - r, q.pos[0] + r, q.pos[1] + r, col);
+        }
+    }
+    // Legs at their simulated poses.
+    for (leg, touch) in v.legs.iter().zip(v.leg_contact) {
+        let (s, c) = (libm::sinf(leg.angle), libm::cosf(leg.angle));
+        let (hx, hy) = (LEG_HALF[0], LEG_HALF[1]);
+        let corner = |dx: f32, dy: f32| [leg.x + c * dx - s * dy, leg.y + s * dx + c * dy];
+        p.convex(
+            &[
+                corner(-hx, -hy),
+                corner(hx, -hy),
+                corner(hx, hy),
+                corner(-hx, hy),
+            ],
+            if touch { LEG_TOUCH } else { LEG },
+        );
+    }
+    // Main flame (cosmetic): a triangle under the hull while the engine fires.
+    let (s, c) = (libm::sinf(v.hull.angle), libm::cosf(v.hull.angle));
+    let hull_pt = |q: [f32; 2]| {
+        let (dx, dy) = (q[0] / SCALE, q[1] / SCALE);
+        [v.hull.x + c * dx - s * dy, v.hull.y + s * dx + c * dy]
+    };
+    if v.main_power > 0.0 && v.outcome.is_none() {
+        p.convex(
+            &[
+                hull_pt([-6.0, -10.0]),
+                hull_pt([6.0, -10.0]),
+                hull_pt([0.0, -26.0]),
+            ],
+            FLAME,
+        );
+    }
+    if v.side_dir != 0 && v.outcome.is_none() {
+        let sd = f32::from(v.side_dir);
+        p.convex(
+            &[
+                hull_pt([sd * 14.0, 2.0]),
+                hull_pt([sd * 14.0, 8.0]),
+                hull_pt([sd * 24.0, 5.0]),
+            ],
+            FLAME,
+        );
+    }
+    let hull: Vec<[f32; 2]> = HULL_POLY.iter().map(|&q| hull_pt(q)).collect();
+    p.convex(&hull, HULL);
+    for k in 0..hull.len() {
+        p.line(hull[k], hull[(k + 1) % hull.len()], 1.5 / SCALE, HULL_EDGE);
+    }
+    time_bar(&mut p, v.steps, v.max_steps, W, H, v.outcome);
+    Frame {
+        vertices: p.out,
+        clear: SKY,
+    }
+}
+
+fn quadrotor(v: &QuadrotorView, width: u32, height: u32) -> Frame {
+    // Seen from above: the room is [-B, B]^2, shifted so its corner is the origin.
+    let side = 2.0 * BOUND_XY;
+    let mut p = Painter {
+        m: Mapper::new(side, side, width, height),
+        out: Vec::new(),
+    };
+    let w = |x: f32, y: f32| [x + BOUND_XY, y + BOUND_XY];
+    p.rect(0.0, 0.0, side, side, [0.16, 0.16, 0.18, 1.0]);
+    let floor = match v.outcome {
+        Some(Outcome::Success) => [0.10, 0.28, 0.12, 1.0],
+        Some(_) => [0.32, 0.10, 0.10, 1.0],
+        None => [0.22, 0.22, 0.25, 1.0],
+    };
+    p.rect(0.05, 0.05, side - 0.05, side - 0.05, floor);
+    p.disc(w(v.pad[0], v.pad[1]), PAD_RADIUS, [0.85, 0.85, 0.85, 1.0]);
+    p.disc(
+        w(v.pad[0], v.pad[1]),
+        PAD_RADIUS * 0.8,
+        [0.3, 0.3, 0.34, 1.0],
+    );
+    let colours: [Rgba; 4] = [
+        [0.85, 0.2, 0.2, 1.0],
+        [0.55, 0.55, 0.58, 1.0],
+        [0.95, 0.95, 0.95, 1.0],
+        [0.55, 0.35, 0.2, 1.0],
+    ];
+    for (k, (_, pos)) in OBJECTS.iter().enumerate() {
+        // The objects sit at the walls; clamp them into view.
+        let (x, y) = (pos[0].clamp(-1.9, 1.9), pos[1].clamp(-1.9, 1.9));
+        p.rect(
+            x + BOUND_XY - 0.1,
+            y + BOUND_XY - 0.1,
+            x + BOUND_XY + 0.1,
+            y + BOUND_XY + 0.1,
+            colours[k],
+        );
+    }
+    // The drone: its size shrinks with height so descending reads at a glance.
+    let scale = 0.12 + 0.1 * ((v.pos[2] - LAND_Z) / (START_Z - LAND_Z)).clamp(0.0, 1.5);
+    let (s, c) = (libm::sinf(v.yaw), libm::cosf(v.yaw));
+    let at = |dx: f32, dy: f32| w(v.pos[0] + c * dx - s * dy, v.pos[1] + s * dx + c * dy);
+    p.disc(
+        w(v.pos[0] + 0.05, v.pos[1] - 0.05),
+        scale * 0.9,
+        [0.08, 0.08, 0.08, 0.6],
+    );
+    p.convex(
+        &[
+            at(scale * 1.4, 0.0),
+            at(-scale, scale),
+            at(-scale * 0.5, 0.0),
+            at(-scale, -scale),
+        ],
+        [0.4, 0.75, 1.0, 1.0],
+    );
+    // Where the camera looks.
+    p.line(
+        at(scale * 1.4, 0.0),
+        at(scale * 1.4 + 0.5, 0.0),
+        0.02,
+        [1.0, 1.0, 0.4, 0.8],
+    );
+    time_bar(&mut p, v.steps, v.max_steps, side, side, v.outcome);
+    Frame {
+        vertices: p.out,
+        clear: SKY,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
+
+    fn clip_points(f: &Frame) -> impl Iterator<Item = [f32; 2]> + '_ {
+        f.vertices.chunks_exact(VERTEX_FLOATS).map(|v| [v[0], v[1]])
+    }
+
+    #[test]
+    fn the_world_is_letterboxed_not_stretched() {
+        let mut env = Lander::new(LanderConfig::default());
+        env.reset(1);
+        let view = env.view();
+        // A square target: the 3:2 world covers the full width, two thirds of the height.
+        let f = draw(&view, None, 600, 600);
+        let max_y = clip_points(&f).map(|p| p[1].abs()).fold(0.0, f32::max);
+        assert!((max_y - 400.0 / 600.0).abs() < 1e-4, "{max_y}");
+        let max_x = clip_points(&f).map(|p| p[0].abs()).fold(0.0, f32::max);
+        assert!((max_x - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn outcome_tints_the_sky_green_or_red() {
+        let mut env = Lander::new(LanderConfig::default());
+        env.reset(2);
+        while env.step(1).outcome.is_none() {}
+        let SceneView::Lander(mut v) = env.view() else {
+            unreachable!()
+        };
+        let first = |v: &LanderView| lander(v, None, 600, 400).vertices[2..5].to_vec();
+        v.outcome = Some(Outcome::Success);
+        let green = first(&v);
+        v.outcome = Some(Outcome::Crash);
+        let red = first(&v);
+        assert!(green[1] > green[0] && red[0] > red[1], "{green:?} {red:?}");
+    }
+
+    #[test]
+    fn firing_engines_adds_flames_and_bounded_particles() {
+        let mut env = Lander::new(LanderConfig::default());
+        env.reset(3);
+        let quiet = draw(&env.view(), None, 600, 400).vertex_count();
+        env.step(4); // main engine on, no steering
+        let view = env.view();
+        let mut ex = Exhaust::new(0);
+        for _ in 0..1000 {
+            ex.update(&view, 0.02);
+        }
+        assert!(ex.len() <= 400);
+        assert!(draw(&view, Some(&ex), 600, 400).vertex_count() > quiet);
+    }
+
+    #[test]
+    fn quadrotor_draws_inside_clip_space() {
+        let mut env = Quadrotor::new(QuadrotorConfig::default());
+        env.reset(4);
+        let f = draw(&env.view(), None, 800, 450);
+        assert!(f.vertex_count() > 0);
+        assert!(clip_points(&f).all(|p| p[0].abs() <= 1.0 + 1e-5 && p[1].abs() <= 1.0 + 1e-5));
+    }
+}

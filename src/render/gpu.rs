@@ -1,0 +1,156 @@
+//! The wgpu side: one pipeline that fills coloured triangles, drawing a [`Frame`] into any
+//! texture view (a canvas's surface texture or a native offscreen texture).
+//!
+//! Contract: `new` (init) builds the pipeline for the target's format, `resize` records the
+//! target's size in pixels (the geometry is letterboxed for it), `render` clears and draws one
+//! frame. The renderer reads the scene state it is given and nothing else.
+
+use wgpu::util::DeviceExt;
+
+use super::draw::{Frame, VERTEX_FLOATS};
+
+const SHADER: &str = r#"
+struct VOut {
+    @builtin(position) pos: vec4<f32>,
+    @location(0) color: vec4<f32>,
+};
+
+@vertex
+fn vs(@location(0) p: vec2<f32>, @location(1) c: vec4<f32>) -> VOut {
+    var o: VOut;
+    o.pos = vec4<f32>(p, 0.0, 1.0);
+    o.color = c;
+    return o;
+}
+
+@fragment
+fn fs(v: VOut) -> @location(0) vec4<f32> {
+    return v.color;
+}
+"#;
+
+pub struct Renderer {
+    pipeline: wgpu::RenderPipeline,
+    buffer: wgpu::Buffer,
+    capacity: u64,
+    size: (u32, u32),
+}
+
+impl Renderer {
+    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene shader"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene pipeline"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: (VERTEX_FLOATS * 4) as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attributes,
+                })],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format,
+                    blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let capacity = 64 * 1024;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("scene vertices"),
+            size: capacity,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Renderer {
+            pipeline,
+            buffer,
+            capacity,
+            size: (1, 1),
+        }
+    }
+
+    /// The target's size in pixels, for the letterboxing of [`super::draw::draw`].
+    pub fn resize(&mut self, width: u32, height: u32) {
+        self.size = (width.max(1), height.max(1));
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    /// Clears `target` to the frame's clear colour and draws its triangles.
+    pub fn render(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        frame: &Frame,
+    ) {
+        let bytes: Vec<u8> = frame
+            .vertices
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        if bytes.len() as u64 > self.capacity {
+            self.capacity = (bytes.len() as u64).next_power_of_two();
+            self.buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("scene vertices"),
+                contents: &bytes,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            });
+        } else if !bytes.is_empty() {
+            queue.write_buffer(&self.buffer, 0, &bytes);
+        }
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("scene frame"),
+        });
+        {
+            let c = frame.clear;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene pass"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: c[0] as f64,
+                            g: c[1] as f64,
+                            b: c[2] as f64,
+                            a: c[3] as f64,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            if frame.vertex_count() > 0 {
+                pass.set_pipeline(&self.pipeline);
+                pass.set_vertex_buffer(0, self.buffer.slice(..bytes.len() as u64));
+                pass.draw(0..frame.vertex_count() as u32, 0..1);
+            }
+        }
+        queue.submit([encoder.finish()]);
+    }
+}
