@@ -3,6 +3,7 @@
 
 pub mod agent;
 pub mod experiments;
+pub mod game;
 pub mod pilots;
 pub mod protocol;
 pub mod render;
