@@ -15,6 +15,34 @@ use crate::experiments::EpisodeRecord;
 use crate::pilots::{Pilot, PilotKind};
 use crate::sim::{Env, Outcome, SceneKind, make_env};
 
+const LANDER_COPILOT: &[u8] = include_bytes!("../assets/copilots/lander-noop.safetensors");
+const QUADROTOR_COPILOT: &[u8] = include_bytes!("../assets/copilots/quadrotor-noop.safetensors");
+
+/// The copilot shipped for a scene: trained with the no-op pilot, as in the paper (500
+/// episodes, `sa train-copilot --pilot none --alpha 0`), ready to be fine-tuned online.
+pub fn shipped_copilot(scene: SceneKind) -> Copilot {
+    let body = match scene {
+        SceneKind::Lander => LANDER_COPILOT,
+        SceneKind::Quadrotor => QUADROTOR_COPILOT,
+    };
+    load_copilot(scene, body, None).expect("the shipped copilot loads (checked by a test)")
+}
+
+/// A copilot from a saved body and, optionally, its JSON record (else the embedded one).
+pub fn load_copilot(
+    scene: SceneKind,
+    body: &[u8],
+    json: Option<&str>,
+) -> Result<Copilot, crate::agent::weights::WeightsError> {
+    use crate::agent::weights;
+    let env = make_env(scene);
+    let json = match json {
+        Some(j) => j.to_string(),
+        None => weights::embedded_meta(body)?,
+    };
+    weights::load_new(scene.name(), env.obs_dim(), env.action_space(), body, &json)
+}
+
 /// Who flies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -540,6 +568,16 @@ mod tests {
         assert_eq!(finished, 3);
         assert!(trained > 0);
         assert_eq!(g.history.len(), 3);
+    }
+
+    #[test]
+    fn shipped_copilots_load_with_a_pilot_input() {
+        for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
+            let c = shipped_copilot(scene);
+            assert_eq!(c.input_mode, PilotInput::OneHot);
+            assert!(c.dqn.updates > 0);
+        }
+        assert!(load_copilot(SceneKind::Lander, b"not weights", None).is_err());
     }
 
     #[test]

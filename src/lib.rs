@@ -8,3 +8,5 @@ pub mod pilots;
 pub mod protocol;
 pub mod render;
 pub mod sim;
+#[cfg(target_arch = "wasm32")]
+pub mod web;

@@ -3,7 +3,9 @@
 //! Contract: an experiment is a list of [`RunSpec`]s (every seed written in the spec), run
 //! in parallel on all cores with a progress line; every run's episodes go to
 //! `OUT/runs/NAME.jsonl`, the tables to `OUT/*.md`, the figures to `OUT/*.svg`, and
-//! `OUT/summary.json` holds the specs' sizes, the rows and the wall time.
+//! `OUT/summary.json` holds the specs' sizes, the rows and the wall time. A run whose complete
+//! records are already in `OUT/runs/` is read back instead of rerun, so an interrupted
+//! experiment resumes.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -16,7 +18,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use shared_autonomy::experiments::stats::{band, mean, moving_average, std_err};
-use shared_autonomy::experiments::{CopilotSpec, Rates, RunResult, RunSpec, run};
+use shared_autonomy::experiments::{CopilotSpec, EpisodeRecord, Rates, RunResult, RunSpec, run};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::sim::SceneKind;
 
@@ -248,9 +250,18 @@ fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResul
                     let tick = || {
                         done.fetch_add(1, Ordering::Relaxed);
                     };
-                    let r = run(&specs[i], &tick)
-                        .map_err(anyhow::Error::from)
-                        .and_then(|r| write_records(&r, dir).map(|()| r));
+                    let r = match read_records(&specs[i], dir) {
+                        // A run finished by an earlier, interrupted invocation.
+                        Some(r) => {
+                            let n = specs[i].episodes as usize
+                                + specs[i].eval.len() * specs[i].eval_episodes as usize;
+                            done.fetch_add(n, Ordering::Relaxed);
+                            Ok(r)
+                        }
+                        None => run(&specs[i], &tick)
+                            .map_err(anyhow::Error::from)
+                            .and_then(|r| write_records(&r, dir).map(|()| r)),
+                    };
                     results.lock().unwrap()[i] = Some(r);
                     finished.fetch_add(1, Ordering::Relaxed);
                 }
@@ -310,8 +321,38 @@ fn progress(done: &AtomicUsize, total: usize, finished: &AtomicUsize, runs: usiz
     }
 }
 
+/// The records of a run already on disk, if complete: runs are deterministic for their
+/// spec, so an interrupted experiment resumes where it stopped.
+fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
+    let read = |name: String, n: u32| -> Option<Vec<EpisodeRecord>> {
+        let text = std::fs::read_to_string(dir.join("runs").join(format!("{name}.jsonl"))).ok()?;
+        let recs: Vec<EpisodeRecord> = text
+            .lines()
+            .map(serde_json::from_str)
+            .collect::<Result<_, _>>()
+            .ok()?;
+        (recs.len() == n as usize).then_some(recs)
+    };
+    let records = read(spec.name(), spec.episodes)?;
+    let evals = spec
+        .eval
+        .iter()
+        .map(|&p| {
+            Some((
+                p,
+                read(format!("{}-eval-{p}", spec.name()), spec.eval_episodes)?,
+            ))
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some(RunResult {
+        spec: spec.clone(),
+        records,
+        evals,
+    })
+}
+
 fn write_records(r: &RunResult, dir: &Path) -> Result<()> {
-    let write = |name: String, records: &[shared_autonomy::experiments::EpisodeRecord]| {
+    let write = |name: String, records: &[EpisodeRecord]| {
         let path = dir.join("runs").join(format!("{name}.jsonl"));
         let mut text = String::new();
         for rec in records {
@@ -498,7 +539,7 @@ fn curves(results: &[RunResult], pilots: &[PilotKind], dir: &Path) -> Result<()>
             .iter()
             .filter(|r| r.spec.pilot == p && r.spec.copilot.is_some())
             .collect();
-        let ma = |f: &dyn Fn(&shared_autonomy::experiments::EpisodeRecord) -> f64| {
+        let ma = |f: &dyn Fn(&EpisodeRecord) -> f64| {
             band(
                 &runs
                     .iter()

@@ -38,3 +38,38 @@ impl TrajectoryHash {
         self.0
     }
 }
+
+/// Hashes one episode of a scene: reset with `seed`, then `actions` in order (stopping at the
+/// outcome); every observation, reward part and the outcome, bit for bit. The page and
+/// `sa hash` compute it with this same function, so equal hashes mean equal trajectories.
+pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u64 {
+    let mut env = super::make_env(scene);
+    let mut h = TrajectoryHash::default();
+    h.f32s(&env.reset(seed));
+    h.f32s(&env.goal());
+    for &a in actions {
+        let step = env.step(a);
+        h.f32s(&step.obs);
+        h.f32(step.reward.general);
+        h.f32(step.reward.feedback);
+        h.f32(step.reward.goal_shaping);
+        if let Some(o) = step.outcome {
+            h.bytes(o.name().as_bytes());
+            break;
+        }
+    }
+    h.u32(env.steps());
+    h.finish()
+}
+
+/// Comma-separated action indices; an empty string is no actions.
+pub fn parse_actions(s: &str) -> Result<Vec<usize>, String> {
+    s.split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            p.parse()
+                .map_err(|_| format!("'{p}' is not an action index"))
+        })
+        .collect()
+}
