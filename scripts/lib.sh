@@ -27,3 +27,44 @@ ensure_node() {
     apt-get update -qq && apt-get install -y -qq nodejs
   fi
 }
+
+TRUNK_VERSION=0.21.14
+
+ensure_trunk() {
+  export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
+  if ! trunk --version 2>/dev/null | grep -q " ${TRUNK_VERSION}\$"; then
+    step "installing Trunk ${TRUNK_VERSION} (about 10 minutes on 2 cores)"
+    cargo install --locked trunk --version "${TRUNK_VERSION}"
+  fi
+}
+
+# Node packages: playwright-core (browser tests) and binaryen (wasm-opt for release builds,
+# newer than Debian's). Trunk finds wasm-opt on PATH instead of downloading one.
+ensure_node_packages() {
+  ensure_node
+  if [ ! -x node_modules/.bin/wasm-opt ] || [ ! -d node_modules/playwright-core ]; then
+    step "installing Node packages (playwright-core, binaryen)"
+    npm ci --no-audit --no-fund
+  fi
+  export PATH="$PWD/node_modules/.bin:$PATH"
+}
+
+apt_install() {
+  step "installing $* (apt)"
+  if [ "$(id -u)" = 0 ]; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@"
+  else
+    sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@"
+  fi
+}
+
+ensure_chromium() {
+  if [ ! -x /usr/bin/chromium ]; then apt_install chromium; fi
+}
+
+# lavapipe: the software Vulkan adapter the native renderer draws with when there is no GPU.
+ensure_lavapipe() {
+  if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
+    apt_install mesa-vulkan-drivers
+  fi
+}

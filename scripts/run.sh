@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
-# The main job. For now: a native headless demo that plays seeded episodes of both scenes with
-# the goal-aware heuristic pilot and prints each outcome. Extra arguments go to `sa play`.
+# The main job: builds the page (release, wasm-opt) and serves the game on localhost with
+# the shipped pretrained copilot; installs what is missing first (wasm target,
+# wasm-bindgen-cli, Trunk, Node packages for wasm-opt). Open the printed URL.
+# URL parameters: scene=lander|quadrotor, mode=human|human-copilot|copilot|laggy|
+# laggy-copilot|noisy|noisy-copilot|sensor|sensor-copilot, alpha=0..1, seed=N.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
-step "building the simulator (release)"
-cargo build --release --locked --bin sa
-step "Lunar Lander, paper task, heuristic pilot"
-./target/release/sa play --scene lander --episodes 10 "$@"
-step "Quadrotor perching, heuristic pilot"
-./target/release/sa play --scene quadrotor --episodes 10 "$@"
+ensure_wasm_target
+ensure_wasm_bindgen_cli
+ensure_node_packages
+ensure_trunk
+step "serving the game at http://127.0.0.1:8080/ (Ctrl-C stops)"
+exec trunk serve --release --locked "$@"

@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
-# Runs every check CI runs, installing what is missing first:
-# fmt, clippy (native and wasm32, warnings denied), native tests, the wasm32 build, and the
-# golden-hash tests on wasm32 in Node. `.ci/run` calls this script.
+# Runs every check CI runs, installing what is missing first (wasm target, wasm-bindgen-cli,
+# Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied),
+# native tests (reference images included), the wasm32 golden-hash tests in Node, the
+# experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
+# and WebGL2. `.ci/run` calls this script.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
 
 ensure_wasm_target
 ensure_wasm_bindgen_cli
-ensure_node
+ensure_node_packages
+ensure_lavapipe
+ensure_chromium
+ensure_trunk
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -17,15 +22,21 @@ step "clippy (native)"
 cargo clippy --all-targets --locked -- -D warnings
 
 step "clippy (wasm32)"
-cargo clippy --target wasm32-unknown-unknown --lib --tests --locked -- -D warnings
+cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D warnings
 
-step "native tests"
+step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --locked
-
-step "wasm32 build"
-cargo build --target wasm32-unknown-unknown --lib --release --locked
 
 step "wasm32 tests (Node): golden trajectory hashes"
 cargo test --target wasm32-unknown-unknown --test golden --locked
+
+step "release build of the page (trunk build --release, wasm-opt)"
+trunk build --release --locked
+ls -l dist/*.wasm
+printf 'wasm bundle: %s bytes, %s bytes gzipped\n' "$(stat -c %s dist/*.wasm)" "$(gzip -9c dist/*.wasm | wc -c)"
+
+step "browser tests (Playwright, headless Chromium, WebGPU and WebGL2)"
+cargo build --release --locked --bin sa
+SA_BIN=target/release/sa node web/tests/browser.mjs
 
 step "all checks passed"

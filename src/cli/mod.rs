@@ -94,6 +94,17 @@ enum Command {
     Experiment(experiments::ExperimentArgs),
     /// Draw one episode into PNG frames with the page's renderer (offscreen, e.g. lavapipe).
     Render(render::RenderArgs),
+    /// Print the trajectory hash of one episode: reset with --seed, then --actions in order
+    /// (the page computes the same hash; equal hashes mean bit-identical trajectories).
+    Hash {
+        #[arg(long, default_value = "lander")]
+        scene: SceneKind,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Comma-separated action indices.
+        #[arg(long, default_value = "")]
+        actions: String,
+    },
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -175,6 +186,23 @@ fn run(cli: Cli) -> Result<()> {
         } => train_pilot(scene, episodes, steps, seed, &save),
         Command::Experiment(args) => experiments::experiment(args),
         Command::Render(args) => render::render(args),
+        Command::Hash {
+            scene,
+            seed,
+            actions,
+        } => {
+            let actions = shared_autonomy::sim::hash::parse_actions(&actions)
+                .map_err(|e| anyhow::anyhow!("--actions: {e}"))?;
+            let n = make_env(scene).action_space().len();
+            if let Some(a) = actions.iter().find(|&&a| a >= n) {
+                bail!("--actions: action {a} out of range 0..{n}");
+            }
+            println!(
+                "{:#018x}",
+                shared_autonomy::sim::hash::episode_hash(scene, seed, &actions)
+            );
+            Ok(())
+        }
         Command::CopilotQ {
             weights,
             scene,

@@ -61,8 +61,8 @@ pub fn error(text: &str) {
     }
 }
 
-pub fn on_click(id: &str, mut f: impl FnMut() + 'static) -> Result<(), String> {
-    let cb = Closure::<dyn FnMut()>::new(move || f());
+pub fn on_click(id: &str, f: impl FnMut() + 'static) -> Result<(), String> {
+    let cb = Closure::<dyn FnMut()>::new(f);
     by_id(id)?
         .add_event_listener_with_callback("click", cb.as_ref().unchecked_ref())
         .map_err(|_| format!("cannot listen to #{id}"))?;

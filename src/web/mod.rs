@@ -122,11 +122,12 @@ async fn gpu(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
         .map_err(|e| format!("The graphics device could not be opened: {e}"))?;
     let caps = surface.get_capabilities(&adapter);
     // Colours are authored for a plain (non-sRGB) target.
-    let format = caps
-        .formats
-        .iter()
-        .copied()
-        .find(|f| !f.is_srgb())
+    // The browser's preferred canvas format is bgra8unorm; headless Chromium's compositor
+    // shows a WebGPU canvas of another format as blank.
+    let format = [wgpu::TextureFormat::Bgra8Unorm]
+        .into_iter()
+        .find(|f| caps.formats.contains(f))
+        .or_else(|| caps.formats.iter().copied().find(|f| !f.is_srgb()))
         .or_else(|| caps.formats.first().copied())
         .ok_or("The canvas offers no surface format.")?;
     let config = wgpu::SurfaceConfiguration {
@@ -221,6 +222,9 @@ struct App {
     overrode: bool,
     alpha_now: f32,
     trained_since_save: bool,
+    /// Frames presented, and the last reason a frame was skipped (for the tests).
+    presented: u64,
+    skipped: &'static str,
 }
 
 /// Milliseconds of training per frame at most: with the frame's own work this stays well
@@ -308,13 +312,26 @@ impl App {
             wgpu::CurrentSurfaceTexture::Success(t)
             | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
             wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                self.skipped = "outdated or lost";
                 self.gpu
                     .surface
                     .configure(&self.gpu.device, &self.gpu.config);
                 return;
             }
-            _ => return,
+            wgpu::CurrentSurfaceTexture::Timeout => {
+                self.skipped = "timeout";
+                return;
+            }
+            wgpu::CurrentSurfaceTexture::Occluded => {
+                self.skipped = "occluded";
+                return;
+            }
+            _ => {
+                self.skipped = "validation";
+                return;
+            }
         };
+        self.presented += 1;
         let target = texture.texture.create_view(&Default::default());
         let (w, h) = self.gpu.renderer.size();
         let frame = draw(view, Some(&self.exhaust), w, h);
@@ -410,6 +427,8 @@ async fn run() -> Result<(), String> {
         overrode: false,
         alpha_now: s.alpha,
         trained_since_save: false,
+        presented: 0,
+        skipped: "",
     }));
     install_keyboard(&app)?;
     install_buttons(&app)?;
@@ -569,6 +588,10 @@ fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
             "pending": t.pending,
             "mode": g.mode.name(),
             "backend": app.gpu.backend,
+            "presented": app.presented,
+            "skipped": app.skipped,
+            "canvas": [app.gpu.config.width, app.gpu.config.height],
+            "format": format!("{:?} {:?}", app.gpu.config.format, app.gpu.config.alpha_mode),
         })
         .to_string()
     });
@@ -591,13 +614,14 @@ fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
 
 /// The same hash as `sa hash`: reset with `seed`, step the comma-separated actions.
 pub fn trajectory_hash(scene: &str, seed: u64, actions: &str) -> Result<u64, String> {
-    let scene: SceneKind = scene.parse().map_err(|e| format!("{e}"))?;
+    let scene: SceneKind = scene.parse().map_err(|e| format!("scene: {e}"))?;
     let actions = crate::sim::hash::parse_actions(actions)?;
     Ok(crate::sim::hash::episode_hash(scene, seed, &actions))
 }
 
 fn start_loop(app: Rc<RefCell<App>>) {
-    let f: Rc<RefCell<Option<Closure<dyn FnMut(f64)>>>> = Rc::new(RefCell::new(None));
+    type FrameCallback = Rc<RefCell<Option<Closure<dyn FnMut(f64)>>>>;
+    let f: FrameCallback = Rc::new(RefCell::new(None));
     let g = f.clone();
     *g.borrow_mut() = Some(Closure::new(move |t: f64| {
         let hidden = window().document().is_some_and(|d| d.hidden());

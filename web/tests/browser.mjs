@@ -1,0 +1,200 @@
+// Browser tests: the Trunk build in `dist/`, served on localhost, driven by Playwright in
+// Debian's headless Chromium, once on WebGPU (SwiftShader) and once on the WebGL2 fallback.
+//
+//   node web/tests/browser.mjs            (SA_BIN: the native `sa`, default target/release/sa)
+//
+// Prints the frame-time figures and time to first frame; exits non-zero on the first failure.
+
+import { chromium } from 'playwright-core';
+import { createServer } from 'node:http';
+import { readFile, mkdtemp, writeFile } from 'node:fs/promises';
+import { execFileSync } from 'node:child_process';
+import { tmpdir } from 'node:os';
+import { join, extname, resolve } from 'node:path';
+
+const DIST = resolve(process.env.SA_DIST ?? 'dist');
+const SA = resolve(process.env.SA_BIN ?? 'target/release/sa');
+const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const BASE_ARGS = ['--headless', '--no-sandbox', '--disable-background-networking',
+  '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'];
+const BACKENDS = [
+  // Headless Chromium shows a SwiftShader WebGPU canvas as blank in screenshots and in
+  // toDataURL, so on WebGPU the test checks that frames are presented without errors and
+  // reads pixels on the WebGL2 path only.
+  { name: 'webgpu', expect: 'BrowserWebGpu', pixels: false,
+    args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-unsafe-swiftshader'] },
+  { name: 'webgl2', expect: 'Gl', pixels: true, args: ['--enable-unsafe-swiftshader'] },
+];
+const MIME = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm',
+  '.css': 'text/css', '.json': 'application/json' };
+
+function serve() {
+  const server = createServer(async (req, res) => {
+    const path = decodeURIComponent(new URL(req.url, 'http://x').pathname);
+    // Served under a sub-path, as on a static host.
+    let rel = path.replace(/^\/sub\/study\//, '/');
+    if (rel.endsWith('/')) rel += 'index.html';
+    try {
+      const body = await readFile(join(DIST, rel));
+      res.writeHead(200, { 'content-type': MIME[extname(rel)] ?? 'application/octet-stream' });
+      res.end(body);
+    } catch {
+      res.writeHead(404); res.end('not found');
+    }
+  });
+  return new Promise((ok) => server.listen(0, '127.0.0.1', () => ok(server)));
+}
+
+function check(cond, what) {
+  if (!cond) throw new Error(`FAILED: ${what}`);
+  console.log(`  ok: ${what}`);
+}
+
+async function waitFor(page, fn, what, timeout = 60000, arg = undefined) {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 100 });
+  } catch (e) {
+    const fatal = await page.evaluate(() => document.querySelector('#loading')?.textContent);
+    throw new Error(`timed out waiting for ${what} (page says: ${fatal})`);
+  }
+}
+
+async function open(browser, url, errors) {
+  const page = await browser.newPage({ viewport: { width: 1000, height: 600 }, acceptDownloads: true });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  await page.goto(url);
+  await waitFor(page, () => document.querySelector('#app.ready') || document.querySelector('#loading.fatal'), 'the game to start');
+  const fatal = await page.evaluate(() => document.querySelector('#loading.fatal')?.textContent);
+  if (fatal) throw new Error(`the page failed: ${fatal}`);
+  return page;
+}
+
+const state = (page) => page.evaluate(() => JSON.parse(window.saState()));
+
+/// Fraction of the canvas screenshot that is not the background colour.
+async function nonBlankFraction(browser, png) {
+  const p = await browser.newPage();
+  const frac = await p.evaluate(async (b64) => {
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = document.createElement('canvas');
+    c.width = img.width; c.height = img.height;
+    const g = c.getContext('2d');
+    g.drawImage(img, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let lit = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 120) lit++;
+    return lit / (d.length / 4);
+  }, png.toString('base64'));
+  await p.close();
+  return frac;
+}
+
+async function runBackend(backend, base, figures) {
+  console.log(`\n== ${backend.name}`);
+  const browser = await chromium.launch({ executablePath: CHROMIUM, args: [...BASE_ARGS, ...backend.args] });
+  const errors = [];
+  try {
+    // 1. It draws, on the expected backend.
+    let page = await open(browser, `${base}?mode=human&seed=1`, errors);
+    let s = await state(page);
+    check(s.backend === backend.expect, `backend is ${backend.expect} (got ${s.backend})`);
+    await page.waitForTimeout(500);
+    const presented = (await state(page)).presented;
+    check(presented > 10, `frames are presented (${presented})`);
+    if (backend.pixels) {
+      const frac = await nonBlankFraction(browser, await page.locator('#game').screenshot());
+      check(frac > 0.05, `the canvas is drawn (${(frac * 100).toFixed(1)}% lit pixels)`);
+    }
+
+    // 2. The up arrow fires the main engine: vertical speed after 40 ticks, with and without.
+    const vyAfter40 = async (hold) => {
+      const p = await open(browser, `${base}?mode=human&seed=1`, errors);
+      await p.locator('#game').focus();
+      if (hold) await p.keyboard.down('ArrowUp');
+      await waitFor(p, () => JSON.parse(window.saState()).steps >= 40, '40 ticks');
+      const vy = (await state(p)).obs[3];
+      if (hold) await p.keyboard.up('ArrowUp');
+      await p.close();
+      return vy;
+    };
+    const [free, thrust] = [await vyAfter40(false), await vyAfter40(true)];
+    check(thrust > free + 0.1, `the up arrow changes the motion (vy ${free.toFixed(3)} -> ${thrust.toFixed(3)})`);
+    await page.close();
+
+    // 3. The copilot alone lands or crashes, then trains after the episode; frame times meanwhile.
+    page = await open(browser, `${base}?mode=copilot&seed=2`, errors);
+    const before = (await state(page)).updates;
+    await waitFor(page, () => JSON.parse(window.saState()).outcomes.length >= 1, 'an outcome', 90000);
+    s = await state(page);
+    check(['success', 'crash', 'out_of_bounds', 'landed_off_target', 'timeout'].includes(s.outcomes[0]),
+      `the episode ends with an outcome (${s.outcomes[0]})`);
+    await waitFor(page, (b) => { const t = JSON.parse(window.saState()); return t.updates > b && t.pending === 0; },
+      'training to finish', 90000, before);
+    s = await state(page);
+    check(s.updates > before, `the copilot trained after the episode (${s.updates - before} updates)`);
+    const stats = JSON.parse(await page.evaluate(() => window.saFrameStats()));
+    figures[backend.name] = stats;
+    console.log(`  frames ${stats.frames}: work p50 ${stats.work_p50_ms.toFixed(2)} ms, p99 ${stats.work_p99_ms.toFixed(2)} ms, max ${stats.work_max_ms.toFixed(2)} ms; ` +
+      `while training (${stats.training_frames} frames) p50 ${stats.training_work_p50_ms.toFixed(2)} ms, p99 ${stats.training_work_p99_ms.toFixed(2)} ms, max ${stats.training_work_max_ms.toFixed(2)} ms; ` +
+      `interval p50 ${stats.interval_p50_ms.toFixed(1)} ms, p99 ${stats.interval_p99_ms.toFixed(1)} ms; first frame at ${stats.first_frame_ms.toFixed(0)} ms`);
+
+    // 4. Export gives files the native CLI loads.
+    const dir = await mkdtemp(join(tmpdir(), 'sa-export-'));
+    const downloads = [];
+    page.on('download', (d) => downloads.push(d));
+    await page.click('#export');
+    await waitFor(page, () => /Exported/.test(document.querySelector('#message').textContent), 'the export');
+    await page.waitForTimeout(300);
+    check(downloads.length === 2, `export offers two files (${downloads.map((d) => d.suggestedFilename()).join(', ')})`);
+    for (const d of downloads) await d.saveAs(join(dir, d.suggestedFilename()));
+    const stem = join(dir, downloads[0].suggestedFilename().replace(/\.(safetensors|json)$/, ''));
+    const input = Array(8).fill(0).concat([0, 1, 0, 0, 0, 0]).join(',');
+    const q = JSON.parse(execFileSync(SA, ['copilot-q', '--weights', stem, `--input=${input}`]).toString());
+    check(q.length === 6 && q.every(Number.isFinite), 'the native CLI loads the exported copilot');
+
+    // 5. A corrupt file is refused with a message and changes nothing.
+    const updatesBefore = (await state(page)).updates;
+    await page.setInputFiles('#import', { name: 'broken.safetensors', mimeType: 'application/octet-stream', buffer: Buffer.from('not a weights file at all') });
+    await waitFor(page, () => document.querySelector('#message.error'), 'the import error');
+    const msg = await page.textContent('#message');
+    check(/not loaded/.test(msg) && /unchanged/.test(msg), `a corrupt import shows: "${msg}"`);
+    check((await state(page)).updates === updatesBefore, 'the copilot is unchanged after the bad import');
+
+    // 6. Same seed, same actions: the page's trajectory hash equals the native one.
+    const actions = Array.from({ length: 300 }, (_, i) => [4, 4, 3, 5, 1][i % 5]).join(',');
+    const web = await page.evaluate((a) => window.saTrajectoryHash('lander', 7, a), actions);
+    const native = execFileSync(SA, ['hash', '--scene', 'lander', '--seed', '7', `--actions=${actions}`]).toString().trim();
+    check(web === native, `trajectory hash in the browser equals the native one (${web})`);
+    await page.close();
+
+    // 7. A bad URL parameter is named on the page and nothing starts.
+    const bad = await browser.newPage();
+    await bad.goto(`${base}?alpha=2`);
+    await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');
+    check(/alpha/.test(await bad.textContent('#loading')), 'a bad URL parameter is reported');
+    await bad.close();
+
+    const unexpected = errors.filter((e) => !/alpha|not loaded|broken/.test(e));
+    check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
+  } finally {
+    await browser.close();
+  }
+}
+
+const server = await serve();
+const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
+const figures = {};
+let failed = false;
+try {
+  for (const b of BACKENDS) await runBackend(b, base, figures);
+} catch (e) {
+  console.error(e.message);
+  failed = true;
+} finally {
+  server.close();
+}
+await writeFile(join(tmpdir(), 'sa-browser-figures.json'), JSON.stringify(figures, null, 2));
+process.exit(failed ? 1 : 0);
