@@ -404,10 +404,12 @@ mod tests {
         env.reset(1);
         let view = env.view();
         // A square target: the 3:2 world covers the full width, two thirds of the height.
+        // The first quad is the world's own box (the lander may fly above it).
         let f = draw(&view, None, 600, 600);
-        let max_y = clip_points(&f).map(|p| p[1].abs()).fold(0.0, f32::max);
+        let world: Vec<[f32; 2]> = clip_points(&f).take(6).collect();
+        let max_y = world.iter().map(|p| p[1].abs()).fold(0.0, f32::max);
         assert!((max_y - 400.0 / 600.0).abs() < 1e-4, "{max_y}");
-        let max_x = clip_points(&f).map(|p| p[0].abs()).fold(0.0, f32::max);
+        let max_x = world.iter().map(|p| p[0].abs()).fold(0.0, f32::max);
         assert!((max_x - 1.0).abs() < 1e-4);
     }
 
