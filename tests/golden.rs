@@ -26,12 +26,8 @@ fn trajectory_hash(env: &mut dyn Env, seed: u64, episodes: u32, max_steps: u32) 
         for _ in 0..max_steps {
             let a = actions.int_inclusive(0, n - 1) as usize;
             let step = env.step(a);
-            h.f32s(&step.obs);
-            h.f32(step.reward.general);
-            h.f32(step.reward.feedback);
-            h.f32(step.reward.goal_shaping);
-            if let Some(o) = step.outcome {
-                h.bytes(o.name().as_bytes());
+            h.step(&step);
+            if step.outcome.is_some() {
                 break;
             }
         }

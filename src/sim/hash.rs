@@ -34,6 +34,17 @@ impl TrajectoryHash {
         self.bytes(&v.to_le_bytes());
     }
 
+    /// One step: its observation, the three reward parts and, at the end, the outcome's name.
+    pub fn step(&mut self, step: &super::Step) {
+        self.f32s(&step.obs);
+        self.f32(step.reward.general);
+        self.f32(step.reward.feedback);
+        self.f32(step.reward.goal_shaping);
+        if let Some(o) = step.outcome {
+            self.bytes(o.name().as_bytes());
+        }
+    }
+
     pub fn finish(&self) -> u64 {
         self.0
     }
@@ -49,12 +60,8 @@ pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u6
     h.f32s(&env.goal());
     for &a in actions {
         let step = env.step(a);
-        h.f32s(&step.obs);
-        h.f32(step.reward.general);
-        h.f32(step.reward.feedback);
-        h.f32(step.reward.goal_shaping);
-        if let Some(o) = step.outcome {
-            h.bytes(o.name().as_bytes());
+        h.step(&step);
+        if step.outcome.is_some() {
             break;
         }
     }
