@@ -177,3 +177,24 @@ pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
         SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
     }
 }
+
+/// Builds a scene with its default configuration and, if given, another episode time limit
+/// (a study's `max_episode_steps`).
+pub fn make_env_limited(kind: SceneKind, max_steps: Option<u32>) -> Box<dyn Env> {
+    match kind {
+        SceneKind::Lander => {
+            let mut cfg = LanderConfig::default();
+            if let Some(m) = max_steps {
+                cfg.max_steps = m;
+            }
+            Box::new(Lander::new(cfg))
+        }
+        SceneKind::Quadrotor => {
+            let mut cfg = QuadrotorConfig::default();
+            if let Some(m) = max_steps {
+                cfg.max_steps = m;
+            }
+            Box::new(Quadrotor::new(cfg))
+        }
+    }
+}

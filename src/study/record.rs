@@ -1,0 +1,457 @@
+//! The session record: everything one participant's visit produced, in a documented,
+//! versioned schema (`docs/study-schema.md`), exported as JSON (everything) and CSV (one row
+//! per episode).
+//!
+//! Contract: [`Session::parse`] accepts only this schema version and refuses a record whose
+//! parts disagree (a trajectory shorter than its episode, an episode in a block the plan
+//! lacks), naming the first problem; it never repairs or drops data.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::StudyError;
+use super::definition::{Condition, Counterbalance, StudyDef};
+use super::plan::BlockKind;
+use crate::sim::Outcome;
+
+/// Bump on any change to the fields below, and describe the change in the schema document.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Ids a recruitment platform passed in the URL.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Platform {
+    pub prolific_pid: Option<String>,
+    pub study_id: Option<String>,
+    pub session_id: Option<String>,
+}
+
+/// The participant's browser, measured when the first block starts.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Environment {
+    pub user_agent: String,
+    pub window_width: u32,
+    pub window_height: u32,
+    pub device_pixel_ratio: f64,
+    /// Median display refresh rate over the frames measured before the first block.
+    pub refresh_hz: f64,
+    /// The graphics backend (BrowserWebGpu or Gl).
+    pub backend: String,
+    pub fullscreen: bool,
+}
+
+/// Every step of an episode, column by column (all columns have the episode's length).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// Page clock (`performance.now()`, ms) of the frame that ran the step.
+    pub t_ms: Vec<f64>,
+    /// The observation the step was decided on.
+    pub obs: Vec<Vec<f32>>,
+    /// The pilot's action (the keys mapped to an action; the no-op when none is held).
+    pub pilot: Vec<u8>,
+    /// The action executed after control sharing.
+    pub action: Vec<u8>,
+    pub overrode: Vec<bool>,
+    /// Keys held, as bits: 1 left, 2 right, 4 up, 8 down, 16 explicit no-op, 32 yaw left,
+    /// 64 yaw right.
+    pub keys: Vec<u8>,
+    /// The alpha the step was shared at (0 while no key is held).
+    pub alpha: Vec<f32>,
+}
+
+impl Trajectory {
+    pub fn len(&self) -> usize {
+        self.action.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.action.is_empty()
+    }
+    pub fn clear(&mut self) {
+        *self = Trajectory::default();
+    }
+    /// Steps whose executed action differs from the step before.
+    pub fn action_changes(&self) -> u32 {
+        self.action.windows(2).filter(|w| w[0] != w[1]).count() as u32
+    }
+    fn check(&self, n: usize) -> Result<(), String> {
+        for (name, len) in [
+            ("t_ms", self.t_ms.len()),
+            ("obs", self.obs.len()),
+            ("pilot", self.pilot.len()),
+            ("action", self.action.len()),
+            ("overrode", self.overrode.len()),
+            ("keys", self.keys.len()),
+            ("alpha", self.alpha.len()),
+        ] {
+            if len != n {
+                return Err(format!("trajectory column {name} has {len} steps, not {n}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One finished episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    pub study: String,
+    pub participant: String,
+    pub block: usize,
+    pub block_kind: BlockKind,
+    pub condition: Condition,
+    /// Index within the block.
+    pub episode: u32,
+    pub seed: u64,
+    /// The study's alpha (steps record the alpha actually used).
+    pub alpha: f32,
+    pub outcome: Outcome,
+    pub success: bool,
+    pub crash: bool,
+    pub return_general: f64,
+    pub return_feedback: f64,
+    pub length: u32,
+    pub overrides: u32,
+    pub started_at_ms: f64,
+    pub ended_at_ms: f64,
+    pub trajectory: Trajectory,
+}
+
+/// Answers to one questionnaire.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Answers {
+    /// The block it followed; `None` for the final questionnaire.
+    pub after_block: Option<usize>,
+    pub condition: Option<Condition>,
+    /// Wall-clock time (ISO 8601) it was submitted.
+    pub at: String,
+    pub likert: BTreeMap<String, u8>,
+    pub text: BTreeMap<String, String>,
+}
+
+/// The copilot's weights at the end of an assisted block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CopilotSnapshot {
+    pub block: usize,
+    pub updates: u64,
+    /// The safetensors body (with its JSON record embedded), base64.
+    pub safetensors_base64: String,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    pub schema_version: u32,
+    /// The program that recorded it (crate version).
+    pub app_version: String,
+    /// `study id/participant`: one record per participant and study.
+    pub session_id: String,
+    /// The study as run, URL overrides applied.
+    pub study: StudyDef,
+    pub participant: String,
+    pub participant_number: u64,
+    pub platform: Platform,
+    pub counterbalance: Counterbalance,
+    /// The condition blocks' order for this participant.
+    pub order: Vec<Condition>,
+    pub started_at: String,
+    pub consented_at: Option<String>,
+    pub instructed_at: Option<String>,
+    pub completed_at: Option<String>,
+    /// How many times the page was (re)opened on this session.
+    pub visits: u32,
+    pub environment: Option<Environment>,
+    pub episodes: Vec<EpisodeLog>,
+    pub answers: Vec<Answers>,
+    pub copilots: Vec<CopilotSnapshot>,
+}
+
+impl Session {
+    pub fn id_for(study: &str, participant: &str) -> String {
+        format!("{study}/{participant}")
+    }
+
+    pub fn new(
+        study: StudyDef,
+        participant: String,
+        participant_number: u64,
+        platform: Platform,
+        started_at: String,
+    ) -> Session {
+        let order = super::plan::order(&study, participant_number);
+        Session {
+            schema_version: SCHEMA_VERSION,
+            app_version: env!("CARGO_PKG_VERSION").to_string(),
+            session_id: Session::id_for(&study.id, &participant),
+            counterbalance: study.counterbalance,
+            study,
+            participant,
+            participant_number,
+            platform,
+            order,
+            started_at,
+            consented_at: None,
+            instructed_at: None,
+            completed_at: None,
+            visits: 1,
+            environment: None,
+            episodes: Vec::new(),
+            answers: Vec::new(),
+            copilots: Vec::new(),
+        }
+    }
+
+    /// Reads one exported session, refusing other schema versions and inconsistent records.
+    pub fn parse(json: &str) -> Result<Session, StudyError> {
+        let value: serde_json::Value = serde_json::from_str(json).map_err(|e| {
+            StudyError::Record(format!(
+                "not JSON ({e}); a file cut short by an interrupted download looks like this"
+            ))
+        })?;
+        Session::from_value(value)
+    }
+
+    pub fn from_value(value: serde_json::Value) -> Result<Session, StudyError> {
+        let found = value
+            .get("schema_version")
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| StudyError::Record("no schema_version field".into()))?;
+        if found != u64::from(SCHEMA_VERSION) {
+            return Err(StudyError::SchemaVersion {
+                found: found as u32,
+                expected: SCHEMA_VERSION,
+            });
+        }
+        let s: Session =
+            serde_json::from_value(value).map_err(|e| StudyError::Record(e.to_string()))?;
+        s.check()?;
+        Ok(s)
+    }
+
+    fn check(&self) -> Result<(), StudyError> {
+        self.study.validate()?;
+        let plan = super::plan::Plan::new(&self.study, self.participant_number);
+        if plan.order != self.order {
+            return Err(StudyError::Record(format!(
+                "the recorded order {:?} is not the study's order for participant number {}",
+                self.order, self.participant_number
+            )));
+        }
+        for (i, e) in self.episodes.iter().enumerate() {
+            let bad = |m: String| StudyError::Record(format!("episode record {}: {m}", i + 1));
+            let block = plan
+                .blocks
+                .get(e.block)
+                .ok_or_else(|| bad(format!("block {} is not in the plan", e.block)))?;
+            if block.condition != e.condition || block.kind != e.block_kind {
+                return Err(bad(format!(
+                    "block {} is {:?} {}, the record says {:?} {}",
+                    e.block,
+                    block.kind,
+                    block.condition.name(),
+                    e.block_kind,
+                    e.condition.name()
+                )));
+            }
+            e.trajectory.check(e.length as usize).map_err(bad)?;
+        }
+        Ok(())
+    }
+
+    /// One row per episode, for spreadsheets.
+    pub fn csv(sessions: &[Session]) -> String {
+        let mut out = String::from(
+            "study,participant,participant_number,block,block_kind,condition,episode,seed,alpha,\
+             outcome,success,crash,return_general,return_feedback,length,overrides,\
+             action_changes,keys_held_steps,started_at_ms,ended_at_ms\n",
+        );
+        for s in sessions {
+            for e in &s.episodes {
+                let kind = match e.block_kind {
+                    BlockKind::Practice => "practice",
+                    BlockKind::Test => "test",
+                };
+                let cells = [
+                    csv_cell(&e.study),
+                    csv_cell(&e.participant),
+                    s.participant_number.to_string(),
+                    e.block.to_string(),
+                    kind.into(),
+                    e.condition.name().into(),
+                    e.episode.to_string(),
+                    e.seed.to_string(),
+                    e.alpha.to_string(),
+                    e.outcome.name().into(),
+                    u8::from(e.success).to_string(),
+                    u8::from(e.crash).to_string(),
+                    format!("{:.4}", e.return_general),
+                    format!("{:.4}", e.return_feedback),
+                    e.length.to_string(),
+                    e.overrides.to_string(),
+                    e.trajectory.action_changes().to_string(),
+                    e.trajectory
+                        .keys
+                        .iter()
+                        .filter(|k| **k != 0)
+                        .count()
+                        .to_string(),
+                    format!("{:.1}", e.started_at_ms),
+                    format!("{:.1}", e.ended_at_ms),
+                ];
+                out.push_str(&cells.join(","));
+                out.push('\n');
+            }
+        }
+        out
+    }
+}
+
+fn csv_cell(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Reads an export file: one session, or a list of sessions (the researcher page's "export
+/// all"). Every session must parse; the error names the first that does not.
+pub fn parse_export(json: &str) -> Result<Vec<Session>, StudyError> {
+    let value: serde_json::Value = serde_json::from_str(json).map_err(|e| {
+        StudyError::Record(format!(
+            "not JSON ({e}); a file cut short by an interrupted download looks like this"
+        ))
+    })?;
+    match value {
+        serde_json::Value::Array(items) => items
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| {
+                Session::from_value(v)
+                    .map_err(|e| StudyError::Record(format!("session {}: {e}", i + 1)))
+            })
+            .collect(),
+        v => Ok(vec![Session::from_value(v)?]),
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::study::plan::Plan;
+
+    /// A small session with `n` episodes per block, for tests here and in the analysis.
+    pub fn session(participant: &str, number: u64, n: u32) -> Session {
+        let mut def =
+            StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        def.practice_episodes = 1;
+        def.episodes_per_condition = n;
+        let mut s = Session::new(
+            def.clone(),
+            participant.into(),
+            number,
+            Platform::default(),
+            "2026-12-13T10:00:00Z".into(),
+        );
+        let plan = Plan::new(&def, number);
+        for b in &plan.blocks {
+            for ep in 0..b.episodes {
+                let len = 3 + ep as usize;
+                s.episodes.push(EpisodeLog {
+                    study: def.id.clone(),
+                    participant: participant.into(),
+                    block: b.index,
+                    block_kind: b.kind,
+                    condition: b.condition,
+                    episode: ep,
+                    seed: plan.episode_seed(b, ep),
+                    alpha: def.alpha,
+                    outcome: if ep % 2 == 0 {
+                        Outcome::Success
+                    } else {
+                        Outcome::Crash
+                    },
+                    success: ep % 2 == 0,
+                    crash: ep % 2 == 1,
+                    return_general: 1.5,
+                    return_feedback: 100.0,
+                    length: len as u32,
+                    overrides: 1,
+                    started_at_ms: 0.0,
+                    ended_at_ms: 10.0,
+                    trajectory: Trajectory {
+                        t_ms: (0..len).map(|i| i as f64 * 20.0).collect(),
+                        obs: vec![vec![0.0; 8]; len],
+                        pilot: vec![1; len],
+                        action: (0..len).map(|i| (i % 2) as u8).collect(),
+                        overrode: vec![false; len],
+                        keys: vec![4; len],
+                        alpha: vec![0.6; len],
+                    },
+                });
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn a_session_round_trips_through_json() {
+        let s = session("P1", 1, 2);
+        let json = serde_json::to_string(&s).unwrap();
+        assert_eq!(Session::parse(&json).unwrap(), s);
+        let many = serde_json::to_string(&vec![s.clone(), session("P2", 2, 2)]).unwrap();
+        assert_eq!(parse_export(&many).unwrap().len(), 2);
+    }
+
+    #[test]
+    fn truncated_and_inconsistent_records_are_refused() {
+        let s = session("P1", 1, 2);
+        let json = serde_json::to_string(&s).unwrap();
+        let cut = &json[..json.len() / 2];
+        let e = Session::parse(cut).unwrap_err().to_string();
+        assert!(e.contains("cut short"), "{e}");
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        v["schema_version"] = 2.into();
+        assert_eq!(
+            Session::from_value(v.clone()).unwrap_err(),
+            StudyError::SchemaVersion {
+                found: 2,
+                expected: SCHEMA_VERSION
+            }
+        );
+        v["schema_version"] = 1.into();
+        v["episodes"][0]["trajectory"]["keys"] = serde_json::json!([1]);
+        let e = Session::from_value(v.clone()).unwrap_err().to_string();
+        assert!(e.contains("episode record 1") && e.contains("keys"), "{e}");
+        let mut w: serde_json::Value = serde_json::from_str(&json).unwrap();
+        w["episodes"][1]["block"] = 9.into();
+        assert!(
+            Session::from_value(w)
+                .unwrap_err()
+                .to_string()
+                .contains("block 9")
+        );
+        let mut o: serde_json::Value = serde_json::from_str(&json).unwrap();
+        o["order"] = serde_json::json!(["copilot"]);
+        assert!(
+            Session::from_value(o)
+                .unwrap_err()
+                .to_string()
+                .contains("order")
+        );
+    }
+
+    #[test]
+    fn csv_has_one_row_per_episode_and_quotes_what_needs_it() {
+        let mut s = session("P,1", 1, 2);
+        for e in &mut s.episodes {
+            e.participant = "P,1".into();
+        }
+        let csv = Session::csv(&[s.clone()]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + s.episodes.len());
+        assert!(lines[1].contains("\"P,1\""));
+        let header_cells = lines[0].split(',').count();
+        // The quoted cell holds one comma.
+        assert_eq!(lines[1].split(',').count(), header_cells + 1);
+        assert!(lines[1].contains(",practice,pilot,0,"));
+    }
+}

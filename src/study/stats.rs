@@ -1,0 +1,266 @@
+//! The statistics of the paper's user study, in plain f64: the F distribution's tail (for
+//! the repeated-measures ANOVA) and the exact two-sided binomial test.
+//!
+//! Contract: the functions match SciPy / statsmodels to at least 1e-9 relative on the values
+//! pinned in the tests (which name the calls that produced them); degenerate data (no
+//! variance left for the error term) gives `None` rather than an infinite F.
+
+/// ln Γ(x) for x > 0 (Lanczos approximation, g = 7, nine terms; about 15 digits).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection keeps the series in its accurate range.
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + G + 0.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The regularized incomplete beta function I_x(a, b).
+pub fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    // The continued fraction converges fast for x below the mean; use the symmetry otherwise.
+    if x < (a + 1.0) / (a + b + 2.0) {
+        ln_front.exp() * beta_fraction(a, b, x) / a
+    } else {
+        1.0 - ln_front.exp() * beta_fraction(b, a, 1.0 - x) / b
+    }
+}
+
+/// The continued fraction of the incomplete beta function, by the modified Lentz method.
+fn beta_fraction(a: f64, b: f64, x: f64) -> f64 {
+    const TINY: f64 = 1e-300;
+    let mut c = 1.0;
+    let mut d = 1.0 - (a + b) * x / (a + 1.0);
+    if d.abs() < TINY {
+        d = TINY;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..500 {
+        let m = f64::from(m);
+        for step in 0..2 {
+            let num = if step == 0 {
+                m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m))
+            } else {
+                -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0))
+            };
+            d = 1.0 + num * d;
+            if d.abs() < TINY {
+                d = TINY;
+            }
+            c = 1.0 + num / c;
+            if c.abs() < TINY {
+                c = TINY;
+            }
+            d = 1.0 / d;
+            let delta = c * d;
+            h *= delta;
+            if step == 1 && (delta - 1.0).abs() < 1e-16 {
+                return h;
+            }
+        }
+    }
+    h
+}
+
+/// P(F > f) for the F distribution with (d1, d2) degrees of freedom.
+pub fn f_sf(f: f64, d1: f64, d2: f64) -> f64 {
+    if f <= 0.0 {
+        return 1.0;
+    }
+    beta_inc(d2 / 2.0, d1 / 2.0, d2 / (d2 + d1 * f))
+}
+
+/// P(X = k) for X ~ Binomial(n, p).
+pub fn binom_pmf(k: u64, n: u64, p: f64) -> f64 {
+    if k > n {
+        return 0.0;
+    }
+    if p <= 0.0 {
+        return if k == 0 { 1.0 } else { 0.0 };
+    }
+    if p >= 1.0 {
+        return if k == n { 1.0 } else { 0.0 };
+    }
+    let (k, n) = (k as f64, n as f64);
+    let ln_choose = ln_gamma(n + 1.0) - ln_gamma(k + 1.0) - ln_gamma(n - k + 1.0);
+    (ln_choose + k * p.ln() + (n - k) * (1.0 - p).ln()).exp()
+}
+
+/// Exact two-sided binomial test of k successes in n trials against p: the probability of
+/// every outcome no more likely than the one observed (SciPy's `binomtest` rule, with its
+/// relative tolerance of 1e-7 for ties).
+pub fn binom_test_two_sided(k: u64, n: u64, p: f64) -> f64 {
+    if k as f64 == p * n as f64 {
+        return 1.0;
+    }
+    let observed = binom_pmf(k, n, p);
+    let limit = observed * (1.0 + 1e-7);
+    let total: f64 = (0..=n)
+        .map(|i| binom_pmf(i, n, p))
+        .filter(|&q| q <= limit)
+        .sum();
+    total.min(1.0)
+}
+
+/// A one-factor repeated-measures ANOVA.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Anova {
+    pub f: f64,
+    pub df_effect: f64,
+    pub df_error: f64,
+    pub p: f64,
+}
+
+/// `y[subject][level]`: every subject measured at every level. `None` with fewer than two
+/// subjects or levels, or when the error term has no variance.
+pub fn rm_anova(y: &[Vec<f64>]) -> Option<Anova> {
+    let n = y.len();
+    let k = y.first()?.len();
+    if n < 2 || k < 2 || y.iter().any(|r| r.len() != k) {
+        return None;
+    }
+    let total = (n * k) as f64;
+    let grand = y.iter().flatten().sum::<f64>() / total;
+    let level_mean = |j: usize| y.iter().map(|r| r[j]).sum::<f64>() / n as f64;
+    let ss_effect: f64 = (0..k).map(|j| (level_mean(j) - grand).powi(2)).sum::<f64>() * n as f64;
+    let ss_subject: f64 = y
+        .iter()
+        .map(|r| (r.iter().sum::<f64>() / k as f64 - grand).powi(2))
+        .sum::<f64>()
+        * k as f64;
+    let ss_total: f64 = y.iter().flatten().map(|v| (v - grand).powi(2)).sum();
+    let ss_error = ss_total - ss_effect - ss_subject;
+    let df_effect = (k - 1) as f64;
+    let df_error = ((k - 1) * (n - 1)) as f64;
+    if ss_error <= 1e-12 * ss_total.max(1e-300) {
+        return None;
+    }
+    let f = (ss_effect / df_effect) / (ss_error / df_error);
+    Some(Anova {
+        f,
+        df_effect,
+        df_error,
+        p: f_sf(f, df_effect, df_error),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, rel: f64) {
+        assert!(
+            (a - b).abs() <= rel * b.abs().max(1e-300),
+            "{a} vs {b} (relative {})",
+            (a - b).abs() / b.abs()
+        );
+    }
+
+    #[test]
+    fn ln_gamma_matches_known_values() {
+        // ln Γ(n) = ln (n-1)!
+        assert!(ln_gamma(1.0).abs() < 1e-14);
+        close(ln_gamma(5.0), 24f64.ln(), 1e-13);
+        close(ln_gamma(20.5), 40.831_500_974_530_8, 1e-13); // scipy.special.gammaln(20.5)
+        close(ln_gamma(0.5), std::f64::consts::PI.sqrt().ln(), 1e-13);
+    }
+
+    #[test]
+    fn f_tail_matches_scipy() {
+        // scipy.stats.f.sf(4.2, 1, 11), f.sf(2.5, 2, 22), f.sf(10.0, 1, 3), f.sf(0.3, 3, 40)
+        for (f, d1, d2, want) in [
+            (4.2, 1.0, 11.0, SCIPY_F[0]),
+            (2.5, 2.0, 22.0, SCIPY_F[1]),
+            (10.0, 1.0, 3.0, SCIPY_F[2]),
+            (0.3, 3.0, 40.0, SCIPY_F[3]),
+        ] {
+            close(f_sf(f, d1, d2), want, 1e-9);
+        }
+    }
+
+    #[test]
+    fn binomial_test_matches_scipy() {
+        // scipy.stats.binomtest(k, n, p, alternative='two-sided').pvalue
+        for ((k, n, p), want) in [(7, 30, 0.15), (0, 30, 0.15), (12, 20, 0.5), (29, 30, 0.6)]
+            .into_iter()
+            .zip(SCIPY_BINOM)
+        {
+            close(binom_test_two_sided(k, n, p), want, 1e-9);
+        }
+        assert_eq!(binom_test_two_sided(15, 30, 0.5), 1.0);
+        assert_eq!(binom_pmf(0, 5, 0.0), 1.0);
+    }
+
+    #[test]
+    fn repeated_measures_anova_matches_statsmodels() {
+        // statsmodels.stats.anova.AnovaRM on this table (subject, level, value).
+        let y = vec![
+            vec![0.10, 0.40],
+            vec![0.20, 0.35],
+            vec![0.05, 0.50],
+            vec![0.30, 0.30],
+            vec![0.15, 0.45],
+        ];
+        let a = rm_anova(&y).unwrap();
+        close(a.f, STATSMODELS_RM[0], 1e-9);
+        assert_eq!((a.df_effect, a.df_error), (1.0, 4.0));
+        close(a.p, STATSMODELS_RM[1], 1e-9);
+        let three = vec![
+            vec![3.0, 5.0, 4.0],
+            vec![2.0, 6.0, 5.0],
+            vec![4.0, 7.0, 4.0],
+            vec![3.0, 5.0, 6.0],
+        ];
+        let b = rm_anova(&three).unwrap();
+        close(b.f, STATSMODELS_RM[2], 1e-9);
+        assert_eq!((b.df_effect, b.df_error), (2.0, 6.0));
+        close(b.p, STATSMODELS_RM[3], 1e-9);
+        assert!(rm_anova(&[vec![1.0, 2.0], vec![1.0, 2.0]]).is_none());
+        assert!(rm_anova(&[vec![1.0, 2.0]]).is_none());
+    }
+
+    // Computed with SciPy 1.17.1 / statsmodels (scripts/study_stats_reference.py prints them).
+    const SCIPY_F: [f64; 4] = [
+        0.06504396830833853,
+        0.10511097952893517,
+        0.05078186628649377,
+        0.8251829583499303,
+    ];
+    const SCIPY_BINOM: [f64; 4] = [
+        0.2006098593888284,
+        0.01728839479434434,
+        0.5034446716308594,
+        6.0671251836577095e-06,
+    ];
+    const STATSMODELS_RM: [f64; 4] = [
+        9.846153846153847,
+        0.034919706674539024,
+        7.971428571428573,
+        0.02044439315795897,
+    ];
+}
