@@ -14,6 +14,7 @@ use crate::agent::copilot::Copilot;
 use crate::experiments::EpisodeRecord;
 use crate::pilots::{Pilot, PilotKind};
 use crate::sim::{Env, Outcome, SceneKind, make_env};
+use crate::study::Trajectory;
 
 const LANDER_COPILOT: &[u8] = include_bytes!("../assets/copilots/lander-noop.safetensors");
 const QUADROTOR_COPILOT: &[u8] = include_bytes!("../assets/copilots/quadrotor-noop.safetensors");
@@ -118,6 +119,18 @@ pub struct Keys {
 }
 
 impl Keys {
+    /// The keys as the bits a study record stores: 1 left, 2 right, 4 up, 8 down,
+    /// 16 explicit no-op, 32 yaw left, 64 yaw right.
+    pub fn bits(self) -> u8 {
+        u8::from(self.left)
+            | u8::from(self.right) << 1
+            | u8::from(self.up) << 2
+            | u8::from(self.down) << 3
+            | u8::from(self.noop) << 4
+            | u8::from(self.yaw_left) << 5
+            | u8::from(self.yaw_right) << 6
+    }
+
     pub fn any(self) -> bool {
         self.left
             || self.right
@@ -220,6 +233,14 @@ pub struct Game {
     /// Whether to learn from episodes (on unless the page turns it off).
     pub learning: bool,
     paused_between: f64,
+    /// Seconds a finished episode stays on screen before the next one starts.
+    pub between_episodes: f64,
+    /// Whether to keep every step of the running episode in [`Game::steps`] (studies do).
+    pub record_steps: bool,
+    /// The running (or just finished) episode's steps, when `record_steps` is on.
+    pub steps: Trajectory,
+    /// The caller's clock (ms), stamped on recorded steps; the game never reads a clock.
+    pub clock_ms: f64,
 }
 
 /// Seconds the finished episode stays on screen before the next one starts.
@@ -235,6 +256,18 @@ impl Game {
         copilot: Copilot,
         seed: u64,
     ) -> Result<Self, String> {
+        Game::with_env(make_env(scene), mode, alpha, copilot, seed)
+    }
+
+    /// A game on a scene built by the caller (a study's episode time limit, for one).
+    pub fn with_env(
+        mut env: Box<dyn Env>,
+        mode: Mode,
+        alpha: f32,
+        copilot: Copilot,
+        seed: u64,
+    ) -> Result<Self, String> {
+        let scene = env.kind();
         let pilot = match mode {
             Mode::Simulated(k) | Mode::SimulatedCopilot(k) => {
                 Some(k.make(scene).map_err(|e| e.to_string())?)
@@ -244,7 +277,6 @@ impl Game {
         if !(0.0..=1.0).contains(&alpha) {
             return Err(format!("alpha must be in [0, 1], got {alpha}"));
         }
-        let mut env = make_env(scene);
         let obs = env.reset(seed);
         let mut g = Game {
             scene,
@@ -269,6 +301,10 @@ impl Game {
             trace: Vec::new(),
             learning: true,
             paused_between: 0.0,
+            between_episodes: BETWEEN_EPISODES,
+            record_steps: false,
+            steps: Trajectory::default(),
+            clock_ms: 0.0,
         };
         g.start_episode();
         Ok(g)
@@ -296,6 +332,20 @@ impl Game {
         self.feedback = 0.0;
         self.overrides = 0;
         self.trace.clear();
+        self.steps.clear();
+    }
+
+    /// Starts episode `episode` now (a resumed study block), dropping the running one.
+    pub fn restart_at(&mut self, episode: u32) {
+        self.episode = episode;
+        self.paused_between = 0.0;
+        self.acc = 0.0;
+        self.start_episode();
+    }
+
+    /// Whether the game is waiting between episodes (the last one shown, training done).
+    pub fn between(&self) -> bool {
+        self.paused_between > 0.0 && self.pending_updates == 0
     }
 
     pub fn training(&self) -> TrainStatus {
@@ -384,6 +434,16 @@ impl Game {
         } else {
             (pilot_action, None)
         };
+        if self.record_steps {
+            let t = &mut self.steps;
+            t.t_ms.push(self.clock_ms);
+            t.obs.push(self.obs.clone());
+            t.pilot.push(pilot_action as u8);
+            t.action.push(action as u8);
+            t.overrode.push(assisted && action != pilot_action);
+            t.keys.push(keys.bits());
+            t.alpha.push(if assisted { alpha } else { 0.0 });
+        }
         let step = self.env.step(action);
         self.general += f64::from(step.reward.general);
         self.feedback += f64::from(step.reward.feedback);
@@ -416,7 +476,7 @@ impl Game {
             self.loss_sum = 0.0;
             self.loss_n = 0;
         }
-        self.paused_between = BETWEEN_EPISODES;
+        self.paused_between = self.between_episodes.max(1e-3);
         EpisodeRecord {
             episode: self.episode,
             seed: self.episode_seed(),
@@ -578,6 +638,51 @@ mod tests {
             assert!(c.dqn.updates > 0);
         }
         assert!(load_copilot(SceneKind::Lander, b"not weights", None).is_err());
+    }
+
+    #[test]
+    fn recorded_steps_replay_to_the_same_observations() {
+        let env = crate::sim::make_env_limited(SceneKind::Lander, Some(120));
+        let mut g = Game::with_env(
+            env,
+            Mode::HumanCopilot,
+            0.6,
+            shipped_copilot(SceneKind::Lander),
+            5,
+        )
+        .unwrap();
+        g.record_steps = true;
+        g.restart_at(2);
+        let keys = Keys {
+            up: true,
+            ..Keys::default()
+        };
+        let mut finished = None;
+        for i in 0..2_000 {
+            g.clock_ms = f64::from(i) * 16.0;
+            let r = g.frame(
+                1.0 / 60.0,
+                if i % 3 == 0 { keys } else { Keys::default() },
+                0,
+            );
+            if let Some(f) = r.finished {
+                finished = Some(f);
+                break;
+            }
+        }
+        let f = finished.expect("the 120-tick limit ends the episode");
+        assert_eq!(f.episode, 2);
+        let t = &g.steps;
+        assert_eq!(t.len(), f.steps as usize);
+        assert!(t.keys.contains(&4) && t.keys.contains(&0));
+        assert!(t.alpha.iter().all(|&a| a == 0.0 || a == 0.6));
+        let mut env = crate::sim::make_env_limited(SceneKind::Lander, Some(120));
+        let mut obs = env.reset(f.seed);
+        for (o, &a) in t.obs.iter().zip(&t.action) {
+            assert_eq!(*o, obs);
+            obs = env.step(usize::from(a)).obs;
+        }
+        assert_eq!(env.outcome(), Some(f.outcome));
     }
 
     #[test]

@@ -4,6 +4,7 @@
 mod experiments;
 mod plot;
 mod render;
+mod study;
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
@@ -105,6 +106,13 @@ enum Command {
         #[arg(long, default_value = "")]
         actions: String,
     },
+    /// Check a study file and, optionally, a participant URL's parameters; print the orders.
+    CheckStudy(study::CheckArgs),
+    /// Analyse exported study sessions: rates, RM-ANOVA, binomial tests, questionnaires,
+    /// figures.
+    Analyze(study::AnalyzeArgs),
+    /// Receive study uploads over HTTP (POST /upload) and store them as files.
+    Receive(study::ReceiveArgs),
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -166,6 +174,9 @@ pub fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::CheckStudy(a) => study::check(a),
+        Command::Analyze(a) => study::analyze(a),
+        Command::Receive(a) => study::receive(a),
         Command::Play {
             scene,
             policy,

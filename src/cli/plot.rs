@@ -106,3 +106,153 @@ pub fn line_chart(
     root.present().map_err(|e| err(&e))?;
     Ok(())
 }
+
+/// Grouped bars with standard-error whiskers: one group per label, one bar per series.
+/// `series[i].1[g]` is (mean, standard error) of series i in group g.
+pub fn grouped_bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    groups: &[String],
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let top = series
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|(m, se)| m + se.max(0.0)))
+        .fold(0.0f64, f64::max)
+        .max(0.1)
+        * 1.15;
+    let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let n = groups.len().max(1);
+    let labels = groups.to_vec();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..n as f64, 0.0..top)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n * 2 + 1)
+        .x_label_formatter(&|x| {
+            let g = x.floor() as usize;
+            if (x - g as f64 - 0.5).abs() < 1e-6 && g < labels.len() {
+                labels[g].clone()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc(y_label)
+        .draw()
+        .map_err(|e| err(&e))?;
+    let k = series.len().max(1) as f64;
+    let width = 0.8 / k;
+    for (i, (name, values)) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        for (g, &(m, se)) in values.iter().enumerate() {
+            let x0 = g as f64 + 0.1 + width * i as f64;
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x0, 0.0), (x0 + width * 0.9, m)],
+                    colour.filled(),
+                )))
+                .map_err(|e| err(&e))?;
+            let xm = x0 + width * 0.45;
+            let se = if se.is_finite() { se } else { 0.0 };
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(xm, (m - se).max(0.0)), (xm, m + se)],
+                    BLACK.stroke_width(2),
+                )))
+                .map_err(|e| err(&e))?;
+        }
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+            .map_err(|e| err(&e))?
+            .label(name.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Paths in the plane (one colour per group), over a reference polyline such as terrain.
+pub fn paths_chart(
+    path: &Path,
+    title: &str,
+    background: &[(f64, f64)],
+    groups: &[(String, Vec<Vec<(f64, f64)>>)],
+) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let all = background
+        .iter()
+        .chain(groups.iter().flat_map(|(_, ps)| ps.iter().flatten()));
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in all {
+        if x.is_finite() && y.is_finite() {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+    }
+    if x0 >= x1 || y0 >= y1 {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let root = SVGBackend::new(path, (800, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| err(&e))?;
+    if !background.is_empty() {
+        chart
+            .draw_series(LineSeries::new(
+                background.iter().copied(),
+                RGBColor(90, 90, 90).stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?;
+    }
+    for (i, (name, ps)) in groups.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        for p in ps {
+            chart
+                .draw_series(LineSeries::new(
+                    p.iter().copied(),
+                    colour.mix(0.6).stroke_width(1),
+                ))
+                .map_err(|e| err(&e))?;
+        }
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(|e| err(&e))?
+            .label(name.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
