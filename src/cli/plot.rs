@@ -186,12 +186,15 @@ pub fn grouped_bars(
     Ok(())
 }
 
+/// A named group of paths in the plane.
+pub type PathGroup = (String, Vec<Vec<(f64, f64)>>);
+
 /// Paths in the plane (one colour per group), over a reference polyline such as terrain.
 pub fn paths_chart(
     path: &Path,
     title: &str,
     background: &[(f64, f64)],
-    groups: &[(String, Vec<Vec<(f64, f64)>>)],
+    groups: &[PathGroup],
 ) -> Result<()> {
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let all = background

@@ -30,7 +30,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?;
     let def = StudyDef::parse(&text).with_context(|| format!("{}", args.file.display()))?;
-    let params = query_pairs(&args.params);
+    let params = shared_autonomy::study::query_pairs(&args.params);
     let def = def.with_params(&params)?;
     let participant = params
         .iter()
@@ -74,43 +74,6 @@ pub fn check(args: CheckArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn query_pairs(q: &str) -> Vec<(String, String)> {
-    q.trim_start_matches('?')
-        .split('&')
-        .filter(|p| !p.is_empty())
-        .map(|p| {
-            let (k, v) = p.split_once('=').unwrap_or((p, ""));
-            (percent_decode(k), percent_decode(v))
-        })
-        .collect()
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        match b[i] {
-            b'+' => out.push(b' '),
-            b'%' if i + 2 < b.len() => {
-                match std::str::from_utf8(&b[i + 1..i + 3])
-                    .ok()
-                    .and_then(|h| u8::from_str_radix(h, 16).ok())
-                {
-                    Some(v) => {
-                        out.push(v);
-                        i += 2;
-                    }
-                    None => out.push(b'%'),
-                }
-            }
-            c => out.push(c),
-        }
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 #[derive(clap::Args)]
@@ -265,7 +228,7 @@ fn figures(a: &SceneAnalysis, out: &Path) -> Result<()> {
                 .collect()
         })
         .unwrap_or_default();
-    let groups: Vec<(String, Vec<Vec<(f64, f64)>>)> = Condition::ALL
+    let groups: Vec<plot::PathGroup> = Condition::ALL
         .into_iter()
         .map(|c| {
             (
@@ -277,7 +240,7 @@ fn figures(a: &SceneAnalysis, out: &Path) -> Result<()> {
                     .collect(),
             )
         })
-        .filter(|(_, v): &(String, Vec<_>)| !v.is_empty())
+        .filter(|g: &plot::PathGroup| !g.1.is_empty())
         .collect();
     plot::paths_chart(
         &out.join(format!("{scene}-trajectories.svg")),
@@ -446,18 +409,4 @@ fn store(dir: &Path, s: &Session, original: &str, single: bool) -> Result<PathBu
         return Ok(name);
     }
     bail!("could not find a free file name in {}", sub.display())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn query_strings_decode() {
-        let q = query_pairs("?episodes=2&consent=Hello+there%21&x");
-        assert_eq!(q[0], ("episodes".into(), "2".into()));
-        assert_eq!(q[1].1, "Hello there!");
-        assert_eq!(q[2], ("x".into(), String::new()));
-        assert_eq!(percent_decode("100%"), "100%");
-    }
 }

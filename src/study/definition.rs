@@ -546,7 +546,7 @@ fn param_value(key: &str, raw: &str) -> Result<Value, String> {
                     .map_err(|_| format!("'{raw}' is not a number"))?;
                 serde_json::Number::from_f64(n)
                     .map(|num| {
-                        if n.fract() == 0.0 && n >= 0.0 && n < 9.0e15 {
+                        if n.fract() == 0.0 && (0.0..9.0e15).contains(&n) {
                             Value::from(n as u64)
                         } else {
                             Value::Number(num)

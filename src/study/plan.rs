@@ -67,7 +67,7 @@ pub fn order(def: &StudyDef, number: u64) -> Vec<Condition> {
     match def.counterbalance {
         Counterbalance::Fixed => c.clone(),
         Counterbalance::Alternate => {
-            if number % 2 == 0 {
+            if number.is_multiple_of(2) {
                 c.clone()
             } else {
                 c.iter().rev().copied().collect()
@@ -159,15 +159,21 @@ impl Plan {
             .count()
     }
 
-    /// The seed of an episode: the same condition and episode index get the same terrain for
-    /// every participant whatever the order, so conditions are compared on equal ground;
-    /// practice draws its own.
-    pub fn episode_seed(&self, block: &Block, episode: u32) -> u64 {
+    /// The seed a block's games count episodes from: the same condition gets the same seeds
+    /// for every participant whatever the order, so conditions are compared on equal
+    /// ground; practice draws its own.
+    pub fn block_seed(&self, block: &Block) -> u64 {
         let tag = match block.kind {
             BlockKind::Practice => 0x5052_4143,
             BlockKind::Test => 0x1000 + block.condition as u64,
         };
-        crate::experiments::episode_seed(self.seed ^ (tag << 20), episode)
+        self.seed ^ (tag << 20)
+    }
+
+    /// The seed of an episode (what [`crate::game::Game`] draws for episode `episode` of a
+    /// game seeded with [`Plan::block_seed`]).
+    pub fn episode_seed(&self, block: &Block, episode: u32) -> u64 {
+        crate::experiments::episode_seed(self.block_seed(block), episode)
     }
 
     /// The stage a session is at, from what it has recorded.

@@ -226,7 +226,8 @@ impl Session {
         Ok(s)
     }
 
-    fn check(&self) -> Result<(), StudyError> {
+    /// The consistency checks [`Session::parse`] runs (for a record assembled from parts).
+    pub fn check(&self) -> Result<(), StudyError> {
         self.study.validate()?;
         let plan = super::plan::Plan::new(&self.study, self.participant_number);
         if plan.order != self.order {

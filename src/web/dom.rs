@@ -46,6 +46,13 @@ pub fn loaded() {
     }
 }
 
+/// Hides the loading text for a page without the game (the researcher page).
+pub fn loaded_plain() {
+    if let Ok(e) = by_id("loading") {
+        let _ = e.set_attribute("style", "display:none");
+    }
+}
+
 pub fn message(text: &str) {
     if let Ok(e) = by_id("message") {
         e.set_text_content(Some(text));

@@ -6,7 +6,9 @@
 //! parameters or a bad weights file show a message and change nothing.
 
 mod dom;
+mod idb;
 mod storage;
+mod study;
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -15,7 +17,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 use crate::agent::weights;
-use crate::game::{Game, Keys, Mode, load_copilot, shipped_copilot};
+use crate::game::{FrameReport, Game, Keys, Mode, load_copilot, shipped_copilot};
 use crate::render::{Exhaust, Renderer, draw};
 use crate::sim::SceneKind;
 
@@ -225,6 +227,8 @@ struct App {
     /// Frames presented, and the last reason a frame was skipped (for the tests).
     presented: u64,
     skipped: &'static str,
+    /// Study mode: the protocol drives the game (`?study=NAME`).
+    study: Option<study::StudyRun>,
 }
 
 /// Milliseconds of training per frame at most: with the frame's own work this stays well
@@ -250,7 +254,20 @@ impl App {
         self.last_time = Some(t);
         self.fit_canvas();
         let mut trained = false;
-        let mut report = self.game.frame(dt, self.keys, UPDATES_PER_CHUNK);
+        // In a study the scene steps only while a block is played; training still runs.
+        let may_step = self.study.as_ref().is_none_or(|s| s.playing);
+        let mut report = if may_step || self.game.training().pending > 0 {
+            self.game.clock_ms = start;
+            let dt = if may_step { dt } else { 0.0 };
+            self.game.frame(dt, self.keys, UPDATES_PER_CHUNK)
+        } else {
+            FrameReport::default()
+        };
+        if let Some(r) = report.finished.clone()
+            && self.study.is_some()
+        {
+            self.study_episode_finished(r);
+        }
         while report.updates > 0 {
             trained = true;
             self.trained_since_save = true;
@@ -266,7 +283,7 @@ impl App {
         if report.finished.is_some() {
             self.exhaust.clear();
         }
-        if self.trained_since_save && self.game.training().pending == 0 {
+        if self.trained_since_save && self.game.training().pending == 0 && self.study.is_none() {
             self.trained_since_save = false;
             storage::save_copilot(self.game.scene, &self.game.copilot);
         }
@@ -275,6 +292,9 @@ impl App {
             self.exhaust.update(&view, dt as f32);
         }
         self.draw(&view);
+        if self.study.is_some() {
+            self.study_after_frame();
+        }
         if self.hud_countdown == 0 {
             self.hud();
             self.hud_countdown = 6;
@@ -388,7 +408,30 @@ impl App {
 }
 
 async fn run() -> Result<(), String> {
-    let s = settings()?;
+    let search = window()
+        .location()
+        .search()
+        .map_err(|_| "cannot read the URL")?;
+    let params = crate::study::query_pairs(&search);
+    if params.iter().any(|(k, _)| k == "researcher") {
+        return study::researcher().await;
+    }
+    let prepared = if params.iter().any(|(k, _)| k == "study") {
+        Some(study::prepare(&search).await.map_err(|e| {
+            format!("This study link cannot start (a message for the researcher): {e}")
+        })?)
+    } else {
+        None
+    };
+    let s = match &prepared {
+        Some(p) => Settings {
+            scene: p.run.session.study.scene,
+            mode: Mode::Human,
+            alpha: p.run.session.study.alpha,
+            seed: p.run.session.study.seed,
+        },
+        None => settings()?,
+    };
     let canvas: web_sys::HtmlCanvasElement = by_id("game")?
         .dyn_into()
         .map_err(|_| "#game is not a canvas")?;
@@ -396,20 +439,15 @@ async fn run() -> Result<(), String> {
     canvas.set_width(((canvas.client_width().max(1) as f64) * ratio) as u32);
     canvas.set_height(((canvas.client_height().max(1) as f64) * ratio) as u32);
     let gpu = gpu(canvas.clone()).await?;
-    let (copilot, source) = match storage::load_copilot(s.scene) {
-        Ok(Some(c)) => (c, "saved in this browser"),
-        Ok(None) => (
-            shipped_copilot(s.scene),
-            "shipped (pretrained with the no-op pilot)",
-        ),
-        Err(e) => {
-            dom::message(&format!(
-                "The copilot saved in this browser could not be read ({e}); using the shipped one."
-            ));
-            (
-                shipped_copilot(s.scene),
-                "shipped (pretrained with the no-op pilot)",
-            )
+    let (prepared, note) = match prepared {
+        Some(p) => (Some((p.run, p.copilot)), p.note),
+        None => (None, None),
+    };
+    let (copilot, source, study_run) = match prepared {
+        Some((run, copilot)) => (copilot, "the study's", Some(run)),
+        None => {
+            let (c, s) = free_play_copilot(s.scene);
+            (c, s, None)
         }
     };
     let game = Game::new(s.scene, s.mode, s.alpha, copilot, s.seed)?;
@@ -429,13 +467,32 @@ async fn run() -> Result<(), String> {
         trained_since_save: false,
         presented: 0,
         skipped: "",
+        study: study_run,
     }));
     install_keyboard(&app)?;
     install_buttons(&app)?;
     install_test_hooks(&app)?;
+    if app.borrow().study.is_some() {
+        study::install(&app, note)?;
+    }
     dom::loaded();
     start_loop(app);
     Ok(())
+}
+
+/// The copilot free play starts from: the one saved in this browser, else the shipped one.
+fn free_play_copilot(scene: SceneKind) -> (crate::agent::copilot::Copilot, &'static str) {
+    const SHIPPED: &str = "shipped (pretrained with the no-op pilot)";
+    match storage::load_copilot(scene) {
+        Ok(Some(c)) => (c, "saved in this browser"),
+        Ok(None) => (shipped_copilot(scene), SHIPPED),
+        Err(e) => {
+            dom::message(&format!(
+                "The copilot saved in this browser could not be read ({e}); using the shipped one."
+            ));
+            (shipped_copilot(scene), SHIPPED)
+        }
+    }
 }
 
 fn window() -> web_sys::Window {
@@ -482,6 +539,10 @@ fn install_keyboard(app: &Rc<RefCell<App>>) -> Result<(), String> {
                     return;
                 }
                 let mut a = app.borrow_mut();
+                if a.study.as_ref().is_some_and(|s| !s.playing) {
+                    a.keys = Keys::default();
+                    return;
+                }
                 let scene = a.game.scene;
                 if set_key(&mut a.keys, &e.code(), scene, down) {
                     e.prevent_default();

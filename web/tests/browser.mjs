@@ -6,17 +6,12 @@
 // Prints the frame-time figures and time to first frame; exits non-zero on the first failure.
 
 import { chromium } from 'playwright-core';
-import { createServer } from 'node:http';
-import { readFile, mkdtemp, writeFile } from 'node:fs/promises';
+import { mkdtemp, writeFile } from 'node:fs/promises';
 import { execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
-import { join, extname, resolve } from 'node:path';
+import { join } from 'node:path';
+import { SA, CHROMIUM, BASE_ARGS, serve, check, waitFor, open } from './common.mjs';
 
-const DIST = resolve(process.env.SA_DIST ?? 'dist');
-const SA = resolve(process.env.SA_BIN ?? 'target/release/sa');
-const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
-const BASE_ARGS = ['--headless', '--no-sandbox', '--disable-background-networking',
-  '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'];
 const BACKENDS = [
   // Headless Chromium shows a SwiftShader WebGPU canvas as blank in screenshots and in
   // toDataURL, so on WebGPU the test checks that frames are presented without errors and
@@ -25,50 +20,6 @@ const BACKENDS = [
     args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-unsafe-swiftshader'] },
   { name: 'webgl2', expect: 'Gl', pixels: true, args: ['--enable-unsafe-swiftshader'] },
 ];
-const MIME = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm',
-  '.css': 'text/css', '.json': 'application/json' };
-
-function serve() {
-  const server = createServer(async (req, res) => {
-    const path = decodeURIComponent(new URL(req.url, 'http://x').pathname);
-    // Served under a sub-path, as on a static host.
-    let rel = path.replace(/^\/sub\/study\//, '/');
-    if (rel.endsWith('/')) rel += 'index.html';
-    try {
-      const body = await readFile(join(DIST, rel));
-      res.writeHead(200, { 'content-type': MIME[extname(rel)] ?? 'application/octet-stream' });
-      res.end(body);
-    } catch {
-      res.writeHead(404); res.end('not found');
-    }
-  });
-  return new Promise((ok) => server.listen(0, '127.0.0.1', () => ok(server)));
-}
-
-function check(cond, what) {
-  if (!cond) throw new Error(`FAILED: ${what}`);
-  console.log(`  ok: ${what}`);
-}
-
-async function waitFor(page, fn, what, timeout = 60000, arg = undefined) {
-  try {
-    await page.waitForFunction(fn, arg, { timeout, polling: 100 });
-  } catch (e) {
-    const fatal = await page.evaluate(() => document.querySelector('#loading')?.textContent);
-    throw new Error(`timed out waiting for ${what} (page says: ${fatal})`);
-  }
-}
-
-async function open(browser, url, errors) {
-  const page = await browser.newPage({ viewport: { width: 1000, height: 600 }, acceptDownloads: true });
-  page.on('pageerror', (e) => errors.push(String(e)));
-  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
-  await page.goto(url);
-  await waitFor(page, () => document.querySelector('#app.ready') || document.querySelector('#loading.fatal'), 'the game to start');
-  const fatal = await page.evaluate(() => document.querySelector('#loading.fatal')?.textContent);
-  if (fatal) throw new Error(`the page failed: ${fatal}`);
-  return page;
-}
 
 const state = (page) => page.evaluate(() => JSON.parse(window.saState()));
 

@@ -1,0 +1,59 @@
+// Helpers shared by the browser tests: the static server for `dist/` (under a sub-path, as
+// on a static host), Chromium's flags, and small assertion and waiting helpers.
+
+import { createServer } from 'node:http';
+import { readFile } from 'node:fs/promises';
+import { join, extname, resolve } from 'node:path';
+
+export const DIST = resolve(process.env.SA_DIST ?? 'dist');
+export const SA = resolve(process.env.SA_BIN ?? 'target/release/sa');
+export const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
+export const BASE_ARGS = ['--headless', '--no-sandbox', '--disable-background-networking',
+  '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'];
+const MIME = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm',
+  '.css': 'text/css', '.json': 'application/json' };
+
+export function serve() {
+  const server = createServer(async (req, res) => {
+    const path = decodeURIComponent(new URL(req.url, 'http://x').pathname);
+    // Served under a sub-path, as on a static host.
+    let rel = path.replace(/^\/sub\/study\//, '/');
+    if (rel.endsWith('/')) rel += 'index.html';
+    try {
+      const body = await readFile(join(DIST, rel));
+      res.writeHead(200, { 'content-type': MIME[extname(rel)] ?? 'application/octet-stream' });
+      res.end(body);
+    } catch {
+      res.writeHead(404); res.end('not found');
+    }
+  });
+  return new Promise((ok) => server.listen(0, '127.0.0.1', () => ok(server)));
+}
+
+export function check(cond, what) {
+  if (!cond) throw new Error(`FAILED: ${what}`);
+  console.log(`  ok: ${what}`);
+}
+
+export async function waitFor(page, fn, what, timeout = 60000, arg = undefined) {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 100 });
+  } catch (e) {
+    const fatal = await page.evaluate(() => document.querySelector('#loading')?.textContent);
+    throw new Error(`timed out waiting for ${what} (page says: ${fatal})`);
+  }
+}
+
+export async function open(browser, url, errors) {
+  const page = await browser.newPage({ viewport: { width: 1000, height: 600 }, acceptDownloads: true });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  await page.goto(url);
+  await waitFor(page, () => document.querySelector('#app.ready') || document.querySelector('#loading.fatal'), 'the game to start');
+  const fatal = await page.evaluate(() => document.querySelector('#loading.fatal')?.textContent);
+  if (fatal) throw new Error(`the page failed: ${fatal}`);
+  return page;
+}
+
+// WebGL2 on SwiftShader: the flags of the browser tests' WebGL2 run.
+export const WEBGL2_ARGS = ['--enable-unsafe-swiftshader'];

@@ -1,0 +1,176 @@
+// The study, end to end: three simulated participants walk through a short version of the
+// paper's protocol (1 practice episode, 2 per condition) with scripted key presses; one
+// reloads the page in the middle of a block and must lose nothing; each completes, exports
+// and uploads to the reference receiver (`sa receive`); a fourth upload fails and the page
+// offers the download; bad study links are refused; the researcher page exports every
+// session; and `sa analyze` reads the uploads and replays every episode bit for bit.
+//
+//   node web/tests/study.mjs            (SA_BIN: the native `sa`, default target/release/sa)
+
+import { chromium } from 'playwright-core';
+import { mkdtemp, readFile, readdir } from 'node:fs/promises';
+import { spawn, execFileSync } from 'node:child_process';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { SA, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
+
+const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
+
+function startReceiver(dir) {
+  const child = spawn(SA, ['receive', '--port', '0', '--dir', dir], { stdio: ['ignore', 'pipe', 'inherit'] });
+  return new Promise((ok, fail) => {
+    let out = '';
+    child.stdout.on('data', (d) => {
+      out += d;
+      const m = out.match(/at (http:\/\/\S+\/upload)/);
+      if (m) ok({ child, url: m[1] });
+    });
+    child.on('exit', (code) => fail(new Error(`sa receive exited (${code})`)));
+  });
+}
+
+/// Plays through whatever stage the page is at until the study is complete. `onState` may
+/// act on a state (the reload) and returns a new page to continue with, or nothing.
+async function walk(page, who, onState) {
+  for (let guard = 0; guard < 400; guard++) {
+    const s = await study(page);
+    const next = onState ? await onState(page, s) : null;
+    if (next) { page = next; continue; }
+    const stage = s.stage.stage;
+    if (stage === 'complete') return page;
+    if (stage === 'consent') await page.click('#study-consent');
+    else if (stage === 'instructions') await page.click('#study-instructed');
+    else if (stage === 'questionnaire') {
+      // Submitting with nothing answered is refused and says what is missing.
+      await page.click('#study-submit');
+      await waitFor(page, () => /Please answer/.test(document.querySelector('#study-form-error')?.textContent ?? ''), 'the missing-answers message');
+      const names = await page.$$eval('#study-form input[type=radio]', (els) => [...new Set(els.map((e) => e.name))]);
+      for (const [i, n] of names.entries()) await page.check(`input[name="${n}"][value="${1 + ((who + i) % 7)}"]`);
+      const boxes = await page.$$('#study-form textarea');
+      for (const b of boxes) await b.fill(`participant ${who}, notes, with "quotes"`);
+      await page.click('#study-submit');
+    } else if (stage === 'block' && !s.playing) {
+      await page.waitForSelector('#study-start:not([disabled])', { timeout: 30000 });
+      await page.click('#study-start');
+    } else if (stage === 'block') {
+      // Scripted flying: bursts of main engine and steering, different per participant.
+      await page.keyboard.down('ArrowUp');
+      if (who % 2) await page.keyboard.down('ArrowLeft');
+      await page.waitForTimeout(150 + 40 * who);
+      await page.keyboard.up('ArrowLeft');
+      await page.keyboard.up('ArrowUp');
+      await page.waitForTimeout(120);
+      continue;
+    }
+    await page.waitForTimeout(100);
+  }
+  throw new Error(`participant ${who} did not finish`);
+}
+
+const server = await serve();
+const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
+const work = await mkdtemp(join(tmpdir(), 'sa-study-'));
+const uploads = join(work, 'uploads');
+const receiver = await startReceiver(uploads);
+const browser = await chromium.launch({ executablePath: CHROMIUM, args: [...BASE_ARGS, ...WEBGL2_ARGS] });
+// One browser profile for everyone, as on a lab machine: the researcher page must see every
+// session stored there.
+const ctx = await browser.newContext({ viewport: { width: 1000, height: 600 }, acceptDownloads: true });
+const errors = [];
+let failed = false;
+try {
+  const short = `study=lander-paper&practice=1&episodes=2&max_steps=60&pause_blocks=0.3&pause_episodes=0.2&completion_code=TEST-CODE`;
+  const orders = [];
+  for (const who of [1, 2, 3]) {
+    console.log(`\n== participant P${who}`);
+    const url = `${base}?${short}&participant=P${who}&upload_url=${encodeURIComponent(receiver.url)}`;
+    let page = await open(ctx, url, errors);
+    let reloaded = false;
+    page = await walk(page, who, async (p, s) => {
+      // P2 reloads in the middle of its second test block, after its second episode there.
+      if (who !== 2 || reloaded || s.stage.stage !== 'block' || s.stage.block !== 2 || s.stage.episode !== 1 || !s.playing) return null;
+      await waitFor(p, () => JSON.parse(window.saStudy()).pending_writes === 0, 'the writes to commit');
+      const before = await study(p);
+      await p.reload();
+      await waitFor(p, () => document.querySelector('#app.ready') && window.saStudy, 'the page to come back');
+      const after = await study(p);
+      check(after.resumed && after.visits === 2, `the reloaded page resumed the session (visit ${after.visits})`);
+      check(after.episodes === before.episodes && after.answers === before.answers,
+        `nothing recorded was lost (${after.episodes} episodes, ${after.answers} answers)`);
+      check(after.stage.block === 2 && after.stage.episode === 1, `it continues at block 2, episode 2 (${JSON.stringify(after.stage)})`);
+      reloaded = true;
+      return p;
+    });
+    if (who === 2) check(reloaded, 'the reload happened');
+    const s = await study(page);
+    orders.push(s.order.join(' > '));
+    check(s.episodes === 7, `all episodes recorded (${s.episodes})`);
+    check(s.answers === 2, `block and final questionnaires answered (${s.answers})`);
+    check(s.copilots === 2, `copilot weights kept after each assisted block (${s.copilots})`);
+    check(/TEST-CODE/.test(await page.textContent('#study-card')), 'the completion code is shown');
+    await waitFor(page, () => JSON.parse(window.saStudy()).upload === 'confirmed', 'the upload to be confirmed', 60000);
+    check(true, 'the upload was confirmed by the receiver');
+    const dl = page.waitForEvent('download');
+    await page.click('#study-json');
+    const file = join(work, `P${who}.json`);
+    await (await dl).saveAs(file);
+    const exported = JSON.parse(await readFile(file, 'utf8'));
+    check(exported.episodes.length === 7 && exported.episodes[1].trajectory.obs.length === exported.episodes[1].length,
+      'the JSON export holds every episode with its trajectory');
+    await page.close();
+  }
+  check(new Set(orders).size === 3, `counterbalanced orders differ: ${orders.join(' | ')}`);
+
+  console.log('\n== an upload that fails');
+  const offline = `${base}?study=lander-paper&practice=0&episodes=1&conditions=pilot&max_steps=30&participant=P9` +
+    `&upload=${encodeURIComponent(JSON.stringify({ url: 'http://127.0.0.1:9/upload', attempts: 2 }))}`;
+  let page = await open(ctx, offline, errors);
+  page = await walk(page, 9);
+  await waitFor(page, () => JSON.parse(window.saStudy()).upload === 'failed', 'the upload to give up', 60000);
+  check(/download/.test(await page.textContent('#study-upload')), 'a failed upload offers the download');
+  await page.close();
+
+  console.log('\n== bad study links');
+  for (const [q, word] of [['study=lander-paper&episodes=0', 'episodes'], ['study=no-such-study', 'no-such-study'],
+    ['study=lander-paper&alhpa=0.5', 'alhpa']]) {
+    const bad = await ctx.newPage();
+    await bad.goto(`${base}?${q}`);
+    await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');
+    const text = await bad.textContent('#loading');
+    check(text.includes(word) && /researcher/.test(text), `'${q}' is refused: ${text.slice(0, 120)}`);
+    await bad.close();
+  }
+
+  console.log('\n== the researcher page');
+  const r = await ctx.newPage();
+  await r.goto(`${base}?researcher`);
+  await r.waitForSelector('#all-json', { timeout: 30000 });
+  const rows = await r.$$eval('#researcher tr', (els) => els.length - 1);
+  check(rows === 4, `it lists the 4 stored sessions (${rows})`);
+  const dl = r.waitForEvent('download');
+  await r.click('#all-json');
+  const all = join(work, 'all.json');
+  await (await dl).saveAs(all);
+  check(JSON.parse(await readFile(all, 'utf8')).length === 4, 'export all holds 4 sessions');
+  await r.close();
+
+  console.log('\n== the analysis');
+  const stored = await readdir(join(uploads, 'lander-paper'));
+  check(stored.filter((f) => f.endsWith('.json')).length === 3, `the receiver stored 3 uploads (${stored.join(', ')})`);
+  const out = execFileSync(SA, ['analyze', uploads, join(work, 'P1.json'), '--out', join(work, 'analysis')]).toString();
+  console.log(out.split('\n').filter((l) => /ANOVA|success rate:|crash rate:|Replayed/.test(l)).map((l) => `  | ${l}`).join('\n'));
+  check(/# lander \(3 participants/.test(out), 'the analysis reads 3 participants (the duplicate export dropped)');
+  check(/success rate: F\(1, 2\)|success rate: not computable/.test(out), 'it prints the repeated-measures ANOVA');
+  check(/Replayed 18 test episodes through the simulator: 0 did not reproduce/.test(out),
+    'every recorded episode replays natively to the same observations');
+  const unexpected = errors.filter((e) => !/upload|Failed to load resource|net::ERR|no-such-study|episodes|alhpa/.test(e));
+  check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
+} catch (e) {
+  console.error(e.message);
+  failed = true;
+} finally {
+  await browser.close();
+  receiver.child.kill();
+  server.close();
+}
+process.exit(failed ? 1 : 0);
