@@ -3,7 +3,7 @@
 # Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied),
 # native tests (reference images included), the wasm32 golden-hash tests in Node, the
 # experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
-# and WebGL2. `.ci/run` calls this script.
+# and WebGL2, and the whole-study test. `.ci/run` calls this script.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
@@ -38,5 +38,8 @@ printf 'wasm bundle: %s bytes, %s bytes gzipped\n' "$(stat -c %s dist/*.wasm)" "
 step "browser tests (Playwright, headless Chromium, WebGPU and WebGL2)"
 cargo build --release --locked --bin sa
 SA_BIN=target/release/sa node web/tests/browser.mjs
+
+step "study test (Playwright: three participants, a reload, upload to sa receive, sa analyze)"
+SA_BIN=target/release/sa node web/tests/study.mjs
 
 step "all checks passed"
