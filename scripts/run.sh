@@ -4,6 +4,7 @@
 # wasm-bindgen-cli, Trunk, Node packages for wasm-opt). Open the printed URL.
 # URL parameters: scene=lander|quadrotor, mode=human|human-copilot|copilot|laggy|
 # laggy-copilot|noisy|noisy-copilot|sensor|sensor-copilot, alpha=0..1, seed=N.
+# The user study: ?study=lander-paper (see the README's "User studies").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
@@ -12,4 +13,8 @@ ensure_wasm_bindgen_cli
 ensure_node_packages
 ensure_trunk
 step "serving the game at http://127.0.0.1:8080/ (Ctrl-C stops)"
+printf '    the study:          http://127.0.0.1:8080/?study=lander-paper\n'
+printf '    stored sessions:    http://127.0.0.1:8080/?researcher\n'
+printf '    a short study link: http://127.0.0.1:8080/?study=lander-paper&practice=1&episodes=2&participant=P1\n'
+
 exec trunk serve --release --locked "$@"
