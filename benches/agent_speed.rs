@@ -7,11 +7,9 @@
 #[path = "common/mod.rs"]
 mod common;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use shared_autonomy::agent::dqn::{Dqn, DqnConfig};
-use shared_autonomy::agent::replay::Transition;
-use shared_autonomy::sim::rng::SimRng;
+use shared_autonomy::experiments::speed;
 
 const TORCH_LOOP: &str = r#"
 import time, torch
@@ -47,27 +45,10 @@ fn torch_steps_per_second() -> Result<f64, String> {
 }
 
 fn main() {
-    let mut dqn = Dqn::new(14, 6, DqnConfig::default(), 0);
-    let mut rng = SimRng::new(1);
-    for _ in 0..50_000 {
-        let input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
-        let next_input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
-        dqn.observe(Transition {
-            input,
-            action: rng.int_inclusive(0, 5) as u32,
-            reward: rng.uniform(-1.0, 1.0),
-            next_input,
-            done: false,
-        });
-    }
-    dqn.train(200);
-    let start = Instant::now();
-    let mut n = 0u64;
-    while start.elapsed() < Duration::from_secs(3) {
-        dqn.train(100);
-        n += 100;
-    }
-    let ours = n as f64 / start.elapsed().as_secs_f64();
+    let mut dqn = speed::update_bench_dqn();
+    let clock = Instant::now();
+    let now = move || clock.elapsed().as_secs_f64();
+    let ours = speed::update_rate(&mut dqn, &now, 3.0);
     println!("double-DQN update, batch 32, 14-64-64-6, ours:   {ours:>10.0} steps/s");
     match torch_steps_per_second() {
         Ok(t) => {

@@ -11,29 +11,15 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use shared_autonomy::sim::rng::SimRng;
+use shared_autonomy::experiments::speed;
 use shared_autonomy::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
 
 const WINDOW: Duration = Duration::from_secs(3);
 
 fn steps_per_second(env: &mut dyn Env, seed: u64) -> f64 {
-    let mut rng = SimRng::new(seed);
-    let n = env.action_space().len() as i64;
-    let mut episode = seed;
-    env.reset(episode);
-    let mut steps = 0u64;
-    let start = Instant::now();
-    while start.elapsed() < WINDOW {
-        for _ in 0..1000 {
-            let a = rng.int_inclusive(0, n - 1) as usize;
-            if env.step(a).outcome.is_some() {
-                episode += 1;
-                env.reset(episode);
-            }
-            steps += 1;
-        }
-    }
-    steps as f64 / start.elapsed().as_secs_f64()
+    let clock = Instant::now();
+    let now = move || clock.elapsed().as_secs_f64();
+    speed::sim_rate(env, seed, &now, WINDOW.as_secs_f64())
 }
 
 fn resets_per_second(env: &mut dyn Env) -> f64 {

@@ -106,6 +106,14 @@ enum Command {
         #[arg(long, default_value = "")]
         actions: String,
     },
+    /// Simulation steps and copilot updates per second on one core (the page's `saSpeed`
+    /// measures the same work, for the wasm / native ratio).
+    Speed {
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Check a study file and, optionally, a participant URL's parameters; print the orders.
     CheckStudy(study::CheckArgs),
     /// Analyse exported study sessions: rates, RM-ANOVA, binomial tests, questionnaires,
@@ -175,6 +183,22 @@ pub fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::CheckStudy(a) => study::check(a),
+        Command::Speed { seconds, json } => {
+            let clock = std::time::Instant::now();
+            let now = move || clock.elapsed().as_secs_f64();
+            let figures = shared_autonomy::experiments::speed::measure(&now, seconds);
+            if json {
+                println!("{}", serde_json::to_string(&figures)?);
+            } else {
+                println!(
+                    "lander steps/s {:.0}, quadrotor steps/s {:.0}, copilot updates/s (batch 32) {:.0}",
+                    figures.lander_steps_per_s,
+                    figures.quadrotor_steps_per_s,
+                    figures.updates_per_s
+                );
+            }
+            Ok(())
+        }
         Command::Analyze(a) => study::analyze(a),
         Command::Receive(a) => study::receive(a),
         Command::Play {

@@ -5,6 +5,7 @@
 //! input holds the goal, as the optimal pilot's does), and trains after the episode (NFQI)
 //! when asked to.
 
+pub mod speed;
 pub mod stats;
 
 use serde::{Deserialize, Serialize};

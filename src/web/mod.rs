@@ -670,6 +670,14 @@ fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
     );
     set("saTrajectoryHash", hash.as_ref())?;
     hash.forget();
+    // The same work as `sa speed`, on the main thread (blocks it for 3 x `seconds`).
+    let speed = Closure::<dyn Fn(f64) -> String>::new(|seconds: f64| {
+        let now = || now() / 1000.0;
+        serde_json::to_string(&crate::experiments::speed::measure(&now, seconds))
+            .unwrap_or_default()
+    });
+    set("saSpeed", speed.as_ref())?;
+    speed.forget();
     Ok(())
 }
 

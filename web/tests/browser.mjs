@@ -119,9 +119,21 @@ async function runBackend(backend, base, figures) {
     const web = await page.evaluate((a) => window.saTrajectoryHash('lander', 7, a), actions);
     const native = execFileSync(SA, ['hash', '--scene', 'lander', '--seed', '7', `--actions=${actions}`]).toString().trim();
     check(web === native, `trajectory hash in the browser equals the native one (${web})`);
+
+    // 7. Speed of the same work in the page (wasm32) and natively, measured now.
+    if (backend.name === 'webgl2') {
+      const web = JSON.parse(await page.evaluate(() => window.saSpeed(2)));
+      const native = JSON.parse(execFileSync(SA, ['speed', '--seconds', '2', '--json']).toString());
+      const ratio = (k) => (web[k] / native[k]).toFixed(2);
+      figures.speed = { web, native };
+      console.log(`  speed, wasm32 in the page / native: lander steps ${web.lander_steps_per_s.toFixed(0)} / ${native.lander_steps_per_s.toFixed(0)} = ${ratio('lander_steps_per_s')}; ` +
+        `quadrotor steps ${web.quadrotor_steps_per_s.toFixed(0)} / ${native.quadrotor_steps_per_s.toFixed(0)} = ${ratio('quadrotor_steps_per_s')}; ` +
+        `copilot updates ${web.updates_per_s.toFixed(0)} / ${native.updates_per_s.toFixed(0)} = ${ratio('updates_per_s')}`);
+      check(web.updates_per_s > 0 && web.lander_steps_per_s > 0, 'the page measured its speed');
+    }
     await page.close();
 
-    // 7. A bad URL parameter is named on the page and nothing starts.
+    // 8. A bad URL parameter is named on the page and nothing starts.
     const bad = await browser.newPage();
     await bad.goto(`${base}?alpha=2`);
     await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');
