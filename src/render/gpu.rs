@@ -154,3 +154,98 @@ impl Renderer {
         queue.submit([encoder.finish()]);
     }
 }
+
+/// A texture the renderer draws into and the buffer its pixels are copied to, for reading a
+/// frame back (native offscreen rendering, and the page's own pixel check).
+pub struct Readback {
+    pub texture: wgpu::Texture,
+    pub buffer: wgpu::Buffer,
+    pub width: u32,
+    pub height: u32,
+    /// Bytes per row in the buffer: rows are padded to wgpu's 256-byte copy alignment.
+    padded_row: u32,
+}
+
+impl Readback {
+    pub fn new(
+        device: &wgpu::Device,
+        format: wgpu::TextureFormat,
+        width: u32,
+        height: u32,
+    ) -> Self {
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("readback target"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let padded_row = (width * 4).div_ceil(256) * 256;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row * height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Readback {
+            texture,
+            buffer,
+            width,
+            height,
+            padded_row,
+        }
+    }
+
+    /// Draws `frame` into the texture and queues the copy into the buffer; map the buffer
+    /// afterwards and pass its bytes to [`Readback::unpad`].
+    pub fn draw(
+        &self,
+        renderer: &mut Renderer,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        frame: &Frame,
+    ) {
+        let view = self.texture.create_view(&Default::default());
+        renderer.render(device, queue, &view, frame);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        queue.submit([encoder.finish()]);
+    }
+
+    /// The mapped buffer's pixels without the row padding, rows top to bottom.
+    pub fn unpad(&self, data: &[u8]) -> Vec<u8> {
+        let mut pixels = Vec::with_capacity((self.width * self.height * 4) as usize);
+        for row in 0..self.height {
+            let start = (row * self.padded_row) as usize;
+            pixels.extend_from_slice(&data[start..start + (self.width * 4) as usize]);
+        }
+        pixels
+    }
+}

@@ -7,7 +7,7 @@
 use thiserror::Error;
 
 use super::draw::Frame;
-use super::gpu::Renderer;
+use super::gpu::{Readback, Renderer};
 
 #[derive(Debug, Error)]
 pub enum OffscreenError {
@@ -25,11 +25,7 @@ pub struct Offscreen {
     device: wgpu::Device,
     queue: wgpu::Queue,
     renderer: Renderer,
-    texture: wgpu::Texture,
-    buffer: wgpu::Buffer,
-    width: u32,
-    height: u32,
-    padded_row: u32,
+    target: Readback,
     pub adapter_name: String,
 }
 
@@ -54,75 +50,27 @@ impl Offscreen {
             ..Default::default()
         }))
         .map_err(|e| OffscreenError::NoDevice(e.to_string()))?;
-        let texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("offscreen target"),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let padded_row = (width * 4).div_ceil(256) * 256;
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: (padded_row * height) as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let target = Readback::new(&device, FORMAT, width, height);
         let mut renderer = Renderer::new(&device, FORMAT);
         renderer.resize(width, height);
         Ok(Offscreen {
             device,
             queue,
             renderer,
-            texture,
-            buffer,
-            width,
-            height,
-            padded_row,
+            target,
             adapter_name,
         })
     }
 
     pub fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
+        (self.target.width, self.target.height)
     }
 
     /// Draws the frame and reads it back.
     pub fn draw(&mut self, frame: &Frame) -> Result<Vec<u8>, OffscreenError> {
-        let view = self.texture.create_view(&Default::default());
-        self.renderer
-            .render(&self.device, &self.queue, &view, frame);
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.buffer,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([encoder.finish()]);
-        let slice = self.buffer.slice(..);
+        self.target
+            .draw(&mut self.renderer, &self.device, &self.queue, frame);
+        let slice = self.target.buffer.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -133,17 +81,13 @@ impl Offscreen {
         rx.recv()
             .map_err(|e| OffscreenError::Readback(e.to_string()))?
             .map_err(|e| OffscreenError::Readback(e.to_string()))?;
-        let mut pixels = Vec::with_capacity((self.width * self.height * 4) as usize);
-        {
+        let pixels = {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| OffscreenError::Readback(e.to_string()))?;
-            for row in 0..self.height {
-                let start = (row * self.padded_row) as usize;
-                pixels.extend_from_slice(&data[start..start + (self.width * 4) as usize]);
-            }
-        }
-        self.buffer.unmap();
+            self.target.unpad(&data)
+        };
+        self.target.buffer.unmap();
         Ok(pixels)
     }
 }

@@ -184,3 +184,13 @@ pub fn init_controls(scene: SceneKind, mode: &str, alpha: f32, seed: u64) -> Res
         }
     })
 }
+
+/// Resolves after `ms` milliseconds, yielding to the browser's event loop meanwhile.
+pub async fn sleep_ms(ms: i32) {
+    let p = js_sys::Promise::new(&mut |resolve, _| {
+        if let Some(w) = web_sys::window() {
+            let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, ms);
+        }
+    });
+    let _ = wasm_bindgen_futures::JsFuture::from(p).await;
+}

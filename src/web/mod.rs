@@ -678,7 +678,73 @@ fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
     });
     set("saSpeed", speed.as_ref())?;
     speed.forget();
+    let a = app.clone();
+    let pixels = Closure::<dyn Fn() -> js_sys::Promise>::new(move || {
+        let a = a.clone();
+        wasm_bindgen_futures::future_to_promise(async move {
+            let r = pixel_check(&a)
+                .await
+                .unwrap_or_else(|e| format!("error: {e}"));
+            Ok(JsValue::from_str(&r))
+        })
+    });
+    set("saPixelCheck", pixels.as_ref())?;
+    pixels.forget();
     Ok(())
+}
+
+/// Draws the current frame with the page's device into an offscreen texture and reads it
+/// back: the fraction of lit pixels, as JSON. Headless Chromium shows a SwiftShader WebGPU
+/// canvas as blank to screenshots, so on WebGPU this is how the test sees the pixels.
+async fn pixel_check(app: &Rc<RefCell<App>>) -> Result<String, String> {
+    let (device, target) = {
+        let a = app.borrow();
+        let (w, h) = (a.gpu.config.width.min(480), a.gpu.config.height.min(320));
+        let mut renderer = Renderer::new(&a.gpu.device, a.gpu.config.format);
+        renderer.resize(w, h);
+        let target = crate::render::gpu::Readback::new(&a.gpu.device, a.gpu.config.format, w, h);
+        let frame = draw(&a.game.env().view(), Some(&a.exhaust), w, h);
+        target.draw(&mut renderer, &a.gpu.device, &a.gpu.queue, &frame);
+        (a.gpu.device.clone(), target)
+    };
+    let done: Rc<RefCell<Option<Result<(), wgpu::BufferAsyncError>>>> = Rc::default();
+    let d = done.clone();
+    target
+        .buffer
+        .slice(..)
+        .map_async(wgpu::MapMode::Read, move |r| *d.borrow_mut() = Some(r));
+    for _ in 0..500 {
+        let _ = device.poll(wgpu::PollType::Poll);
+        if done.borrow().is_some() {
+            break;
+        }
+        dom::sleep_ms(10).await;
+    }
+    let result = done.borrow_mut().take();
+    match result {
+        Some(Ok(())) => {}
+        Some(Err(e)) => return Err(format!("mapping the readback failed: {e}")),
+        None => return Err("the readback did not complete in 5 s".into()),
+    }
+    let pixels = {
+        let data = target
+            .buffer
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| e.to_string())?;
+        target.unpad(&data)
+    };
+    target.buffer.unmap();
+    let lit = pixels
+        .chunks_exact(4)
+        .filter(|p| u32::from(p[0]) + u32::from(p[1]) + u32::from(p[2]) > 120)
+        .count();
+    Ok(serde_json::json!({
+        "width": target.width,
+        "height": target.height,
+        "lit_fraction": lit as f64 / (pixels.len() / 4).max(1) as f64,
+    })
+    .to_string())
 }
 
 /// The same hash as `sa hash`: reset with `seed`, step the comma-separated actions.

@@ -953,7 +953,7 @@ fn finish(st: &StudyRun) {
                     Err(e) => {
                         web_sys::console::warn_1(&JsValue::from_str(&format!("upload: {e}")));
                         if attempt < up.attempts {
-                            sleep_ms(1000 * (1 << (attempt - 1).min(5))).await;
+                            dom::sleep_ms(1000 * (1 << (attempt - 1).min(5))).await;
                         }
                     }
                 }
@@ -987,17 +987,10 @@ fn finish(st: &StudyRun) {
                     esc(&url)
                 ));
             }
-            sleep_ms(3000).await;
+            dom::sleep_ms(3000).await;
             let _ = window().location().set_href(&url);
         }
     });
-}
-
-async fn sleep_ms(ms: i32) {
-    let p = js_sys::Promise::new(&mut |resolve, _| {
-        let _ = window().set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, ms);
-    });
-    let _ = wasm_bindgen_futures::JsFuture::from(p).await;
 }
 
 async fn post(url: &str, body: &str) -> Result<(), String> {

@@ -57,8 +57,14 @@ async function runBackend(backend, base, figures) {
     check(presented > 10, `frames are presented (${presented})`);
     if (backend.pixels) {
       const frac = await nonBlankFraction(browser, await page.locator('#game').screenshot());
-      check(frac > 0.05, `the canvas is drawn (${(frac * 100).toFixed(1)}% lit pixels)`);
+      check(frac > 0.05, `the canvas is drawn (${(frac * 100).toFixed(1)}% lit pixels in a screenshot)`);
     }
+    // The page's renderer on its own device, read back from an offscreen texture: the pixel
+    // check that also works on WebGPU, whose headless canvas screenshots are blank.
+    const readback = await page.evaluate(() => window.saPixelCheck());
+    check(!readback.startsWith('error'), `the offscreen readback ran (${readback})`);
+    const lit = JSON.parse(readback).lit_fraction;
+    check(lit > 0.05, `the renderer draws on ${backend.expect} (${(lit * 100).toFixed(1)}% lit pixels read back)`);
 
     // 2. The up arrow fires the main engine: vertical speed after 40 ticks, with and without.
     const vyAfter40 = async (hold) => {
