@@ -87,6 +87,10 @@ fn settings() -> Result<Settings, String> {
 }
 
 struct Gpu {
+    /// Kept for the page's lifetime, with the adapter, so nothing the device came from is
+    /// released while it runs.
+    _instance: wgpu::Instance,
+    _adapter: wgpu::Adapter,
     surface: wgpu::Surface<'static>,
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -147,6 +151,8 @@ async fn gpu(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
     let mut renderer = Renderer::new(&device, format);
     renderer.resize(config.width, config.height);
     Ok(Gpu {
+        _instance: instance,
+        _adapter: adapter,
         surface,
         device,
         queue,
@@ -694,18 +700,21 @@ fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
 }
 
 /// Draws the current frame with the page's device into an offscreen texture and reads it
-/// back: the fraction of lit pixels, as JSON. Headless Chromium shows a SwiftShader WebGPU
-/// canvas as blank to screenshots, so on WebGPU this is how the test sees the pixels.
+/// back: the fraction of lit pixels, as JSON. (Headless Chromium shows a SwiftShader WebGPU
+/// canvas as blank to screenshots and `toDataURL`, and rejects this readback's `mapAsync` with
+/// "A valid external Instance reference no longer exists"; on WebGL2, and on WebGPU with a
+/// real GPU, it reads the renderer's pixels.)
 async fn pixel_check(app: &Rc<RefCell<App>>) -> Result<String, String> {
-    let (device, target) = {
+    let (device, target, scope) = {
         let a = app.borrow();
+        let scope = a.gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (w, h) = (a.gpu.config.width.min(480), a.gpu.config.height.min(320));
         let mut renderer = Renderer::new(&a.gpu.device, a.gpu.config.format);
         renderer.resize(w, h);
         let target = crate::render::gpu::Readback::new(&a.gpu.device, a.gpu.config.format, w, h);
         let frame = draw(&a.game.env().view(), Some(&a.exhaust), w, h);
         target.draw(&mut renderer, &a.gpu.device, &a.gpu.queue, &frame);
-        (a.gpu.device.clone(), target)
+        (a.gpu.device.clone(), target, scope)
     };
     let done: Rc<RefCell<Option<Result<(), wgpu::BufferAsyncError>>>> = Rc::default();
     let d = done.clone();
@@ -713,6 +722,9 @@ async fn pixel_check(app: &Rc<RefCell<App>>) -> Result<String, String> {
         .buffer
         .slice(..)
         .map_async(wgpu::MapMode::Read, move |r| *d.borrow_mut() = Some(r));
+    if let Some(e) = scope.pop().await {
+        return Err(format!("drawing the readback frame: {e}"));
+    }
     for _ in 0..500 {
         let _ = device.poll(wgpu::PollType::Poll);
         if done.borrow().is_some() {

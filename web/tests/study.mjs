@@ -2,8 +2,9 @@
 // paper's protocol (1 practice episode, 2 per condition) with scripted key presses; one
 // reloads the page in the middle of a block and must lose nothing; each completes, exports
 // and uploads to the reference receiver (`sa receive`); a fourth upload fails and the page
-// offers the download; bad study links are refused; the researcher page exports every
-// session; and `sa analyze` reads the uploads and replays every episode bit for bit.
+// offers the download; a short quadrotor study runs too; bad study links are refused; the
+// researcher page exports every session; and `sa analyze` reads the uploads and replays
+// every episode bit for bit.
 //
 //   node web/tests/study.mjs            (SA_BIN: the native `sa`, default target/release/sa)
 
@@ -121,6 +122,16 @@ try {
   }
   check(new Set(orders).size === 3, `counterbalanced orders differ: ${orders.join(' | ')}`);
 
+  console.log('\n== the quadrotor study');
+  const quad = `${base}?study=quadrotor-paper&practice=1&episodes=1&max_steps=40&pause_blocks=0.3&pause_episodes=0.2&participant=Q1` +
+    `&upload_url=${encodeURIComponent(receiver.url)}`;
+  let qpage = await open(ctx, quad, errors);
+  qpage = await walk(qpage, 4);
+  const qs = await study(qpage);
+  check(qs.episodes === 4 && qs.answers === 2, `the quadrotor study completes (${qs.episodes} episodes, ${qs.answers} answers)`);
+  await waitFor(qpage, () => JSON.parse(window.saStudy()).upload === 'confirmed', 'the quadrotor upload', 60000);
+  await qpage.close();
+
   console.log('\n== an upload that fails');
   const offline = `${base}?study=lander-paper&practice=0&episodes=1&conditions=pilot&max_steps=30&participant=P9` +
     `&upload=${encodeURIComponent(JSON.stringify({ url: 'http://127.0.0.1:9/upload', attempts: 2 }))}`;
@@ -146,12 +157,12 @@ try {
   await r.goto(`${base}?researcher`);
   await r.waitForSelector('#all-json', { timeout: 30000 });
   const rows = await r.$$eval('#researcher tr', (els) => els.length - 1);
-  check(rows === 4, `it lists the 4 stored sessions (${rows})`);
+  check(rows === 5, `it lists the 5 stored sessions (${rows})`);
   const dl = r.waitForEvent('download');
   await r.click('#all-json');
   const all = join(work, 'all.json');
   await (await dl).saveAs(all);
-  check(JSON.parse(await readFile(all, 'utf8')).length === 4, 'export all holds 4 sessions');
+  check(JSON.parse(await readFile(all, 'utf8')).length === 5, 'export all holds 5 sessions');
   await r.close();
 
   console.log('\n== the analysis');
@@ -162,7 +173,9 @@ try {
   check(/# lander \(3 participants/.test(out), 'the analysis reads 3 participants (the duplicate export dropped)');
   check(/success rate: F\(1, 2\)|success rate: not computable/.test(out), 'it prints the repeated-measures ANOVA');
   check(/Replayed 18 test episodes through the simulator: 0 did not reproduce/.test(out),
-    'every recorded episode replays natively to the same observations');
+    'every recorded lander episode replays natively to the same observations');
+  check(/# quadrotor \(1 participants/.test(out) && /Replayed 3 test episodes through the simulator: 0 did not reproduce/.test(out),
+    'the quadrotor session is analysed on its own and replays too');
   const unexpected = errors.filter((e) => !/upload|Failed to load resource|net::ERR|no-such-study|episodes|alhpa/.test(e));
   check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
 } catch (e) {
