@@ -1,5 +1,6 @@
 //! Golden trajectory hashes: fixed seeds and action scripts, every observation, reward part and
-//! outcome hashed bit for bit, compared to committed constants. The same file runs natively
+//! outcome hashed bit for bit, compared to committed constants; and the same for the learner
+//! (a double DQN trained on seeded transitions, its Q values hashed). The same file runs natively
 //! (`cargo test`) and on wasm32 in Node (`scripts/test.sh` runs it with wasm-bindgen-test), so
 //! a platform difference in any last bit fails here.
 //!
@@ -52,6 +53,52 @@ fn quadrotor() -> u64 {
     trajectory_hash(&mut Quadrotor::new(QuadrotorConfig::default()), 3, 20, 450)
 }
 
+/// A double DQN (14-64-64-6) trained 300 minibatch steps on 2,000 seeded transitions, then
+/// its Q values on 50 inputs, hashed bit for bit: the network kernels (AVX2 natively,
+/// simd128 on wasm32, scalar elsewhere) must agree to the last bit.
+fn learner() -> u64 {
+    use shared_autonomy::agent::dqn::{Dqn, DqnConfig};
+    use shared_autonomy::agent::replay::Transition;
+    let mut dqn = Dqn::new(
+        14,
+        6,
+        DqnConfig {
+            learning_starts: 100,
+            ..DqnConfig::default()
+        },
+        3,
+    );
+    let mut rng = SimRng::new(11);
+    let mut input = || {
+        (0..14)
+            .map(|_| rng.uniform(-1.0, 1.0))
+            .collect::<Vec<f32>>()
+    };
+    for i in 0..2_000u32 {
+        let (a, b) = (input(), input());
+        dqn.observe(Transition {
+            input: a,
+            action: i % 6,
+            reward: (i % 7) as f32 - 3.0,
+            next_input: b,
+            done: i % 50 == 49,
+        });
+    }
+    dqn.train(300);
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for _ in 0..50 {
+        let x = input();
+        for q in dqn.q_values(&x) {
+            for b in q.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
+const LEARNER: u64 = 0x27ca21e3e3670426;
+
 const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
 const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
@@ -85,6 +132,11 @@ fn golden_quadrotor() {
 }
 
 #[test]
+fn golden_learner() {
+    check("learner", learner(), LEARNER);
+}
+
+#[test]
 fn same_seed_same_trajectory_twice_in_one_process() {
     assert_eq!(paper_lander(), paper_lander());
 }
@@ -98,4 +150,5 @@ fn print_golden_hashes() {
         gym_lander_with_wind()
     );
     println!("const QUADROTOR: u64 = {:#018x};", quadrotor());
+    println!("const LEARNER: u64 = {:#018x};", learner());
 }
