@@ -62,26 +62,16 @@ fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
                     if let Some(r) = r.finished {
                         // Train to the end before the next episode, as the page does.
                         while g.frame(0.0, Keys::default(), 1_000).updates > 0 {}
-                        s.episodes.push(EpisodeLog {
-                            study: def.id.clone(),
-                            participant: id.into(),
-                            block,
-                            block_kind: b.kind,
-                            condition: b.condition,
+                        s.episodes.push(EpisodeLog::new(
+                            def,
+                            id,
+                            &b,
                             episode,
-                            seed: r.seed,
-                            alpha: def.alpha,
-                            outcome: r.outcome,
-                            success: r.success,
-                            crash: r.crash,
-                            return_general: r.return_general,
-                            return_feedback: r.return_feedback,
-                            length: r.steps,
-                            overrides: r.overrides,
-                            started_at_ms: 0.0,
-                            ended_at_ms: 0.0,
-                            trajectory: std::mem::take(&mut g.steps),
-                        });
+                            &r,
+                            std::mem::take(&mut g.steps),
+                            0.0,
+                            0.0,
+                        ));
                         break;
                     }
                 }

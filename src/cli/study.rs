@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use shared_autonomy::study::analysis::{self, SceneAnalysis};
-use shared_autonomy::study::record::parse_export;
+use shared_autonomy::study::record::{file_safe, parse_export};
 use shared_autonomy::study::{Condition, Plan, Session, StudyDef};
 
 use super::plot;
@@ -52,28 +52,22 @@ pub fn check(args: CheckArgs) -> Result<()> {
     );
     for n in 0..6u64 {
         let p = Plan::new(&def, n);
-        println!(
-            "  participant number {n}: {}",
-            p.order
-                .iter()
-                .map(|c| c.name())
-                .collect::<Vec<_>>()
-                .join(" -> ")
-        );
+        println!("  participant number {n}: {}", order_text(&p));
     }
     if let Some(pid) = participant {
         let n = shared_autonomy::study::plan::participant_number(&pid, number);
         let p = Plan::new(&def, n);
-        println!(
-            "participant '{pid}' is number {n}: {}",
-            p.order
-                .iter()
-                .map(|c| c.name())
-                .collect::<Vec<_>>()
-                .join(" -> ")
-        );
+        println!("participant '{pid}' is number {n}: {}", order_text(&p));
     }
     Ok(())
+}
+
+fn order_text(p: &Plan) -> String {
+    p.order
+        .iter()
+        .map(|c| c.name())
+        .collect::<Vec<_>>()
+        .join(" -> ")
 }
 
 #[derive(clap::Args)]
@@ -372,22 +366,10 @@ fn serve(mut stream: TcpStream, dir: &Path) -> Result<()> {
     }
 }
 
-fn safe(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
-}
-
 /// Writes to a temporary name then renames, so a reader never sees half a file; the name
 /// carries the time and a counter, so a repeated upload never replaces an earlier one.
 fn store(dir: &Path, s: &Session, original: &str, single: bool) -> Result<PathBuf> {
-    let sub = dir.join(safe(&s.study.id));
+    let sub = dir.join(file_safe(&s.study.id));
     std::fs::create_dir_all(&sub)?;
     let ms = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -399,11 +381,11 @@ fn store(dir: &Path, s: &Session, original: &str, single: bool) -> Result<PathBu
         serde_json::to_string(s)?
     };
     for k in 0..1000 {
-        let name = sub.join(format!("{}-{ms}-{k}.json", safe(&s.participant)));
+        let name = sub.join(format!("{}-{ms}-{k}.json", file_safe(&s.participant)));
         if name.exists() {
             continue;
         }
-        let tmp = sub.join(format!(".{}-{ms}-{k}.tmp", safe(&s.participant)));
+        let tmp = sub.join(format!(".{}-{ms}-{k}.tmp", file_safe(&s.participant)));
         std::fs::write(&tmp, &body)?;
         std::fs::rename(&tmp, &name)?;
         return Ok(name);

@@ -116,6 +116,55 @@ pub struct EpisodeLog {
     pub trajectory: Trajectory,
 }
 
+impl EpisodeLog {
+    /// The log of a finished game episode played as `episode` of `block`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        study: &StudyDef,
+        participant: &str,
+        block: &super::plan::Block,
+        episode: u32,
+        r: &crate::experiments::EpisodeRecord,
+        trajectory: Trajectory,
+        started_at_ms: f64,
+        ended_at_ms: f64,
+    ) -> EpisodeLog {
+        EpisodeLog {
+            study: study.id.clone(),
+            participant: participant.to_string(),
+            block: block.index,
+            block_kind: block.kind,
+            condition: block.condition,
+            episode,
+            seed: r.seed,
+            alpha: study.alpha,
+            outcome: r.outcome,
+            success: r.success,
+            crash: r.crash,
+            return_general: r.return_general,
+            return_feedback: r.return_feedback,
+            length: r.steps,
+            overrides: r.overrides,
+            started_at_ms,
+            ended_at_ms,
+            trajectory,
+        }
+    }
+}
+
+/// Letters, digits, '-', '_' and '.' kept, anything else '_': ids as file names.
+pub fn file_safe(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 /// Answers to one questionnaire.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Answers {

@@ -22,7 +22,9 @@ use crate::game::{Game, load_copilot, shipped_copilot};
 use crate::sim::{SceneKind, make_env_limited};
 use crate::study::definition::ItemKind;
 use crate::study::plan::{BlockKind, participant_number};
-use crate::study::record::{Answers, CopilotSnapshot, Environment, EpisodeLog, Platform, Session};
+use crate::study::record::{
+    Answers, CopilotSnapshot, Environment, EpisodeLog, Platform, Session, file_safe,
+};
 use crate::study::{Plan, Stage, StudyDef, query_pairs};
 
 thread_local! {
@@ -360,19 +362,15 @@ impl StudyRun {
     }
 
     fn file_stem(&self) -> String {
-        let safe: String = self
-            .session
-            .session_id
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        format!("study-{safe}")
+        format!("study-{}", file_safe(&self.session.session_id))
+    }
+
+    fn download_json(&self) {
+        dom::download(
+            &format!("{}.json", self.file_stem()),
+            self.json().as_bytes(),
+            "application/json",
+        );
     }
 
     fn progress_text(&self) -> String {
@@ -460,26 +458,16 @@ impl App {
             return;
         };
         let b = st.plan.blocks[block].clone();
-        let log = EpisodeLog {
-            study: st.session.study.id.clone(),
-            participant: st.session.participant.clone(),
-            block,
-            block_kind: b.kind,
-            condition: b.condition,
+        let log = EpisodeLog::new(
+            &st.session.study,
+            &st.session.participant,
+            &b,
             episode,
-            seed: r.seed,
-            alpha: st.session.study.alpha,
-            outcome: r.outcome,
-            success: r.success,
-            crash: r.crash,
-            return_general: r.return_general,
-            return_feedback: r.return_feedback,
-            length: r.steps,
-            overrides: r.overrides,
-            started_at_ms: st.episode_started_ms,
-            ended_at_ms: clock,
-            trajectory: steps,
-        };
+            &r,
+            steps,
+            st.episode_started_ms,
+            clock,
+        );
         st.write(
             episode_key(&st.sid(), &log),
             serde_json::to_string(&log).expect("an episode serializes"),
@@ -675,14 +663,7 @@ fn render_stage(st: &mut StudyRun, note: Option<&str>) {
                 }
             });
             click("study-consent", || {
-                with_app(|app| {
-                    if let Some(st) = app.study.as_mut() {
-                        st.session.consented_at = Some(iso_now());
-                        st.save_meta();
-                        st.advance();
-                        render_stage(st, None);
-                    }
-                })
+                stamp_and_advance(|s| s.consented_at = Some(iso_now()))
             });
         }
         Stage::Instructions => {
@@ -692,14 +673,7 @@ fn render_stage(st: &mut StudyRun, note: Option<&str>) {
                 bindings(def.scene)
             ));
             click("study-instructed", || {
-                with_app(|app| {
-                    if let Some(st) = app.study.as_mut() {
-                        st.session.instructed_at = Some(iso_now());
-                        st.save_meta();
-                        st.advance();
-                        render_stage(st, None);
-                    }
-                })
+                stamp_and_advance(|s| s.instructed_at = Some(iso_now()))
             });
         }
         Stage::Block { block, episode } => {
@@ -800,11 +774,7 @@ fn render_stage(st: &mut StudyRun, note: Option<&str>) {
             click("study-json", || {
                 with_app(|app| {
                     if let Some(st) = &app.study {
-                        dom::download(
-                            &format!("{}.json", st.file_stem()),
-                            st.json().as_bytes(),
-                            "application/json",
-                        );
+                        st.download_json();
                     }
                 })
             });
@@ -822,6 +792,18 @@ fn render_stage(st: &mut StudyRun, note: Option<&str>) {
             finish(st);
         }
     }
+}
+
+/// Records a step of the participant's path (consent, instructions), saves it, moves on.
+fn stamp_and_advance(stamp: impl FnOnce(&mut Session)) {
+    with_app(|app| {
+        if let Some(st) = app.study.as_mut() {
+            stamp(&mut st.session);
+            st.save_meta();
+            st.advance();
+            render_stage(st, None);
+        }
+    })
 }
 
 /// Enables the start button after `seconds`, counting down.
@@ -1042,11 +1024,7 @@ pub fn install(app: &Rc<RefCell<App>>, note: Option<String>) -> Result<(), Strin
     click("study-save-now", || {
         with_app(|app| {
             if let Some(st) = &app.study {
-                dom::download(
-                    &format!("{}.json", st.file_stem()),
-                    st.json().as_bytes(),
-                    "application/json",
-                );
+                st.download_json();
             }
         })
     });
