@@ -428,6 +428,8 @@ impl StudyRun {
         serde_json::json!({
             "stage": stage,
             "playing": self.playing,
+            // A finished block waiting for the copilot's training before the next stage.
+            "closing": self.block_ending.is_some(),
             "session_id": self.session.session_id,
             "participant_number": self.session.participant_number,
             "order": self.session.order,

@@ -50,6 +50,8 @@ async function walk(page, who, onState) {
       const boxes = await page.$$('#study-form textarea');
       for (const b of boxes) await b.fill(`participant ${who}, notes, with "quotes"`);
       await page.click('#study-submit');
+    } else if (stage === 'block' && s.closing) {
+      // The block's last episode is over and the copilot trains; the next stage follows.
     } else if (stage === 'block' && !s.playing) {
       await page.waitForSelector('#study-start:not([disabled])', { timeout: 30000 });
       await page.click('#study-start');
