@@ -44,11 +44,22 @@ impl Adam {
             .zip(self.m.iter_mut())
             .zip(self.v.iter_mut())
         {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
+            // Moments of parameters whose gradient stays zero (dead ReLU units) decay
+            // geometrically into subnormals, where x86 arithmetic is about a hundred times
+            // slower: after ~100k updates the optimizer took a third of training time.
+            // Flushing them to zero is the same arithmetic on every platform (so native and
+            // wasm32 stay bit-identical), unlike setting the CPU's flush-to-zero mode.
+            *m = flush_subnormal(b1 * *m + (1.0 - b1) * g);
+            *v = flush_subnormal(b2 * *v + (1.0 - b2) * g * g);
             *p -= step * *m / ((*v).sqrt() * inv_sqrt_bc2 + self.eps);
         }
     }
+}
+
+/// Zero for a subnormal (or zero) `x`, `x` otherwise; compiles to a compare and a blend.
+#[inline(always)]
+fn flush_subnormal(x: f32) -> f32 {
+    if x.abs() < f32::MIN_POSITIVE { 0.0 } else { x }
 }
 
 /// Scales `grad` so its L2 norm is at most `max_norm`; returns the norm before clipping.
