@@ -111,4 +111,26 @@ mod tests {
         assert_eq!(clip_grad_norm(&mut g, 1.0), 5.0);
         assert!((g[0] - 0.6).abs() < 1e-6 && (g[1] - 0.8).abs() < 1e-6);
     }
+
+    #[test]
+    fn moments_of_a_dead_unit_never_go_subnormal() {
+        // A parameter whose gradient becomes zero (a dead ReLU unit) used to keep first and
+        // second moments that decayed by 0.9 and 0.999 per step into subnormal floats, on
+        // which x86 arithmetic is ~100x slower: a 500-episode training run spent a third of
+        // its time here. 80,000 steps take the second moment from 1e-2 through 1e-38.
+        let mut a = Adam::new(2, 1e-3);
+        let mut p = vec![0.5f32, 0.5];
+        a.step(&mut p, &[0.1, 0.1]);
+        let before = p.clone();
+        for _ in 0..80_000 {
+            a.step(&mut p, &[0.0, 1e-3]);
+        }
+        for x in a.m.iter().chain(&a.v) {
+            assert!(*x == 0.0 || x.is_normal(), "subnormal moment {x:e}");
+        }
+        assert_eq!(a.m[0], 0.0);
+        assert_eq!(a.v[0], 0.0);
+        // The dead parameter stopped where its gradient stopped moving it.
+        assert!(p[0] < before[0] && p[0].is_finite());
+    }
 }
