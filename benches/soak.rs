@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::DqnConfig;
-use shared_autonomy::experiments::{episode_seed, run_episode};
+use shared_autonomy::episode::{episode_seed, run_episode};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::sim::{SceneKind, make_env};
 
@@ -31,7 +31,6 @@ fn main() {
         env.obs_dim(),
         env.action_space(),
         PilotInput::OneHot,
-        0.5,
         DqnConfig::default(),
         0,
     );
@@ -43,6 +42,7 @@ fn main() {
             env.as_mut(),
             &mut pilot,
             Some(&mut copilot),
+            0.5,
             ep,
             episode_seed(0, ep),
             true,

@@ -5,7 +5,7 @@
 2. Distributions: 1000 random-policy episodes on each (their own random streams); episode
    length, outcome and return compared.
 
-Our simulator is driven through `sa protocol`; Gymnasium is patched only through its random
+Our simulator is driven through `sa drive`; Gymnasium is patched only through its random
 generator (a stand-in that returns the chosen push and zero dispersion), never its physics.
 Run it with scripts/fidelity.sh, which installs Gymnasium in a virtual environment.
 """
@@ -59,7 +59,7 @@ class PinnedRandom:
 
 class Ours:
     def __init__(self, sa):
-        self.p = subprocess.Popen([sa, "protocol"], stdin=subprocess.PIPE,
+        self.p = subprocess.Popen([sa, "drive"], stdin=subprocess.PIPE,
                                   stdout=subprocess.PIPE, text=True)
 
     def ask(self, req):

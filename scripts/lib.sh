@@ -4,7 +4,34 @@
 
 WASM_BINDGEN_VERSION=0.2.130
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each `step` starts a timed step; `step_times` prints every step's wall time and the total
+# (scripts/test.sh calls it on exit, failed or not, so a slow step is always visible).
+STEP_NAMES=()
+STEP_SECONDS=()
+_step_name=""
+_step_start=0
+_step_close() {
+  if [ -n "$_step_name" ]; then
+    STEP_NAMES+=("$_step_name")
+    STEP_SECONDS+=($((SECONDS - _step_start)))
+    _step_name=""
+  fi
+}
+step() {
+  _step_close
+  _step_name="$*"
+  _step_start=$SECONDS
+  printf '\n==> %s\n' "$*"
+}
+step_times() {
+  _step_close
+  printf '\n==> wall time per step\n'
+  local i
+  for i in "${!STEP_NAMES[@]}"; do
+    printf '%6ss  %s\n' "${STEP_SECONDS[$i]}" "${STEP_NAMES[$i]}"
+  done
+  printf '%6ss  total\n' "$SECONDS"
+}
 
 ensure_wasm_target() {
   if ! rustup target list --installed 2>/dev/null | grep -q '^wasm32-unknown-unknown$'; then

@@ -7,6 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
+trap step_times EXIT
 
 ensure_wasm_target
 ensure_wasm_bindgen_cli

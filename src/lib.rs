@@ -1,14 +1,20 @@
-//! Model-free shared autonomy via deep reinforcement learning (Reddy, Dragan, Levine):
-//! the simulation core, pilots and, on the web, the game and the study.
+//! Model-free shared autonomy via deep reinforcement learning (Reddy, Dragan, Levine).
+//!
+//! Layers, each using only those above it in this list: `sim` (the scenes), `agent` (the
+//! copilot's learning), `pilots`, `episode` (the one step every caller uses), `stats`,
+//! `study` (protocol, records, analysis), `experiments`, `render`, `game` (the page's game
+//! without the page), and on wasm32 `web` (the page).
 
 pub mod agent;
 pub mod base64;
+pub mod episode;
 pub mod experiments;
 pub mod game;
+pub mod golden;
 pub mod pilots;
-pub mod protocol;
 pub mod render;
 pub mod sim;
+pub mod stats;
 pub mod study;
 #[cfg(target_arch = "wasm32")]
 pub mod web;

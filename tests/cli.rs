@@ -1,4 +1,4 @@
-//! The `sa` binary: bad arguments and malformed protocol lines get clear messages, never a
+//! The `sa` binary: bad arguments and malformed driver lines get clear messages, never a
 //! panic; good ones do the work.
 #![cfg(not(target_arch = "wasm32"))]
 
@@ -81,9 +81,9 @@ fn bad_arguments_are_named_and_exit_2() {
 }
 
 #[test]
-fn protocol_answers_every_line_in_order_even_bad_ones() {
+fn driver_answers_every_line_in_order_even_bad_ones() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sa"))
-        .arg("protocol")
+        .arg("drive")
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -3,7 +3,7 @@
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::DqnConfig;
-use shared_autonomy::experiments::{EpisodeRecord, run_episode};
+use shared_autonomy::episode::{EpisodeRecord, run_episode};
 use shared_autonomy::pilots::{HeuristicLander, LaggyPilot, SensorPilot};
 use shared_autonomy::sim::{Env, Lander, LanderConfig};
 
@@ -22,7 +22,6 @@ fn train(seed: u64, episodes: u32) -> (Vec<EpisodeRecord>, Copilot) {
         env.obs_dim(),
         env.action_space(),
         PilotInput::OneHot,
-        0.8,
         quick_cfg(),
         seed,
     );
@@ -32,6 +31,7 @@ fn train(seed: u64, episodes: u32) -> (Vec<EpisodeRecord>, Copilot) {
                 &mut env,
                 &mut pilot,
                 Some(&mut copilot),
+                0.8,
                 ep,
                 seed + ep as u64,
                 true,
@@ -65,7 +65,7 @@ fn training_keeps_weights_finite_and_counts_every_step() {
 #[test]
 fn without_a_copilot_the_pilot_flies_alone() {
     let mut env = Lander::new(LanderConfig::default());
-    let r = run_episode(&mut env, &mut SensorPilot, None, 0, 3, false);
+    let r = run_episode(&mut env, &mut SensorPilot, None, 0.0, 0, 3, false);
     assert_eq!(r.overrides, 0);
     assert!(r.loss.is_none());
     // The sensor pilot never fires the main engine: it falls and crashes.
@@ -85,7 +85,6 @@ fn long_run_keeps_replay_bounded_and_weights_finite() {
         env.obs_dim(),
         env.action_space(),
         PilotInput::OneHot,
-        0.5,
         DqnConfig {
             buffer_size: cap,
             learning_starts: 200,
@@ -99,6 +98,7 @@ fn long_run_keeps_replay_bounded_and_weights_finite() {
             &mut env,
             &mut pilot,
             Some(&mut copilot),
+            0.5,
             ep,
             ep as u64,
             true,

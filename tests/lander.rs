@@ -2,7 +2,7 @@
 //! where it differs, and the interface's promises (reward split, private goal, finished
 //! episodes).
 
-use shared_autonomy::experiments::run_episode;
+use shared_autonomy::episode::run_episode;
 use shared_autonomy::pilots::HeuristicLander;
 use shared_autonomy::sim::lander::{ResetOptions, W};
 use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView};
@@ -217,7 +217,9 @@ fn observation_never_contains_the_pad() {
 fn the_heuristic_pilot_lands_most_episodes_on_the_pad() {
     let mut env = Lander::new(LanderConfig::default());
     let success = (0..30)
-        .filter(|&seed| run_episode(&mut env, &mut HeuristicLander, None, 0, seed, false).success)
+        .filter(|&seed| {
+            run_episode(&mut env, &mut HeuristicLander, None, 0.0, 0, seed, false).success
+        })
         .count();
     assert!(success >= 24, "{success}/30 landings");
 }
@@ -227,7 +229,7 @@ fn gym_task_comes_to_rest_like_box2d() {
     let mut env = Lander::new(LanderConfig::gym());
     let mut at_rest = 0;
     for seed in 0..10 {
-        let r = run_episode(&mut env, &mut HeuristicLander, None, 0, seed, false);
+        let r = run_episode(&mut env, &mut HeuristicLander, None, 0.0, 0, seed, false);
         // Gymnasium ends an episode at rest with +100 wherever it rests.
         if matches!(r.outcome, Outcome::Success | Outcome::LandedOffTarget) {
             assert_eq!(r.return_feedback, 100.0);

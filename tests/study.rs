@@ -45,7 +45,7 @@ fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
                 let env = make_env_limited(def.scene, def.max_episode_steps);
                 let mut g = Game::with_env(
                     env,
-                    b.condition.mode(),
+                    b.condition.into(),
                     def.alpha,
                     copilot.take().unwrap(),
                     plan.block_seed(&b),

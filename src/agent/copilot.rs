@@ -1,9 +1,10 @@
 //! The copilot: a double-DQN on `[observation; embedding of the pilot's action]` that shares
 //! control with the pilot through equation 3.
 //!
-//! Contract: `act` returns the executed action and whether it overrode the pilot; with
-//! alpha = 0 the copilot explores epsilon-greedily (control sharing does not explore there),
-//! with alpha > 0 the sharing rule itself is the exploration. `record` stores the step in
+//! Contract: `act` returns the executed action at the alpha the caller passes (the copilot
+//! owns no alpha: the page lowers it to 0 while no key is held, evaluations use the
+//! evaluating pilot's); with alpha = 0 the copilot explores epsilon-greedily (control sharing
+//! does not explore there), with alpha > 0 the sharing rule itself is the exploration. `record` stores the step in
 //! replay; `train_after_episode` runs the NFQI updates (as many as the episode had steps).
 
 use super::dqn::{Dqn, DqnConfig};
@@ -50,7 +51,6 @@ impl PilotInput {
 
 pub struct Copilot {
     pub dqn: Dqn,
-    pub alpha: f32,
     pub space: &'static ActionSpace,
     pub input_mode: PilotInput,
     obs_dim: usize,
@@ -61,14 +61,12 @@ impl Copilot {
         obs_dim: usize,
         space: &'static ActionSpace,
         input_mode: PilotInput,
-        alpha: f32,
         cfg: DqnConfig,
         seed: u64,
     ) -> Self {
         let input_dim = obs_dim + input_mode.width(space.len());
         Copilot {
             dqn: Dqn::new(input_dim, space.len(), cfg, seed),
-            alpha,
             space,
             input_mode,
             obs_dim,
@@ -97,21 +95,20 @@ impl Copilot {
         self.obs_dim
     }
 
-    /// The action to execute and whether it differs from the pilot's.
-    pub fn act(&mut self, input: &[f32], pilot: usize) -> (usize, bool) {
-        let a = if self.alpha <= 0.0 {
+    /// The action to execute while learning, control shared at `alpha`.
+    pub fn act(&mut self, input: &[f32], pilot: usize, alpha: f32) -> usize {
+        if alpha <= 0.0 {
             self.dqn.act_epsilon_greedy(input)
         } else {
             let q = self.dqn.q_values(input);
-            shared_action(&q, pilot, self.alpha, self.space)
-        };
-        (a, a != pilot)
+            shared_action(&q, pilot, alpha, self.space)
+        }
     }
 
     /// The action without exploration, for evaluation.
-    pub fn act_greedy(&mut self, input: &[f32], pilot: usize) -> usize {
+    pub fn act_greedy(&mut self, input: &[f32], pilot: usize, alpha: f32) -> usize {
         let q = self.dqn.q_values(input);
-        shared_action(&q, pilot, self.alpha, self.space)
+        shared_action(&q, pilot, alpha, self.space)
     }
 
     pub fn record(

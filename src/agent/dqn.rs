@@ -7,9 +7,9 @@
 //! number (initial weights, exploration, minibatches) comes from the seed given to `new`.
 
 use super::adam::{Adam, clip_grad_norm};
+use super::argmax;
 use super::mlp::{Mlp, Workspace};
 use super::replay::{Ring, Transition, sample_indices};
-use super::sharing::argmax;
 use crate::sim::rng::SimRng;
 
 /// Hyperparameters; the defaults are the authors' (reference section 3).

@@ -10,3 +10,14 @@ pub mod mlp;
 pub mod replay;
 pub mod sharing;
 pub mod weights;
+
+/// Index of the largest value (the first of equal ones).
+pub fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in q.iter().enumerate() {
+        if v > q[best] {
+            best = i;
+        }
+    }
+    best
+}

@@ -6,18 +6,8 @@
 //! executed, ties broken by the higher Q (then the lower index). alpha = 0 gives the copilot's
 //! greedy action, alpha = 1 the pilot's. Works for any action factorization.
 
+use super::argmax;
 use crate::sim::ActionSpace;
-
-/// Index of the largest value (the first of equal ones).
-pub fn argmax(q: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, &v) in q.iter().enumerate() {
-        if v > q[best] {
-            best = i;
-        }
-    }
-    best
-}
 
 fn feasible(q: &[f32], alpha: f32) -> impl Fn(usize) -> bool + '_ {
     let min = q.iter().copied().fold(f32::INFINITY, f32::min);

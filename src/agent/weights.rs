@@ -14,7 +14,7 @@ use thiserror::Error;
 use super::copilot::{Copilot, PilotInput};
 use super::dqn::DqnConfig;
 use super::mlp::Mlp;
-use crate::sim::ActionSpace;
+use crate::sim::{ActionSpace, SceneSpec};
 
 /// Bumped when the layout of saved files changes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -28,6 +28,8 @@ pub struct CopilotMeta {
     pub input_mode: String,
     /// Layer sizes, input first.
     pub sizes: Vec<usize>,
+    /// The alpha the copilot was trained at, for the reader: loading never sets an alpha,
+    /// callers pass theirs to `Copilot::act`.
     pub alpha: f32,
     pub env_steps: u64,
     pub updates: u64,
@@ -86,14 +88,15 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
         .collect()
 }
 
-/// Serialises the copilot: the safetensors body and the JSON record.
-pub fn save(copilot: &Copilot, scene: &str, seed: u64) -> (Vec<u8>, String) {
+/// Serialises the copilot: the safetensors body and the JSON record (`alpha`: the one it was
+/// trained at, recorded for the reader).
+pub fn save(copilot: &Copilot, scene: &str, seed: u64, alpha: f32) -> (Vec<u8>, String) {
     let meta = CopilotMeta {
         format_version: FORMAT_VERSION,
         scene: scene.to_string(),
         input_mode: copilot.input_mode.name().into(),
         sizes: copilot.dqn.q.sizes().to_vec(),
-        alpha: copilot.alpha,
+        alpha,
         env_steps: copilot.dqn.env_steps,
         updates: copilot.dqn.updates,
         adam_t: copilot.dqn.adam.t,
@@ -229,7 +232,6 @@ pub fn load_into(
     dqn.adam.t = meta.adam_t;
     dqn.env_steps = meta.env_steps;
     dqn.updates = meta.updates;
-    copilot.alpha = meta.alpha;
     Ok(meta)
 }
 
@@ -244,6 +246,20 @@ pub fn embedded_meta(body: &[u8]) -> Result<String, WeightsError> {
         .and_then(|m| m.get("copilot"))
         .cloned()
         .ok_or_else(|| WeightsError::Meta("the file holds no copilot record".into()))
+}
+
+/// A copilot for a scene from a saved body and, optionally, its JSON record (else the one
+/// embedded in the body): the one loader the CLI, the pilots and the page use.
+pub fn load_for(
+    spec: &'static SceneSpec,
+    body: &[u8],
+    json: Option<&str>,
+) -> Result<Copilot, WeightsError> {
+    let json = match json {
+        Some(j) => j.to_string(),
+        None => embedded_meta(body)?,
+    };
+    load_new(spec.kind.name(), spec.obs_dim, spec.actions, body, &json)
 }
 
 /// Builds a copilot of the saved architecture and input mode for a scene with this
@@ -278,7 +294,7 @@ pub fn load_new(
         hidden: meta.sizes[1..meta.sizes.len() - 1].to_vec(),
         ..DqnConfig::default()
     };
-    let mut copilot = Copilot::new(obs_dim, space, input_mode, meta.alpha, cfg, meta.seed);
+    let mut copilot = Copilot::new(obs_dim, space, input_mode, cfg, meta.seed);
     load_into(&mut copilot, scene, body, json)?;
     Ok(copilot)
 }
@@ -294,7 +310,6 @@ mod tests {
             8,
             &PAPER_ACTIONS,
             PilotInput::OneHot,
-            0.6,
             DqnConfig::default(),
             seed,
         )
@@ -304,7 +319,7 @@ mod tests {
     fn round_trip_restores_the_same_q_values() {
         let mut a = copilot(1);
         a.dqn.adam.m[3] = 0.25;
-        let (body, json) = save(&a, "lander", 1);
+        let (body, json) = save(&a, "lander", 1, 0.6);
         let mut b = copilot(2);
         let meta = load_into(&mut b, "lander", &body, &json).unwrap();
         assert_eq!(meta.sizes, vec![14, 64, 64, 6]);
@@ -321,14 +336,13 @@ mod tests {
             8,
             &PAPER_ACTIONS,
             PilotInput::Goal { dim: 1 },
-            0.0,
             DqnConfig {
                 hidden: vec![16, 8],
                 ..DqnConfig::default()
             },
             4,
         );
-        let (body, _) = save(&a, "lander", 4);
+        let (body, _) = save(&a, "lander", 4, 0.6);
         let json = embedded_meta(&body).unwrap();
         let mut b = load_new("lander", 8, &PAPER_ACTIONS, &body, &json).unwrap();
         assert_eq!(b.input_mode, PilotInput::Goal { dim: 1 });
@@ -347,7 +361,7 @@ mod tests {
     #[test]
     fn refused_files_leave_the_copilot_untouched() {
         let good = copilot(1);
-        let (body, json) = save(&good, "lander", 1);
+        let (body, json) = save(&good, "lander", 1, 0.6);
         let mut target = copilot(2);
         let before = target.dqn.q.params().to_vec();
         let check = |target: &mut Copilot, body: &[u8], json: &str, scene: &str| {
@@ -379,7 +393,6 @@ mod tests {
             8,
             &PAPER_ACTIONS,
             PilotInput::OneHot,
-            0.6,
             DqnConfig {
                 hidden: vec![32],
                 ..DqnConfig::default()
@@ -395,7 +408,7 @@ mod tests {
         // A NaN weight.
         let mut nan = copilot(1);
         nan.dqn.q.params_mut()[10] = f32::NAN;
-        let (nan_body, nan_json) = save(&nan, "lander", 1);
+        let (nan_body, nan_json) = save(&nan, "lander", 1, 0.6);
         assert!(matches!(
             check(&mut target, &nan_body, &nan_json, "lander"),
             WeightsError::Tensor { .. }

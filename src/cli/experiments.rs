@@ -17,10 +17,11 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use serde_json::json;
 
-use shared_autonomy::experiments::stats::{band, mean, moving_average, std_err};
-use shared_autonomy::experiments::{CopilotSpec, EpisodeRecord, Rates, RunResult, RunSpec, run};
+use shared_autonomy::episode::EpisodeRecord;
+use shared_autonomy::experiments::{CopilotSpec, Rates, RunResult, RunSpec, run};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::sim::SceneKind;
+use shared_autonomy::stats::{band, mean, moving_average, std_err};
 
 use super::plot::{Series, line_chart};
 

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::agent::weights;
+use shared_autonomy::episode::{Assist, Episode};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::render::offscreen::Offscreen;
 use shared_autonomy::render::{Exhaust, draw};
@@ -23,6 +23,9 @@ pub struct RenderArgs {
     /// A saved copilot (PATH.safetensors and PATH.json) that assists the pilot.
     #[arg(long)]
     copilot: Option<PathBuf>,
+    /// The alpha the copilot shares control at (default: the pilot's, as in Table 1).
+    #[arg(long)]
+    alpha: Option<f32>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[arg(long, default_value_t = 5)]
@@ -42,46 +45,28 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let mut env = make_env(a.scene);
     let mut pilot = a.pilot.make(a.scene)?;
     let mut copilot = match &a.copilot {
-        Some(path) => {
-            let (st, js) = (
-                path.with_extension("safetensors"),
-                path.with_extension("json"),
-            );
-            let body = std::fs::read(&st).with_context(|| format!("reading {}", st.display()))?;
-            let json = std::fs::read_to_string(&js)
-                .with_context(|| format!("reading {}", js.display()))?;
-            Some(
-                weights::load_new(
-                    a.scene.name(),
-                    env.obs_dim(),
-                    env.action_space(),
-                    &body,
-                    &json,
-                )
-                .with_context(|| format!("loading {}", st.display()))?,
-            )
-        }
+        Some(path) => Some(super::train::read_copilot(path, a.scene)?),
         None => None,
     };
+    let alpha = a.alpha.unwrap_or(a.pilot.paper_alpha());
+    if !(0.0..=1.0).contains(&alpha) {
+        bail!("--alpha must be in [0, 1], got {alpha}");
+    }
     let mut gpu = Offscreen::new(a.width, a.height)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut exhaust = Exhaust::new(a.seed);
-    let mut obs = env.reset(a.seed);
+    let mut episode = Episode::begin(env.as_mut(), 0, a.seed);
     pilot.reset(a.seed);
     let dt = 1.0 / env.fps() as f32;
     let mut written = 0;
     loop {
-        let goal = env.goal();
-        let p = pilot.act(&obs, &goal, env.action_space());
-        let action = match copilot.as_mut() {
-            Some(c) => {
-                let input = c.input(&obs, p, &goal);
-                c.act_greedy(&input, p)
-            }
-            None => p,
-        };
-        let step = env.step(action);
-        obs = step.obs;
+        let p = pilot.act(episode.obs(), &env.goal(), env.action_space());
+        let assist = copilot.as_mut().map(|copilot| Assist {
+            copilot,
+            alpha,
+            learn: false,
+        });
+        let step = episode.step(env.as_mut(), p, assist).step;
         let view = env.view();
         exhaust.update(&view, dt);
         let last = step.outcome.is_some();

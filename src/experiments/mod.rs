@@ -1,126 +1,18 @@
-//! Episodes of pilot, copilot and scene, for the experiments and the page alike.
+//! The paper's simulation experiments: runs of a pilot alone or with a copilot trained
+//! online, evaluations with other pilots, rates, and the optimal pilot's training.
 //!
-//! Contract: data flows one way, observation -> pilot action -> copilot -> scene step; the
-//! copilot learns from the general and feedback rewards only (the goal shaping only when its
-//! input holds the goal, as the optimal pilot's does), and trains after the episode (NFQI)
-//! when asked to.
+//! Contract: every episode is played by [`crate::episode::run_episode`], the step the page
+//! uses too; a run is deterministic for its spec.
 
 pub mod speed;
-pub mod stats;
 
 use serde::{Deserialize, Serialize};
 
 use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::dqn::DqnConfig;
-use crate::pilots::{NonePilot, Pilot, PilotError, PilotKind};
-use crate::sim::{Env, Outcome, SceneKind, make_env};
-
-/// The seed of episode `ep` of the run seeded `seed`: distinct runs never share episodes.
-pub fn episode_seed(seed: u64, ep: u32) -> u64 {
-    seed.wrapping_mul(1_000_003).wrapping_add(ep as u64)
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct EpisodeRecord {
-    pub episode: u32,
-    pub seed: u64,
-    pub outcome: Outcome,
-    pub success: bool,
-    pub crash: bool,
-    pub steps: u32,
-    /// Return split as the scene splits it.
-    pub return_general: f64,
-    pub return_feedback: f64,
-    pub return_goal_shaping: f64,
-    /// Ticks where the executed action differed from the pilot's.
-    pub overrides: u32,
-    /// Mean training loss after the episode, if the copilot trained.
-    pub loss: Option<f32>,
-}
-
-/// Plays one episode from `seed`. Without a copilot the pilot's actions are executed; with
-/// one, the copilot's (and with `train`, the copilot stores the transitions and trains at
-/// the end).
-pub fn run_episode(
-    env: &mut dyn Env,
-    pilot: &mut dyn Pilot,
-    mut copilot: Option<&mut Copilot>,
-    episode: u32,
-    seed: u64,
-    train: bool,
-) -> EpisodeRecord {
-    let space = env.action_space();
-    let mut obs = env.reset(seed);
-    pilot.reset(seed);
-    let (mut general, mut feedback, mut shaping) = (0.0f64, 0.0f64, 0.0f64);
-    let mut overrides = 0;
-    // The pilot is asked once per tick; its answer for the next observation is also what
-    // the copilot's stored transition pairs with that observation.
-    let mut pilot_action = pilot.act(&obs, &env.goal(), space);
-    let outcome = loop {
-        let (action, input) = match copilot.as_deref_mut() {
-            Some(c) => {
-                let input = c.input(&obs, pilot_action, &env.goal());
-                let action = if train {
-                    c.act(&input, pilot_action).0
-                } else {
-                    c.act_greedy(&input, pilot_action)
-                };
-                (action, Some(input))
-            }
-            None => (pilot_action, None),
-        };
-        overrides += u32::from(action != pilot_action);
-        let step = env.step(action);
-        general += step.reward.general as f64;
-        feedback += step.reward.feedback as f64;
-        shaping += step.reward.goal_shaping as f64;
-        let next_pilot = if step.outcome.is_some() {
-            // Terminal transitions do not bootstrap; any embedding will do.
-            pilot_action
-        } else {
-            pilot.act(&step.obs, &env.goal(), space)
-        };
-        if train && let (Some(c), Some(input)) = (copilot.as_deref_mut(), input) {
-            let next = c.input(&step.obs, next_pilot, &env.goal());
-            c.record(
-                input,
-                action,
-                step.reward.general
-                    + step.reward.feedback
-                    + if c.input_mode.sees_goal() {
-                        step.reward.goal_shaping
-                    } else {
-                        0.0
-                    },
-                next,
-                step.outcome.is_some(),
-            );
-        }
-        pilot_action = next_pilot;
-        obs = step.obs;
-        if let Some(o) = step.outcome {
-            break o;
-        }
-    };
-    let loss = match (train, copilot) {
-        (true, Some(c)) => c.train_after_episode(env.steps() as usize),
-        _ => None,
-    };
-    EpisodeRecord {
-        episode,
-        seed,
-        outcome,
-        success: outcome == Outcome::Success,
-        crash: outcome.is_crash(),
-        steps: env.steps(),
-        return_general: general,
-        return_feedback: feedback,
-        return_goal_shaping: shaping,
-        overrides,
-        loss,
-    }
-}
+use crate::episode::{EpisodeRecord, episode_seed, run_episode};
+use crate::pilots::{NonePilot, PilotError, PilotKind};
+use crate::sim::{Env, SceneKind, make_env};
 
 /// Trains the optimal pilot: a DQN on `[observation; goal]` with the goal's distance shaping,
 /// exploring epsilon-greedily (alpha 0, the no-op pilot's input is ignored), until
@@ -146,7 +38,6 @@ pub fn train_optimal_pilot(
         PilotInput::Goal {
             dim: env.goal_dim(),
         },
-        0.0,
         cfg,
         seed,
     );
@@ -161,6 +52,7 @@ pub fn train_optimal_pilot(
                     env,
                     &mut none,
                     Some(net),
+                    0.0,
                     k,
                     episode_seed(held_out, k),
                     false,
@@ -180,6 +72,7 @@ pub fn train_optimal_pilot(
             env.as_mut(),
             &mut NonePilot { noop },
             Some(&mut net),
+            0.0,
             ep,
             episode_seed(seed, ep),
             true,
@@ -251,29 +144,40 @@ impl RunSpec {
 /// Plays a run; `tick` is called after every episode (training and evaluation alike), for
 /// progress display. Deterministic for a spec.
 pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, PilotError> {
-    let mut env = make_env(spec.scene);
-    let mut pilot = spec.pilot.make(spec.scene)?;
+    let s = spec.scene.spec();
     let mut copilot = spec.copilot.map(|c| {
         Copilot::new(
-            env.obs_dim(),
-            env.action_space(),
+            s.obs_dim,
+            s.actions,
             if c.pilot_input {
                 PilotInput::OneHot
             } else {
                 PilotInput::None
             },
-            c.alpha,
             DqnConfig::default(),
             spec.seed,
         )
     });
+    run_with(spec, copilot.as_mut(), tick)
+}
+
+/// [`run`] with a copilot built by the caller (other hyperparameters, a pretrained one).
+pub fn run_with(
+    spec: &RunSpec,
+    mut copilot: Option<&mut Copilot>,
+    tick: &(dyn Fn() + Sync),
+) -> Result<RunResult, PilotError> {
+    let mut env = make_env(spec.scene);
+    let mut pilot = spec.pilot.make(spec.scene)?;
     let train = copilot.is_some();
+    let alpha = spec.copilot.map_or(0.0, |c| c.alpha);
     let mut records = Vec::with_capacity(spec.episodes as usize);
     for ep in 0..spec.episodes {
         records.push(run_episode(
             env.as_mut(),
             pilot.as_mut(),
-            copilot.as_mut(),
+            copilot.as_deref_mut(),
+            alpha,
             ep,
             episode_seed(spec.seed, ep),
             train,
@@ -283,9 +187,6 @@ pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, PilotE
     let mut evals = Vec::new();
     for &kind in &spec.eval {
         let mut p = kind.make(spec.scene)?;
-        if let Some(c) = copilot.as_mut() {
-            c.alpha = kind.paper_alpha();
-        }
         // Evaluation episodes use seeds no training episode used.
         let base = spec.seed ^ 0x5eed_e7a1;
         let rs = (0..spec.eval_episodes)
@@ -293,7 +194,8 @@ pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, PilotE
                 let r = run_episode(
                     env.as_mut(),
                     p.as_mut(),
-                    copilot.as_mut(),
+                    copilot.as_deref_mut(),
+                    kind.paper_alpha(),
                     ep,
                     episode_seed(base, ep),
                     false,

@@ -4,8 +4,8 @@
 //! Contract: a pilot sees the observation and the goal and returns an action index of the
 //! scene's action space. Any randomness comes from a generator it was given a seed for.
 
+pub mod heuristic;
 pub mod optimal;
-pub mod scripted;
 pub mod simulated;
 
 use core::fmt;
@@ -13,11 +13,32 @@ use core::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+pub use heuristic::{GoalSignalQuadrotor, HeuristicLander, HeuristicQuadrotor};
 pub use optimal::OptimalPilot;
-pub use scripted::{GoalSignalQuadrotor, HeuristicLander, HeuristicQuadrotor};
-pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, Pilot, SensorPilot};
+pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, SensorPilot};
 
-use crate::sim::SceneKind;
+use crate::sim::{ActionSpace, SceneKind};
+
+/// Whatever picks the pilot's action each tick: a simulated pilot, in experiments, tests
+/// and the page's simulated modes.
+pub trait Pilot {
+    /// Start of an episode; seeds the pilot's randomness and clears its memory.
+    fn reset(&mut self, seed: u64);
+    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize;
+    fn name(&self) -> String;
+}
+
+impl<P: Pilot + ?Sized> Pilot for Box<P> {
+    fn reset(&mut self, seed: u64) {
+        (**self).reset(seed)
+    }
+    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize {
+        (**self).act(obs, goal, space)
+    }
+    fn name(&self) -> String {
+        (**self).name()
+    }
+}
 
 /// The named simulated pilots of the experiments and the page.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -99,7 +120,7 @@ impl PilotKind {
 
     /// Builds the pilot for a scene; refuses a pilot the scene has no definition for.
     pub fn make(self, scene: SceneKind) -> Result<Box<dyn Pilot + Send>, PilotError> {
-        let noop = crate::sim::make_env(scene).noop_action();
+        let noop = scene.spec().noop;
         Ok(match (self, scene) {
             (PilotKind::None, _) => Box::new(NonePilot { noop }),
             (PilotKind::Sensor, SceneKind::Lander) => Box::new(SensorPilot),

@@ -6,10 +6,10 @@
 //! own generators. Trained weights for both scenes ship in `assets/pilots/` and are compiled
 //! in, so tests and the browser never retrain; `sa train-pilot` retrains them.
 
+use crate::agent::argmax;
 use crate::agent::copilot::{Copilot, PilotInput};
-use crate::agent::sharing::argmax;
 use crate::agent::weights::{self, WeightsError};
-use crate::sim::{ActionSpace, SceneKind, make_env};
+use crate::sim::{ActionSpace, SceneKind};
 
 pub struct OptimalPilot {
     net: Copilot,
@@ -32,10 +32,7 @@ impl OptimalPilot {
 
     /// Loads a saved pilot network (the body alone: the record is embedded in it).
     pub fn from_body(scene: SceneKind, body: &[u8]) -> Result<Self, WeightsError> {
-        let env = make_env(scene);
-        let json = weights::embedded_meta(body)?;
-        let net = weights::load_new(scene.name(), env.obs_dim(), env.action_space(), body, &json)?;
-        Self::new(net)
+        Self::new(weights::load_for(scene.spec(), body, None)?)
     }
 
     /// The pilot shipped for this scene.
@@ -78,12 +75,11 @@ mod tests {
 
     #[test]
     fn a_pilot_network_must_see_the_goal() {
-        let env = make_env(SceneKind::Lander);
+        let spec = SceneKind::Lander.spec();
         let net = Copilot::new(
-            env.obs_dim(),
-            env.action_space(),
+            spec.obs_dim,
+            spec.actions,
             PilotInput::OneHot,
-            0.0,
             Default::default(),
             0,
         );

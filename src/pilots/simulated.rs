@@ -4,27 +4,9 @@
 //! the scene's space; it keeps whatever memory it needs (the laggy pilot's last action) and
 //! draws randomness only from the generator seeded by `reset`.
 
+use super::Pilot;
 use crate::sim::ActionSpace;
 use crate::sim::rng::SimRng;
-
-pub trait Pilot {
-    /// Start of an episode; seeds the pilot's randomness and clears its memory.
-    fn reset(&mut self, seed: u64);
-    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize;
-    fn name(&self) -> String;
-}
-
-impl<P: Pilot + ?Sized> Pilot for Box<P> {
-    fn reset(&mut self, seed: u64) {
-        (**self).reset(seed)
-    }
-    fn act(&mut self, obs: &[f32], goal: &[f32], space: &ActionSpace) -> usize {
-        (**self).act(obs, goal, space)
-    }
-    fn name(&self) -> String {
-        (**self).name()
-    }
-}
 
 /// Always the no-op.
 pub struct NonePilot {

@@ -1,18 +1,23 @@
-//! A trajectory hash for golden tests: FNV-1a over the exact bits of every value.
+//! The project's one FNV-1a, and the trajectory hash of the golden tests built on it: the
+//! exact bits of every value.
 //!
 //! Floats are hashed by their bit patterns, so any change in the last bit of any observation
 //! or reward changes the hash. That is the point: determinism is a feature we guard.
 
+/// FNV-1a, 64-bit: the same on every platform, for golden hashes and stable ids.
 #[derive(Clone, Copy, Debug)]
-pub struct TrajectoryHash(u64);
+pub struct Fnv1a(u64);
 
-impl Default for TrajectoryHash {
+/// The golden tests' name for it: what they feed it is a trajectory.
+pub type TrajectoryHash = Fnv1a;
+
+impl Default for Fnv1a {
     fn default() -> Self {
-        TrajectoryHash(0xcbf2_9ce4_8422_2325)
+        Fnv1a(0xcbf2_9ce4_8422_2325)
     }
 }
 
-impl TrajectoryHash {
+impl Fnv1a {
     pub fn bytes(&mut self, bytes: &[u8]) {
         for &b in bytes {
             self.0 ^= b as u64;

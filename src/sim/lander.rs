@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::action::{ActionDim, ActionSpace};
 use super::rng::SimRng;
-use super::{Env, Outcome, Reward, SceneKind, SceneView, Step, wrap_angle};
+use super::{Env, Outcome, Reward, SceneKind, SceneSpec, SceneView, Step, wrap_angle};
 
 pub const FPS: u32 = 50;
 pub const SCALE: f32 = 30.0;
@@ -101,6 +101,23 @@ pub static PAPER_ACTIONS: ActionSpace = ActionSpace {
 pub static GYM_ACTIONS: ActionSpace = ActionSpace {
     dims: &DIMS,
     components: &[&[1, 0], &[0, 0], &[1, 1], &[2, 0]],
+};
+
+/// The paper's task: eight observations, the pad's x as the goal, six actions.
+pub static PAPER_SPEC: SceneSpec = SceneSpec {
+    kind: SceneKind::Lander,
+    obs_dim: 8,
+    goal_dim: 1,
+    actions: &PAPER_ACTIONS,
+    noop: 1,
+    fps: FPS,
+};
+
+/// Gymnasium's task on the same physics: its four actions, action 0 the no-op.
+pub static GYM_SPEC: SceneSpec = SceneSpec {
+    actions: &GYM_ACTIONS,
+    noop: 0,
+    ..PAPER_SPEC
 };
 
 /// Which task runs on the shared physics.
@@ -392,16 +409,9 @@ impl Lander {
         }
     }
 
-    fn action_space_static(&self) -> &'static ActionSpace {
-        match self.cfg.task {
-            LanderTask::Paper => &PAPER_ACTIONS,
-            LanderTask::Gym => &GYM_ACTIONS,
-        }
-    }
-
     /// One physics tick with the given action; updates observation, shaping and outcome.
     fn tick(&mut self, action: usize) -> Reward {
-        let space = self.action_space_static();
+        let space = self.action_space();
         let comp = if action < space.len() {
             space.components(action)
         } else {
@@ -1030,26 +1040,10 @@ fn pose_of(body: &RigidBody) -> Pose2 {
 }
 
 impl Env for Lander {
-    fn kind(&self) -> SceneKind {
-        SceneKind::Lander
-    }
-
-    fn action_space(&self) -> &'static ActionSpace {
-        self.action_space_static()
-    }
-
-    fn obs_dim(&self) -> usize {
-        8
-    }
-
-    fn goal_dim(&self) -> usize {
-        1
-    }
-
-    fn noop_action(&self) -> usize {
+    fn spec(&self) -> &'static SceneSpec {
         match self.cfg.task {
-            LanderTask::Paper => 1,
-            LanderTask::Gym => 0,
+            LanderTask::Paper => &PAPER_SPEC,
+            LanderTask::Gym => &GYM_SPEC,
         }
     }
 
@@ -1083,10 +1077,6 @@ impl Env for Lander {
 
     fn steps(&self) -> u32 {
         self.steps
-    }
-
-    fn fps(&self) -> u32 {
-        FPS
     }
 
     fn outcome(&self) -> Option<Outcome> {

@@ -15,6 +15,7 @@
 
 pub mod action;
 pub mod hash;
+pub mod jsonl_driver;
 pub mod lander;
 pub mod quadrotor;
 pub mod rng;
@@ -134,22 +135,61 @@ pub enum SceneView {
     Quadrotor(QuadrotorView),
 }
 
+/// What a scene is, before any instance exists: sizes, actions and rate. Callers that need
+/// only these (a copilot's shape, a key mapping, a loader's checks) read them here instead of
+/// building a scene.
+#[derive(Debug, PartialEq)]
+pub struct SceneSpec {
+    pub kind: SceneKind,
+    /// Length of the copilot's observation (the private goal excluded).
+    pub obs_dim: usize,
+    /// Length of [`Env::goal`].
+    pub goal_dim: usize,
+    /// The discrete actions, factored into named dimensions.
+    pub actions: &'static ActionSpace,
+    /// The action that does nothing (the "none" pilot's only action).
+    pub noop: usize,
+    /// Ticks per simulated second.
+    pub fps: u32,
+}
+
+impl SceneKind {
+    /// The scene's description with its default task (the paper's for the lander).
+    pub fn spec(self) -> &'static SceneSpec {
+        match self {
+            SceneKind::Lander => &lander::PAPER_SPEC,
+            SceneKind::Quadrotor => &quadrotor::SPEC,
+        }
+    }
+}
+
 /// The environment interface both scenes implement. Object safe, so the caller (CLI, page,
 /// study) can hold a `Box<dyn Env>` chosen at run time.
 pub trait Env {
-    fn kind(&self) -> SceneKind;
-    /// The discrete actions, factored into named dimensions.
-    fn action_space(&self) -> &'static ActionSpace;
-    /// Length of the copilot's observation (the private goal excluded).
-    fn obs_dim(&self) -> usize;
-    /// Length of [`Env::goal`].
-    fn goal_dim(&self) -> usize;
-    /// The action that does nothing (the "none" pilot's only action).
-    fn noop_action(&self) -> usize;
+    /// This instance's description (the lander's Gymnasium task has its own).
+    fn spec(&self) -> &'static SceneSpec;
+    fn kind(&self) -> SceneKind {
+        self.spec().kind
+    }
+    fn action_space(&self) -> &'static ActionSpace {
+        self.spec().actions
+    }
+    fn obs_dim(&self) -> usize {
+        self.spec().obs_dim
+    }
+    fn goal_dim(&self) -> usize {
+        self.spec().goal_dim
+    }
+    fn noop_action(&self) -> usize {
+        self.spec().noop
+    }
+    fn fps(&self) -> u32 {
+        self.spec().fps
+    }
     /// Start a new episode; everything random in it comes from `seed`.
     fn reset(&mut self, seed: u64) -> Vec<f32>;
     /// Advance one tick. `action` must be below `action_space().len()`; an out-of-range
-    /// action is treated as the no-op (the protocol layer rejects it before it gets here).
+    /// action is treated as the no-op (the driver rejects it before it gets here).
     fn step(&mut self, action: usize) -> Step;
     /// The current observation, as the last `reset`/`step` returned it.
     fn observe(&self) -> Vec<f32>;
@@ -158,8 +198,6 @@ pub trait Env {
     fn goal(&self) -> Vec<f32>;
     /// Ticks since reset.
     fn steps(&self) -> u32;
-    /// Ticks per simulated second.
-    fn fps(&self) -> u32;
     fn outcome(&self) -> Option<Outcome>;
     fn view(&self) -> SceneView;
 }

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::action::{ActionDim, ActionSpace};
 use super::rng::SimRng;
-use super::{Env, Outcome, Reward, SceneKind, SceneView, Step, wrap_angle};
+use super::{Env, Outcome, Reward, SceneKind, SceneSpec, SceneView, Step, wrap_angle};
 
 pub const FPS: u32 = 15;
 pub const SPEED: f32 = 0.75;
@@ -58,6 +58,16 @@ pub static QUAD_ACTIONS: ActionSpace = ActionSpace {
 };
 
 pub const NOOP: usize = 17;
+
+/// Ten observations, the bearing to the target object (cos, sin) as the goal.
+pub static SPEC: SceneSpec = SceneSpec {
+    kind: SceneKind::Quadrotor,
+    obs_dim: 10,
+    goal_dim: 2,
+    actions: &QUAD_ACTIONS,
+    noop: NOOP,
+    fps: FPS,
+};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -162,24 +172,8 @@ impl Quadrotor {
 }
 
 impl Env for Quadrotor {
-    fn kind(&self) -> SceneKind {
-        SceneKind::Quadrotor
-    }
-
-    fn action_space(&self) -> &'static ActionSpace {
-        &QUAD_ACTIONS
-    }
-
-    fn obs_dim(&self) -> usize {
-        10
-    }
-
-    fn goal_dim(&self) -> usize {
-        2
-    }
-
-    fn noop_action(&self) -> usize {
-        NOOP
+    fn spec(&self) -> &'static SceneSpec {
+        &SPEC
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f32> {
@@ -289,10 +283,6 @@ impl Env for Quadrotor {
 
     fn steps(&self) -> u32 {
         self.steps
-    }
-
-    fn fps(&self) -> u32 {
-        FPS
     }
 
     fn outcome(&self) -> Option<Outcome> {

@@ -15,9 +15,8 @@ use serde::Serialize;
 use super::definition::{Condition, ItemKind};
 use super::plan::BlockKind;
 use super::record::{EpisodeLog, Session};
-use super::stats::{Anova, binom_test_two_sided, rm_anova};
-use crate::experiments::stats::{mean, std_err};
 use crate::sim::{SceneKind, SceneView, make_env_limited};
+use crate::stats::{Anova, binom_test_two_sided, mean, rm_anova, std_err};
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Rates {

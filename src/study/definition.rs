@@ -52,16 +52,6 @@ impl Condition {
     pub fn assisted(self) -> bool {
         self != Condition::Pilot
     }
-
-    /// The game mode that plays this condition.
-    pub fn mode(self) -> crate::game::Mode {
-        use crate::game::Mode;
-        match self {
-            Condition::Pilot => Mode::Human,
-            Condition::PilotCopilot => Mode::HumanCopilot,
-            Condition::Copilot => Mode::Copilot,
-        }
-    }
 }
 
 impl std::str::FromStr for Condition {

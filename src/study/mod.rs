@@ -9,12 +9,13 @@
 pub mod analysis;
 pub mod definition;
 pub mod plan;
+pub mod progress;
 pub mod record;
-pub mod stats;
 
+pub use crate::episode::Trajectory;
 pub use definition::{Condition, Counterbalance, Item, ItemKind, StudyDef, Upload};
 pub use plan::{Block, Plan, Stage};
-pub use record::{EpisodeLog, Session, Trajectory};
+pub use record::{EpisodeLog, Session};
 
 /// What can be wrong with a study file, a URL parameter or a stored record.
 #[derive(Debug, thiserror::Error, PartialEq)]

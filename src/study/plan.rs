@@ -25,9 +25,9 @@ pub fn participant_number(id: &str, explicit: Option<u64>) -> u64 {
     {
         return digits.parse().expect("at most 18 digits");
     }
-    id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
+    let mut h = crate::sim::hash::Fnv1a::default();
+    h.bytes(id.as_bytes());
+    h.finish()
 }
 
 /// Rows of a balanced Latin square over `n` items (Williams): every item appears once in
@@ -170,10 +170,10 @@ impl Plan {
         self.seed ^ (tag << 20)
     }
 
-    /// The seed of an episode (what [`crate::game::Game`] draws for episode `episode` of a
+    /// The seed of an episode (what the page's game draws for episode `episode` of a
     /// game seeded with [`Plan::block_seed`]).
     pub fn episode_seed(&self, block: &Block, episode: u32) -> u64 {
-        crate::experiments::episode_seed(self.block_seed(block), episode)
+        crate::episode::episode_seed(self.block_seed(block), episode)
     }
 
     /// The stage a session is at, from what it has recorded.

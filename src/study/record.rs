@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::StudyError;
 use super::definition::{Condition, Counterbalance, StudyDef};
 use super::plan::BlockKind;
+use crate::episode::{EpisodeRecord, Trajectory};
 use crate::sim::Outcome;
 
 /// Bump on any change to the fields below, and describe the change in the schema document.
@@ -35,60 +36,10 @@ pub struct Environment {
     pub device_pixel_ratio: f64,
     /// Median display refresh rate over the frames measured before the first block.
     pub refresh_hz: f64,
-    /// The graphics backend (BrowserWebGpu or Gl).
+    /// The graphics backend: WebGPU or WebGL2 (records made before this wording say
+    /// BrowserWebGpu or Gl).
     pub backend: String,
     pub fullscreen: bool,
-}
-
-/// Every step of an episode, column by column (all columns have the episode's length).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    /// Page clock (`performance.now()`, ms) of the frame that ran the step.
-    pub t_ms: Vec<f64>,
-    /// The observation the step was decided on.
-    pub obs: Vec<Vec<f32>>,
-    /// The pilot's action (the keys mapped to an action; the no-op when none is held).
-    pub pilot: Vec<u8>,
-    /// The action executed after control sharing.
-    pub action: Vec<u8>,
-    pub overrode: Vec<bool>,
-    /// Keys held, as bits: 1 left, 2 right, 4 up, 8 down, 16 explicit no-op, 32 yaw left,
-    /// 64 yaw right.
-    pub keys: Vec<u8>,
-    /// The alpha the step was shared at (0 while no key is held).
-    pub alpha: Vec<f32>,
-}
-
-impl Trajectory {
-    pub fn len(&self) -> usize {
-        self.action.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.action.is_empty()
-    }
-    pub fn clear(&mut self) {
-        *self = Trajectory::default();
-    }
-    /// Steps whose executed action differs from the step before.
-    pub fn action_changes(&self) -> u32 {
-        self.action.windows(2).filter(|w| w[0] != w[1]).count() as u32
-    }
-    fn check(&self, n: usize) -> Result<(), String> {
-        for (name, len) in [
-            ("t_ms", self.t_ms.len()),
-            ("obs", self.obs.len()),
-            ("pilot", self.pilot.len()),
-            ("action", self.action.len()),
-            ("overrode", self.overrode.len()),
-            ("keys", self.keys.len()),
-            ("alpha", self.alpha.len()),
-        ] {
-            if len != n {
-                return Err(format!("trajectory column {name} has {len} steps, not {n}"));
-            }
-        }
-        Ok(())
-    }
 }
 
 /// One finished episode.
@@ -124,7 +75,7 @@ impl EpisodeLog {
         participant: &str,
         block: &super::plan::Block,
         episode: u32,
-        r: &crate::experiments::EpisodeRecord,
+        r: &EpisodeRecord,
         trajectory: Trajectory,
         started_at_ms: f64,
         ended_at_ms: f64,

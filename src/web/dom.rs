@@ -151,15 +151,7 @@ pub fn init_controls(scene: SceneKind, mode: &str, alpha: f32, seed: u64) -> Res
     select("mode")?.set_value(mode);
     input("alpha")?.set_value(&format!("{alpha}"));
     input("seed")?.set_value(&seed.to_string());
-    set_text(
-        "bindings",
-        match scene {
-            SceneKind::Lander => {
-                "← → steer · ↑ main engine · ↓ explicit no-op (shares control without steering)"
-            }
-            SceneKind::Quadrotor => "← → ↑ move · ↓ descend · Q / E yaw · Space explicit no-op",
-        },
-    );
+    set_text("bindings", &crate::game::input::help_text(scene));
     on_click("apply", move || {
         let get = |id: &str| -> String {
             by_id(id)

@@ -19,7 +19,7 @@ fn storage() -> Option<web_sys::Storage> {
 }
 
 pub fn save_copilot(scene: SceneKind, copilot: &Copilot) {
-    let (body, _) = weights::save(copilot, scene.name(), 0);
+    let (body, _) = weights::save(copilot, scene.name(), 0, 0.0);
     let ok = storage().is_some_and(|s| {
         s.set_item(&key(scene), &crate::base64::encode(&body))
             .is_ok()

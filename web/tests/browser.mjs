@@ -16,9 +16,9 @@ const BACKENDS = [
   // Headless Chromium shows a SwiftShader WebGPU canvas as blank in screenshots and in
   // toDataURL, so on WebGPU the test checks that frames are presented without errors and
   // reads pixels on the WebGL2 path only.
-  { name: 'webgpu', expect: 'BrowserWebGpu', pixels: false,
+  { name: 'webgpu', expect: 'WebGPU', pixels: false,
     args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-unsafe-swiftshader'] },
-  { name: 'webgl2', expect: 'Gl', pixels: true, args: ['--enable-unsafe-swiftshader'] },
+  { name: 'webgl2', expect: 'WebGL2', pixels: true, args: ['--enable-unsafe-swiftshader'] },
 ];
 
 const state = (page) => page.evaluate(() => JSON.parse(window.saState()));

@@ -1,8 +1,9 @@
-//! A line-delimited JSON protocol so Python and other tools can drive the simulator.
+//! The JSON-lines driver: Python and other tools drive a scene over stdin/stdout (`sa drive`),
+//! one request per line.
 //!
 //! Contract: one request object per line in, one response object per line out, in order.
 //! Every response has `"ok"`; a failed request answers `{"ok": false, "error": "..."}` naming
-//! what was wrong and leaves the session exactly as it was. Requests:
+//! what was wrong and leaves the driver exactly as it was. Requests:
 //!
 //! - `{"cmd": "make", "scene": "lander", "config": {...}}` picks the scene and its config
 //!   (the fields of `LanderConfig` / `QuadrotorConfig`; omitted ones keep their defaults).
@@ -66,14 +67,14 @@ impl Scene {
 }
 
 /// One protocol session: the scene being driven and whether it has been reset.
-pub struct Session {
+pub struct Driver {
     scene: Scene,
     started: bool,
 }
 
-impl Default for Session {
+impl Default for Driver {
     fn default() -> Self {
-        Session {
+        Driver {
             scene: Scene::Lander(Box::new(Lander::new(LanderConfig::default()))),
             started: false,
         }
@@ -107,7 +108,7 @@ fn error(msg: impl Into<String>) -> Value {
     json!({"ok": false, "error": msg.into()})
 }
 
-impl Session {
+impl Driver {
     /// Handles one request line and returns the response line (without the newline).
     pub fn handle(&mut self, line: &str) -> String {
         let response = match serde_json::from_str::<Request>(line) {
@@ -218,7 +219,7 @@ mod tests {
 
     #[test]
     fn reset_then_step_returns_reward_parts() {
-        let mut s = Session::default();
+        let mut s = Driver::default();
         let r = ok(&s.handle(r#"{"cmd":"reset","seed":3}"#));
         assert_eq!(r["obs"].as_array().unwrap().len(), 8);
         let r = ok(&s.handle(r#"{"cmd":"step","action":4}"#));
@@ -229,7 +230,7 @@ mod tests {
 
     #[test]
     fn bad_requests_name_what_was_wrong_and_change_nothing() {
-        let mut s = Session::default();
+        let mut s = Driver::default();
         assert!(err(&s.handle("not json")).contains("malformed"));
         assert!(err(&s.handle(r#"{"cmd":"step","action":1}"#)).contains("before reset"));
         ok(&s.handle(r#"{"cmd":"reset","seed":1}"#));
@@ -251,7 +252,7 @@ mod tests {
 
     #[test]
     fn make_switches_scene() {
-        let mut s = Session::default();
+        let mut s = Driver::default();
         let info = ok(&s.handle(r#"{"cmd":"make","scene":"quadrotor"}"#));
         assert_eq!(info["actions"].as_array().unwrap().len(), 18);
         let info = ok(&s.handle(r#"{"cmd":"make","scene":"lander","config":{"task":"gym"}}"#));

@@ -1,23 +1,30 @@
-//! The game as the page plays it, without the page: modes, the paper's key rules, the
-//! fixed-rate clock, and NFQI training spread over frames.
+//! The game as the page plays it, without the page: the fixed-rate clock, the modes, and
+//! NFQI training spread over frames.
 //!
 //! Contract: the caller (the page's frame loop, or a test) owns the loop. Each display frame
 //! it calls [`Game::frame`] with the elapsed time and the held keys; the game steps the scene
 //! at its own fixed rate (50 Hz for the lander) however fast the display refreshes, runs at
-//! most a budget of training updates, and reports what happened. Data flows one way:
-//! keys -> pilot action -> copilot -> scene step. Training happens between episodes, in
+//! most a budget of training updates, and reports what happened. Every tick goes through
+//! [`crate::episode::Episode::step`], the step the experiments use, so a copilot learns the
+//! same from a person as from a simulated pilot. Training happens between episodes, in
 //! slices, with the same result as one call (the next episode waits for it).
+
+pub mod input;
+pub mod mode;
 
 use serde::Serialize;
 
 use crate::agent::copilot::Copilot;
-use crate::experiments::EpisodeRecord;
-use crate::pilots::{Pilot, PilotKind};
+use crate::agent::weights::{self, WeightsError};
+use crate::episode::{Assist, Episode, EpisodeRecord, Trajectory, episode_seed};
+use crate::pilots::Pilot;
 use crate::sim::{Env, Outcome, SceneKind, make_env};
-use crate::study::Trajectory;
 
-const LANDER_COPILOT: &[u8] = include_bytes!("../assets/copilots/lander-noop.safetensors");
-const QUADROTOR_COPILOT: &[u8] = include_bytes!("../assets/copilots/quadrotor-noop.safetensors");
+pub use input::{Keys, human_action};
+pub use mode::Mode;
+
+const LANDER_COPILOT: &[u8] = include_bytes!("../../assets/copilots/lander-noop.safetensors");
+const QUADROTOR_COPILOT: &[u8] = include_bytes!("../../assets/copilots/quadrotor-noop.safetensors");
 
 /// The copilot shipped for a scene: trained with the no-op pilot, as in the paper (500
 /// episodes, `sa train-copilot --pilot none --alpha 0`), ready to be fine-tuned online.
@@ -29,158 +36,13 @@ pub fn shipped_copilot(scene: SceneKind) -> Copilot {
     load_copilot(scene, body, None).expect("the shipped copilot loads (checked by a test)")
 }
 
-/// A copilot from a saved body and, optionally, its JSON record (else the embedded one).
+/// A copilot for `scene` from a saved body and, optionally, its JSON record.
 pub fn load_copilot(
     scene: SceneKind,
     body: &[u8],
     json: Option<&str>,
-) -> Result<Copilot, crate::agent::weights::WeightsError> {
-    use crate::agent::weights;
-    let env = make_env(scene);
-    let json = match json {
-        Some(j) => j.to_string(),
-        None => weights::embedded_meta(body)?,
-    };
-    weights::load_new(scene.name(), env.obs_dim(), env.action_space(), body, &json)
-}
-
-/// Who flies.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// The person at the keyboard, alone.
-    Human,
-    /// The person with the copilot.
-    HumanCopilot,
-    /// The copilot alone (the no-op pilot at alpha 0); nothing to press, watch it.
-    Copilot,
-    /// A simulated pilot, alone.
-    Simulated(PilotKind),
-    /// A simulated pilot with the copilot.
-    SimulatedCopilot(PilotKind),
-}
-
-impl Mode {
-    pub fn assisted(self) -> bool {
-        matches!(
-            self,
-            Mode::HumanCopilot | Mode::Copilot | Mode::SimulatedCopilot(_)
-        )
-    }
-
-    /// Parses `human`, `human-copilot`, `copilot`, `laggy`, `laggy-copilot`, ...
-    pub fn parse(s: &str) -> Result<Mode, String> {
-        match s {
-            "human" => Ok(Mode::Human),
-            "human-copilot" => Ok(Mode::HumanCopilot),
-            "copilot" => Ok(Mode::Copilot),
-            other => {
-                let (name, assisted) = match other.strip_suffix("-copilot") {
-                    Some(n) => (n, true),
-                    None => (other, false),
-                };
-                let kind: PilotKind = name.parse().map_err(|_| {
-                    format!(
-                        "unknown mode '{s}' (human, human-copilot, copilot, or a simulated pilot such as laggy or laggy-copilot)"
-                    )
-                })?;
-                Ok(if assisted {
-                    Mode::SimulatedCopilot(kind)
-                } else {
-                    Mode::Simulated(kind)
-                })
-            }
-        }
-    }
-
-    pub fn name(self) -> String {
-        match self {
-            Mode::Human => "human".into(),
-            Mode::HumanCopilot => "human-copilot".into(),
-            Mode::Copilot => "copilot".into(),
-            Mode::Simulated(k) => k.name().into(),
-            Mode::SimulatedCopilot(k) => format!("{}-copilot", k.name()),
-        }
-    }
-}
-
-/// Keys held this frame, already mapped to the scene's controls.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-pub struct Keys {
-    pub left: bool,
-    pub right: bool,
-    pub up: bool,
-    pub down: bool,
-    /// The explicit no-op key.
-    pub noop: bool,
-    /// Quadrotor yaw keys.
-    pub yaw_left: bool,
-    pub yaw_right: bool,
-}
-
-impl Keys {
-    /// The keys as the bits a study record stores: 1 left, 2 right, 4 up, 8 down,
-    /// 16 explicit no-op, 32 yaw left, 64 yaw right.
-    pub fn bits(self) -> u8 {
-        u8::from(self.left)
-            | u8::from(self.right) << 1
-            | u8::from(self.up) << 2
-            | u8::from(self.down) << 3
-            | u8::from(self.noop) << 4
-            | u8::from(self.yaw_left) << 5
-            | u8::from(self.yaw_right) << 6
-    }
-
-    pub fn any(self) -> bool {
-        self.left
-            || self.right
-            || self.up
-            || self.down
-            || self.noop
-            || self.yaw_left
-            || self.yaw_right
-    }
-}
-
-/// The human pilot's action and the alpha it is shared at, by the paper's rules: with no key
-/// held the copilot flies alone (alpha 0); a held control key or the explicit no-op key is
-/// shared at the configured alpha.
-pub fn human_action(scene: SceneKind, keys: Keys, noop: usize, alpha: f32) -> (usize, f32) {
-    if !keys.any() {
-        return (noop, 0.0);
-    }
-    let space = make_env(scene).action_space();
-    let a = match scene {
-        SceneKind::Lander => {
-            let steer = match (keys.left, keys.right) {
-                (true, false) => 0,
-                (false, true) => 2,
-                _ => 1,
-            };
-            space.find(&[steer, u8::from(keys.up)])
-        }
-        SceneKind::Quadrotor => {
-            // Arrows move in the drone's frame, Down descends; yaw on its own keys.
-            let mv = if keys.left {
-                0
-            } else if keys.right {
-                1
-            } else if keys.up {
-                2
-            } else if keys.down {
-                4
-            } else {
-                5
-            };
-            let yaw = match (keys.yaw_right, keys.yaw_left) {
-                (true, false) => 0,
-                (false, true) => 1,
-                _ => 2,
-            };
-            space.find(&[mv, yaw])
-        }
-    };
-    (a.unwrap_or(noop), alpha)
+) -> Result<Copilot, WeightsError> {
+    weights::load_for(scene.spec(), body, json)
 }
 
 /// What one display frame did.
@@ -214,22 +76,15 @@ pub struct Game {
     pub copilot: Copilot,
     pilot: Option<Box<dyn Pilot + Send>>,
     seed: u64,
-    episode: u32,
-    obs: Vec<f32>,
+    /// The running (or just finished) episode.
+    ep: Episode,
     acc: f64,
     pending_updates: u32,
     loss_sum: f64,
     loss_n: u32,
     pub last_loss: Option<f32>,
-    /// Counts of finished episodes' outcomes, in `Outcome::ALL` order.
-    pub outcomes: [u32; Outcome::ALL.len()],
+    /// Outcomes of the finished episodes, in order.
     pub history: Vec<Outcome>,
-    // The running episode's sums.
-    general: f64,
-    feedback: f64,
-    overrides: u32,
-    /// Pilot actions and executed actions of the running episode.
-    pub trace: Vec<(u8, u8)>,
     /// Whether to learn from episodes (on unless the page turns it off).
     pub learning: bool,
     paused_between: f64,
@@ -277,7 +132,7 @@ impl Game {
         if !(0.0..=1.0).contains(&alpha) {
             return Err(format!("alpha must be in [0, 1], got {alpha}"));
         }
-        let obs = env.reset(seed);
+        let ep = Episode::begin(env.as_mut(), 0, episode_seed(seed, 0));
         let mut g = Game {
             scene,
             env,
@@ -286,19 +141,13 @@ impl Game {
             copilot,
             pilot,
             seed,
-            episode: 0,
-            obs,
+            ep,
             acc: 0.0,
             pending_updates: 0,
             loss_sum: 0.0,
             loss_n: 0,
             last_loss: None,
-            outcomes: [0; Outcome::ALL.len()],
             history: Vec::new(),
-            general: 0.0,
-            feedback: 0.0,
-            overrides: 0,
-            trace: Vec::new(),
             learning: true,
             paused_between: 0.0,
             between_episodes: BETWEEN_EPISODES,
@@ -306,7 +155,7 @@ impl Game {
             steps: Trajectory::default(),
             clock_ms: 0.0,
         };
-        g.start_episode();
+        g.start_episode(0);
         Ok(g)
     }
 
@@ -315,32 +164,27 @@ impl Game {
     }
 
     pub fn episode(&self) -> u32 {
-        self.episode
+        self.ep.index
     }
 
     pub fn episode_seed(&self) -> u64 {
-        crate::experiments::episode_seed(self.seed, self.episode)
+        self.ep.seed
     }
 
-    fn start_episode(&mut self) {
-        let s = self.episode_seed();
-        self.obs = self.env.reset(s);
+    fn start_episode(&mut self, index: u32) {
+        let s = episode_seed(self.seed, index);
+        self.ep = Episode::begin(self.env.as_mut(), index, s);
         if let Some(p) = self.pilot.as_mut() {
             p.reset(s);
         }
-        self.general = 0.0;
-        self.feedback = 0.0;
-        self.overrides = 0;
-        self.trace.clear();
         self.steps.clear();
     }
 
     /// Starts episode `episode` now (a resumed study block), dropping the running one.
     pub fn restart_at(&mut self, episode: u32) {
-        self.episode = episode;
         self.paused_between = 0.0;
         self.acc = 0.0;
-        self.start_episode();
+        self.start_episode(episode);
     }
 
     /// Whether the game is waiting between episodes (the last one shown, training done).
@@ -360,10 +204,7 @@ impl Game {
     /// One display frame: `dt` seconds since the last one. Steps the scene at its fixed
     /// rate, then spends at most `update_budget` training updates.
     pub fn frame(&mut self, dt: f64, keys: Keys, update_budget: u32) -> FrameReport {
-        let mut report = FrameReport {
-            alpha: self.alpha,
-            ..Default::default()
-        };
+        let mut report = FrameReport::default();
         // Train first: the next episode waits for the last one's updates.
         if self.pending_updates > 0 {
             let n = self.pending_updates.min(update_budget);
@@ -381,8 +222,7 @@ impl Game {
         if self.paused_between > 0.0 {
             self.paused_between -= dt;
             if self.paused_between <= 0.0 {
-                self.episode += 1;
-                self.start_episode();
+                self.start_episode(self.ep.index + 1);
                 self.acc = 0.0;
             }
             return report;
@@ -408,68 +248,44 @@ impl Game {
         report
     }
 
-    /// One fixed tick: pilot action, copilot, scene step, learning bookkeeping.
+    /// One fixed tick: the pilot's action (keys, or the simulated pilot), then the one
+    /// episode step.
     fn tick(&mut self, keys: Keys) -> (bool, f32, Option<EpisodeRecord>) {
-        let goal = self.env.goal();
-        let noop = self.env.noop_action();
-        let space = self.env.action_space();
+        let spec = self.env.spec();
         let (pilot_action, alpha) = match self.mode {
-            Mode::Human | Mode::HumanCopilot => human_action(self.scene, keys, noop, self.alpha),
-            Mode::Copilot => (noop, 0.0),
+            Mode::Human | Mode::HumanCopilot => human_action(self.scene, keys, self.alpha),
+            Mode::Copilot => (spec.noop, 0.0),
             Mode::Simulated(_) | Mode::SimulatedCopilot(_) => {
                 let p = self.pilot.as_mut().expect("simulated modes have a pilot");
-                (p.act(&self.obs, &goal, space), self.alpha)
+                (
+                    p.act(self.ep.obs(), &self.env.goal(), spec.actions),
+                    self.alpha,
+                )
             }
         };
-        let assisted = self.mode.assisted();
-        let (action, input) = if assisted {
-            let input = self.copilot.input(&self.obs, pilot_action, &goal);
-            self.copilot.alpha = alpha;
-            let a = if self.learning {
-                self.copilot.act(&input, pilot_action).0
-            } else {
-                self.copilot.act_greedy(&input, pilot_action)
-            };
-            (a, Some(input))
-        } else {
-            (pilot_action, None)
-        };
         if self.record_steps {
-            let t = &mut self.steps;
-            t.t_ms.push(self.clock_ms);
-            t.obs.push(self.obs.clone());
-            t.pilot.push(pilot_action as u8);
-            t.action.push(action as u8);
-            t.overrode.push(assisted && action != pilot_action);
-            t.keys.push(keys.bits());
-            t.alpha.push(if assisted { alpha } else { 0.0 });
+            self.steps.obs.push(self.ep.obs().to_vec());
         }
-        let step = self.env.step(action);
-        self.general += f64::from(step.reward.general);
-        self.feedback += f64::from(step.reward.feedback);
-        let overrode = assisted && action != pilot_action;
-        self.overrides += u32::from(overrode);
-        self.trace.push((pilot_action as u8, action as u8));
-        if let (true, Some(input)) = (self.learning, input) {
-            // The stored next input pairs the next observation with this tick's pilot
-            // action: the next one is not known until the next frame's keys.
-            let next = self.copilot.input(&step.obs, pilot_action, &goal);
-            self.copilot.record(
-                input,
-                action,
-                step.reward.general + step.reward.feedback,
-                next,
-                step.outcome.is_some(),
-            );
+        let assist = self.mode.assisted().then_some(Assist {
+            copilot: &mut self.copilot,
+            alpha,
+            learn: self.learning,
+        });
+        let t = self.ep.step(self.env.as_mut(), pilot_action, assist);
+        if self.record_steps {
+            let s = &mut self.steps;
+            s.t_ms.push(self.clock_ms);
+            s.pilot.push(t.pilot as u8);
+            s.action.push(t.action as u8);
+            s.overrode.push(t.overrode);
+            s.keys.push(keys.bits());
+            s.alpha.push(t.alpha);
         }
-        self.obs = step.obs;
-        let done = step.outcome.map(|o| self.finish(o));
-        (overrode, alpha, done)
+        let done = t.step.outcome.map(|o| self.finish(o));
+        (t.overrode, t.alpha, done)
     }
 
     fn finish(&mut self, outcome: Outcome) -> EpisodeRecord {
-        let idx = Outcome::ALL.iter().position(|o| *o == outcome).unwrap_or(0);
-        self.outcomes[idx] += 1;
         self.history.push(outcome);
         if self.mode.assisted() && self.learning {
             self.pending_updates = self.env.steps();
@@ -477,19 +293,9 @@ impl Game {
             self.loss_n = 0;
         }
         self.paused_between = self.between_episodes.max(1e-3);
-        EpisodeRecord {
-            episode: self.episode,
-            seed: self.episode_seed(),
-            outcome,
-            success: outcome == Outcome::Success,
-            crash: outcome.is_crash(),
-            steps: self.env.steps(),
-            return_general: self.general,
-            return_feedback: self.feedback,
-            return_goal_shaping: 0.0,
-            overrides: self.overrides,
-            loss: None,
-        }
+        self.ep
+            .record(self.env.as_ref(), None)
+            .expect("called on the tick the episode ended")
     }
 
     pub fn successes(&self) -> u32 {
@@ -509,51 +315,20 @@ mod tests {
     use super::*;
     use crate::agent::copilot::PilotInput;
     use crate::agent::dqn::DqnConfig;
+    use crate::pilots::PilotKind;
 
     fn copilot(scene: SceneKind) -> Copilot {
-        let env = make_env(scene);
+        let spec = scene.spec();
         Copilot::new(
-            env.obs_dim(),
-            env.action_space(),
+            spec.obs_dim,
+            spec.actions,
             PilotInput::OneHot,
-            0.6,
             DqnConfig {
                 learning_starts: 50,
                 ..DqnConfig::default()
             },
             0,
         )
-    }
-
-    #[test]
-    fn no_key_means_alpha_zero_and_a_key_the_configured_alpha() {
-        let noop = 1;
-        assert_eq!(
-            human_action(SceneKind::Lander, Keys::default(), noop, 0.6),
-            (noop, 0.0)
-        );
-        let up = Keys {
-            up: true,
-            ..Keys::default()
-        };
-        assert_eq!(human_action(SceneKind::Lander, up, noop, 0.6), (4, 0.6));
-        let explicit = Keys {
-            noop: true,
-            ..Keys::default()
-        };
-        assert_eq!(
-            human_action(SceneKind::Lander, explicit, noop, 0.6),
-            (noop, 0.6)
-        );
-        let left_up = Keys {
-            left: true,
-            up: true,
-            ..Keys::default()
-        };
-        assert_eq!(
-            human_action(SceneKind::Lander, left_up, noop, 0.6),
-            (3, 0.6)
-        );
     }
 
     #[test]
@@ -685,14 +460,60 @@ mod tests {
         assert_eq!(env.outcome(), Some(f.outcome));
     }
 
+    /// The page once stored each transition's next input with the tick's own pilot action
+    /// (the next one "not yet known"), while the experiments used the next tick's: a copilot
+    /// learning from a person learned another target. Both now go through one step.
     #[test]
-    fn modes_parse_and_bad_ones_are_named() {
-        assert_eq!(
-            Mode::parse("laggy-copilot").unwrap(),
-            Mode::SimulatedCopilot(PilotKind::Laggy)
+    fn game_pairs_the_next_input_with_the_next_pilot_action_as_the_experiments_do() {
+        use crate::experiments::{CopilotSpec, RunSpec, run_with};
+        let (scene, pilot, seed, episodes) = (SceneKind::Quadrotor, PilotKind::Laggy, 11, 3);
+        let cfg = DqnConfig {
+            learning_starts: 50,
+            ..DqnConfig::default()
+        };
+        // Through the experiments' runner.
+        let spec = RunSpec {
+            scene,
+            pilot,
+            copilot: Some(CopilotSpec {
+                alpha: 0.5,
+                pilot_input: true,
+            }),
+            episodes,
+            seed,
+            eval: vec![],
+            eval_episodes: 0,
+        };
+        let mut by_run = Copilot::new(
+            scene.spec().obs_dim,
+            scene.spec().actions,
+            PilotInput::OneHot,
+            cfg.clone(),
+            seed,
         );
-        assert_eq!(Mode::parse("copilot").unwrap(), Mode::Copilot);
-        assert_eq!(Mode::parse("noisy").unwrap().name(), "noisy");
-        assert!(Mode::parse("robot").unwrap_err().contains("robot"));
+        let result = run_with(&spec, Some(&mut by_run), &|| {}).unwrap();
+        // Through the page's game, at an odd display rate and training budget.
+        let by_game = Copilot::new(
+            scene.spec().obs_dim,
+            scene.spec().actions,
+            PilotInput::OneHot,
+            cfg,
+            seed,
+        );
+        let mut g = Game::new(scene, Mode::SimulatedCopilot(pilot), 0.5, by_game, seed).unwrap();
+        let mut finished = Vec::new();
+        while finished.len() < episodes as usize || g.training().pending > 0 {
+            let r = g.frame(1.0 / 37.0, Keys::default(), 13);
+            finished.extend(r.finished);
+        }
+        let trained: Vec<EpisodeRecord> = result
+            .records
+            .into_iter()
+            .map(|r| EpisodeRecord { loss: None, ..r })
+            .collect();
+        assert_eq!(finished, trained);
+        assert!(g.copilot.dqn.updates > 0);
+        assert_eq!(g.copilot.dqn.updates, by_run.dqn.updates);
+        assert_eq!(g.copilot.dqn.q.params(), by_run.dqn.q.params());
     }
 }

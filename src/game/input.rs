@@ -1,0 +1,227 @@
+//! The one controls table: which key does what in each scene, the held keys as the game
+//! reads them, and the paper's rule turning them into the human pilot's action and alpha.
+//!
+//! Contract: the page's key handler ([`key_for`]), the pilot's action ([`human_action`]) and
+//! every help text ([`help_text`]) read [`controls`], so a key cannot do one thing and be
+//! described as another.
+
+use serde::Serialize;
+
+use crate::sim::SceneKind;
+
+/// A control the person can hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Key {
+    Left,
+    Right,
+    Up,
+    Down,
+    /// "Keep doing what you do": shares control at the configured alpha without steering.
+    Noop,
+    YawLeft,
+    YawRight,
+}
+
+/// One row of the controls table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Control {
+    /// `KeyboardEvent.code`.
+    pub code: &'static str,
+    /// What the help text shows for the key.
+    pub label: &'static str,
+    pub key: Key,
+    /// What it does, in the participant's words.
+    pub does: &'static str,
+}
+
+const fn c(code: &'static str, label: &'static str, key: Key, does: &'static str) -> Control {
+    Control {
+        code,
+        label,
+        key,
+        does,
+    }
+}
+
+const LANDER: [Control; 4] = [
+    c("ArrowLeft", "←", Key::Left, "steer left"),
+    c("ArrowRight", "→", Key::Right, "steer right"),
+    c("ArrowUp", "↑", Key::Up, "main engine"),
+    c(
+        "ArrowDown",
+        "↓",
+        Key::Noop,
+        "“keep doing what you do” (shares control without steering)",
+    ),
+];
+
+const QUADROTOR: [Control; 7] = [
+    c("ArrowLeft", "←", Key::Left, "move left"),
+    c("ArrowRight", "→", Key::Right, "move right"),
+    c("ArrowUp", "↑", Key::Up, "move forward"),
+    c("ArrowDown", "↓", Key::Down, "descend"),
+    c("KeyQ", "Q", Key::YawLeft, "turn left"),
+    c("KeyE", "E", Key::YawRight, "turn right"),
+    c(
+        "Space",
+        "Space",
+        Key::Noop,
+        "“keep doing what you do” (shares control without steering)",
+    ),
+];
+
+/// The scene's controls, in the order the help text lists them.
+pub fn controls(scene: SceneKind) -> &'static [Control] {
+    match scene {
+        SceneKind::Lander => &LANDER,
+        SceneKind::Quadrotor => &QUADROTOR,
+    }
+}
+
+/// The key a `KeyboardEvent.code` is in this scene, if any.
+pub fn key_for(scene: SceneKind, code: &str) -> Option<Key> {
+    controls(scene)
+        .iter()
+        .find(|c| c.code == code)
+        .map(|c| c.key)
+}
+
+/// "← steer left · → steer right · ...": the help text of the page and the study cards.
+pub fn help_text(scene: SceneKind) -> String {
+    controls(scene)
+        .iter()
+        .map(|c| format!("{} {}", c.label, c.does))
+        .collect::<Vec<_>>()
+        .join(" · ")
+}
+
+/// Keys held this frame, already mapped to the scene's controls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Keys {
+    pub left: bool,
+    pub right: bool,
+    pub up: bool,
+    pub down: bool,
+    /// The explicit no-op key.
+    pub noop: bool,
+    /// Quadrotor yaw keys.
+    pub yaw_left: bool,
+    pub yaw_right: bool,
+}
+
+impl Keys {
+    pub fn set(&mut self, key: Key, down: bool) {
+        *match key {
+            Key::Left => &mut self.left,
+            Key::Right => &mut self.right,
+            Key::Up => &mut self.up,
+            Key::Down => &mut self.down,
+            Key::Noop => &mut self.noop,
+            Key::YawLeft => &mut self.yaw_left,
+            Key::YawRight => &mut self.yaw_right,
+        } = down;
+    }
+
+    /// The keys as the bits a study record stores: 1 left, 2 right, 4 up, 8 down,
+    /// 16 explicit no-op, 32 yaw left, 64 yaw right.
+    pub fn bits(self) -> u8 {
+        u8::from(self.left)
+            | u8::from(self.right) << 1
+            | u8::from(self.up) << 2
+            | u8::from(self.down) << 3
+            | u8::from(self.noop) << 4
+            | u8::from(self.yaw_left) << 5
+            | u8::from(self.yaw_right) << 6
+    }
+
+    pub fn any(self) -> bool {
+        self.bits() != 0
+    }
+}
+
+/// The human pilot's action and the alpha it is shared at, by the paper's rules: with no key
+/// held the copilot flies alone (alpha 0); a held control key or the explicit no-op key is
+/// shared at the configured alpha.
+pub fn human_action(scene: SceneKind, keys: Keys, alpha: f32) -> (usize, f32) {
+    let spec = scene.spec();
+    if !keys.any() {
+        return (spec.noop, 0.0);
+    }
+    let components = match scene {
+        SceneKind::Lander => {
+            let steer = match (keys.left, keys.right) {
+                (true, false) => 0,
+                (false, true) => 2,
+                _ => 1,
+            };
+            [steer, u8::from(keys.up)]
+        }
+        SceneKind::Quadrotor => {
+            // Arrows move in the drone's frame, Down descends; yaw on its own keys.
+            let mv = if keys.left {
+                0
+            } else if keys.right {
+                1
+            } else if keys.up {
+                2
+            } else if keys.down {
+                4
+            } else {
+                5
+            };
+            let yaw = match (keys.yaw_right, keys.yaw_left) {
+                (true, false) => 0,
+                (false, true) => 1,
+                _ => 2,
+            };
+            [mv, yaw]
+        }
+    };
+    (spec.actions.find(&components).unwrap_or(spec.noop), alpha)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn held(keys: &[Key]) -> Keys {
+        let mut k = Keys::default();
+        for &key in keys {
+            k.set(key, true);
+        }
+        k
+    }
+
+    #[test]
+    fn no_key_means_alpha_zero_and_a_key_the_configured_alpha() {
+        let noop = SceneKind::Lander.spec().noop;
+        let lander = |k: &[Key]| human_action(SceneKind::Lander, held(k), 0.6);
+        assert_eq!(lander(&[]), (noop, 0.0));
+        assert_eq!(lander(&[Key::Up]), (4, 0.6));
+        assert_eq!(lander(&[Key::Noop]), (noop, 0.6));
+        assert_eq!(lander(&[Key::Left, Key::Up]), (3, 0.6));
+    }
+
+    #[test]
+    fn every_key_of_the_table_is_handled_and_described() {
+        for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
+            let help = help_text(scene);
+            for c in controls(scene) {
+                assert_eq!(key_for(scene, c.code), Some(c.key));
+                assert!(help.contains(c.label) && help.contains(c.does), "{help}");
+                // A held key is shared at the configured alpha, whatever it is.
+                let (a, alpha) = human_action(scene, held(&[c.key]), 0.5);
+                assert!(a < scene.spec().actions.len());
+                assert_eq!(alpha, 0.5);
+            }
+            assert_eq!(key_for(scene, "KeyZ"), None);
+        }
+        assert_eq!(key_for(SceneKind::Lander, "KeyQ"), None);
+    }
+
+    #[test]
+    fn key_bits_are_the_schema_s() {
+        assert_eq!(held(&[Key::Left]).bits(), 1);
+        assert_eq!(held(&[Key::Noop, Key::YawRight]).bits(), 16 | 64);
+    }
+}

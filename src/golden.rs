@@ -1,0 +1,106 @@
+//! Golden hashes: fixed seeds and action scripts, every observation, reward part and outcome
+//! hashed bit for bit, and the same for the learner (a double DQN trained on seeded
+//! transitions, its Q values hashed), with the committed constants they must equal.
+//! `tests/golden.rs` checks them natively and on wasm32 (in Node), so a platform difference
+//! in any last bit fails there.
+//!
+//! If a deliberate change to the simulation or the learner moves a hash, re-mint the
+//! constants with `sa golden` and commit them with the change that explains why.
+
+use crate::agent::dqn::{Dqn, DqnConfig};
+use crate::agent::replay::Transition;
+use crate::sim::hash::TrajectoryHash;
+use crate::sim::rng::SimRng;
+use crate::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Wind};
+
+/// Plays `episodes` episodes from consecutive seeds with actions from a seeded stream, biased
+/// toward the main engine so the lander reaches the ground and rests sometimes.
+fn trajectory_hash(env: &mut dyn Env, seed: u64, episodes: u32, max_steps: u32) -> u64 {
+    let mut h = TrajectoryHash::default();
+    let mut actions = SimRng::new(seed ^ 0xa5a5);
+    let n = env.action_space().len() as i64;
+    for ep in 0..episodes {
+        h.f32s(&env.reset(seed + ep as u64));
+        h.f32s(&env.goal());
+        for _ in 0..max_steps {
+            let a = actions.int_inclusive(0, n - 1) as usize;
+            let step = env.step(a);
+            h.step(&step);
+            if step.outcome.is_some() {
+                break;
+            }
+        }
+        h.u32(env.steps());
+    }
+    h.finish()
+}
+
+pub fn paper_lander() -> u64 {
+    trajectory_hash(&mut Lander::new(LanderConfig::default()), 11, 4, 1000)
+}
+
+pub fn gym_lander_with_wind() -> u64 {
+    let cfg = LanderConfig {
+        wind: Some(Wind::default()),
+        ..LanderConfig::gym()
+    };
+    trajectory_hash(&mut Lander::new(cfg), 5, 4, 1000)
+}
+
+pub fn quadrotor() -> u64 {
+    trajectory_hash(&mut Quadrotor::new(QuadrotorConfig::default()), 3, 20, 450)
+}
+
+/// A double DQN (14-64-64-6) trained 300 minibatch steps on 2,000 seeded transitions, then
+/// its Q values on 50 inputs, hashed bit for bit: the network kernels (AVX2 natively,
+/// simd128 on wasm32, scalar elsewhere) must agree to the last bit.
+pub fn learner() -> u64 {
+    let mut dqn = Dqn::new(
+        14,
+        6,
+        DqnConfig {
+            learning_starts: 100,
+            ..DqnConfig::default()
+        },
+        3,
+    );
+    let mut rng = SimRng::new(11);
+    let mut input = || {
+        (0..14)
+            .map(|_| rng.uniform(-1.0, 1.0))
+            .collect::<Vec<f32>>()
+    };
+    for i in 0..2_000u32 {
+        let (a, b) = (input(), input());
+        dqn.observe(Transition {
+            input: a,
+            action: i % 6,
+            reward: (i % 7) as f32 - 3.0,
+            next_input: b,
+            done: i % 50 == 49,
+        });
+    }
+    dqn.train(300);
+    let mut h = TrajectoryHash::default();
+    for _ in 0..50 {
+        let x = input();
+        h.f32s(&dqn.q_values(&x));
+    }
+    h.finish()
+}
+
+pub const LEARNER: u64 = 0x27ca21e3e3670426;
+
+pub const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
+pub const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
+pub const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
+
+/// Every golden hash with its name, its value now and the committed one.
+pub fn all() -> [(&'static str, u64, u64); 4] {
+    [
+        ("PAPER_LANDER", paper_lander(), PAPER_LANDER),
+        ("GYM_LANDER_WIND", gym_lander_with_wind(), GYM_LANDER_WIND),
+        ("QUADROTOR", quadrotor(), QUADROTOR),
+        ("LEARNER", learner(), LEARNER),
+    ]
+}

@@ -1,0 +1,343 @@
+//! The page's frame loop and the one trait its modes plug into.
+//!
+//! Contract: [`App`] owns the game, the GPU and the frame statistics ([`Ctx`]) and a
+//! [`Driver`]: free play or a study run. Each display frame it lets the driver handle its
+//! own events, steps the game at its fixed rate (only while the driver plays), spends at
+//! most [`TRAIN_BUDGET_MS`] on training, hands a finished episode to the driver, draws, and
+//! refreshes the HUD. The driver never owns the loop and the renderer only reads the scene,
+//! as a wgpu example plugs into its framework.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen::prelude::*;
+
+use super::gpu::{self, Gpu};
+use super::{now, window};
+use crate::episode::EpisodeRecord;
+use crate::game::{Game, Keys};
+use crate::render::{Exhaust, draw};
+
+/// Milliseconds of training per frame at most: with the frame's own work this stays well
+/// under the 20 ms frame target.
+pub const TRAIN_BUDGET_MS: f64 = 6.0;
+const UPDATES_PER_CHUNK: u32 = 8;
+
+/// A mode of the page: what happens around the game's frames.
+pub trait Driver {
+    /// Whether the scene may step (and keys count) this frame; a study plays only during a
+    /// block, between its cards.
+    fn playing(&self) -> bool {
+        true
+    }
+    /// Start of a frame: handle the clicks and files the driver's panels queued.
+    fn before_frame(&mut self, _ctx: &mut Ctx) {}
+    /// An episode ended during this frame.
+    fn episode_finished(&mut self, _ctx: &mut Ctx, _record: EpisodeRecord) {}
+    /// End of a frame: save what training changed, move on, refresh the driver's panels.
+    fn after_frame(&mut self, _ctx: &mut Ctx) {}
+    /// What the browser tests read of the driver (`window.saStudy`).
+    fn state_json(&self) -> String {
+        String::new()
+    }
+}
+
+/// Frame-time figures for the HUD and the browser benchmark.
+#[derive(Default)]
+pub struct FrameStats {
+    /// Milliseconds spent in each frame callback.
+    work: Vec<f64>,
+    /// Milliseconds between frame callbacks.
+    pub interval: Vec<f64>,
+    /// Work time of frames that trained.
+    training_work: Vec<f64>,
+    first_frame_ms: Option<f64>,
+}
+
+impl FrameStats {
+    fn push(&mut self, work: f64, interval: f64, trained: bool) {
+        // A bounded window: the last 20,000 frames.
+        if self.work.len() >= 20_000 {
+            self.work.drain(..10_000);
+            self.interval.drain(..10_000.min(self.interval.len()));
+        }
+        self.work.push(work);
+        self.interval.push(interval);
+        if trained {
+            if self.training_work.len() >= 20_000 {
+                self.training_work.drain(..10_000);
+            }
+            self.training_work.push(work);
+        }
+    }
+
+    /// Median display refresh rate over the last frames.
+    pub fn refresh_hz(&self) -> f64 {
+        let mut v: Vec<f64> = self
+            .interval
+            .iter()
+            .rev()
+            .take(240)
+            .copied()
+            .filter(|x| *x > 1.0)
+            .collect();
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(f64::total_cmp);
+        1000.0 / v[v.len() / 2]
+    }
+
+    fn json(&self) -> String {
+        fn pct(v: &[f64], p: f64) -> f64 {
+            if v.is_empty() {
+                return 0.0;
+            }
+            let mut s = v.to_vec();
+            s.sort_by(|a, b| a.total_cmp(b));
+            s[((s.len() - 1) as f64 * p).round() as usize]
+        }
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        serde_json::json!({
+            "frames": self.work.len(),
+            "work_p50_ms": pct(&self.work, 0.5),
+            "work_p99_ms": pct(&self.work, 0.99),
+            "work_max_ms": max(&self.work),
+            "interval_p50_ms": pct(&self.interval, 0.5),
+            "interval_p99_ms": pct(&self.interval, 0.99),
+            "training_frames": self.training_work.len(),
+            "training_work_p50_ms": pct(&self.training_work, 0.5),
+            "training_work_p99_ms": pct(&self.training_work, 0.99),
+            "training_work_max_ms": max(&self.training_work),
+            "first_frame_ms": self.first_frame_ms,
+        })
+        .to_string()
+    }
+}
+
+/// Everything a driver may touch: the game and what shows it.
+pub struct Ctx {
+    pub game: Game,
+    pub gpu: Gpu,
+    pub canvas: web_sys::HtmlCanvasElement,
+    pub exhaust: Exhaust,
+    pub keys: Keys,
+    pub stats: FrameStats,
+    last_time: Option<f64>,
+    hud_countdown: u32,
+    overrode: bool,
+    alpha_now: f32,
+    /// Frames presented, and the last reason a frame was skipped (for the tests).
+    presented: u64,
+    skipped: &'static str,
+}
+
+pub struct App {
+    pub ctx: Ctx,
+    driver: Box<dyn Driver>,
+}
+
+impl App {
+    pub fn new(
+        game: Game,
+        gpu: Gpu,
+        canvas: web_sys::HtmlCanvasElement,
+        seed: u64,
+        driver: Box<dyn Driver>,
+    ) -> App {
+        let alpha_now = game.alpha;
+        App {
+            ctx: Ctx {
+                game,
+                gpu,
+                canvas,
+                exhaust: Exhaust::new(seed),
+                keys: Keys::default(),
+                last_time: None,
+                stats: FrameStats::default(),
+                hud_countdown: 0,
+                overrode: false,
+                alpha_now,
+                presented: 0,
+                skipped: "",
+            },
+            driver,
+        }
+    }
+
+    /// Whether held keys count now.
+    pub fn playing(&self) -> bool {
+        self.driver.playing()
+    }
+
+    fn frame(&mut self, t: f64) {
+        let start = now();
+        let c = &mut self.ctx;
+        let dt = match c.last_time {
+            Some(prev) => (t - prev) / 1000.0,
+            None => 0.0,
+        };
+        c.last_time = Some(t);
+        c.gpu.fit(&c.canvas);
+        self.driver.before_frame(c);
+        let playing = self.driver.playing();
+        let mut trained = false;
+        let mut report = if playing || c.game.training().pending > 0 {
+            c.game.clock_ms = start;
+            let dt = if playing { dt } else { 0.0 };
+            c.game.frame(dt, c.keys, UPDATES_PER_CHUNK)
+        } else {
+            Default::default()
+        };
+        let ticked = report.ticks > 0;
+        if ticked {
+            c.overrode = report.overrode;
+            c.alpha_now = report.alpha;
+        }
+        if let Some(r) = report.finished.take() {
+            c.exhaust.clear();
+            self.driver.episode_finished(c, r);
+        }
+        while report.updates > 0 {
+            trained = true;
+            if now() - start > TRAIN_BUDGET_MS {
+                break;
+            }
+            report = c.game.frame(0.0, c.keys, UPDATES_PER_CHUNK);
+        }
+        let view = c.game.env().view();
+        if ticked {
+            c.exhaust.update(&view, dt as f32);
+        }
+        let (w, h) = c.gpu.size();
+        match c.gpu.present(&draw(&view, Some(&c.exhaust), w, h)) {
+            Ok(()) => c.presented += 1,
+            Err(why) => c.skipped = why,
+        }
+        self.driver.after_frame(c);
+        if c.hud_countdown == 0 {
+            super::hud::show(&c.game, c.alpha_now, c.overrode, &c.gpu.backend);
+            c.hud_countdown = 6;
+        }
+        c.hud_countdown -= 1;
+        if c.stats.first_frame_ms.is_none() {
+            c.stats.first_frame_ms = Some(now());
+        }
+        c.stats.push(now() - start, dt * 1000.0, trained);
+    }
+
+    fn state_json(&self) -> String {
+        let c = &self.ctx;
+        let g = &c.game;
+        let t = g.training();
+        serde_json::json!({
+            "episode": g.episode(),
+            "steps": g.env().steps(),
+            "obs": g.env().observe(),
+            "outcomes": g.history,
+            "updates": t.total_updates,
+            "pending": t.pending,
+            "mode": g.mode.name(),
+            "backend": c.gpu.backend,
+            "presented": c.presented,
+            "skipped": c.skipped,
+            "canvas": [c.gpu.config.width, c.gpu.config.height],
+            "format": format!("{:?} {:?}", c.gpu.config.format, c.gpu.config.alpha_mode),
+        })
+        .to_string()
+    }
+}
+
+/// Runs `app` on `requestAnimationFrame` until the page closes; a hidden tab pauses (no
+/// ticks, and no catch-up when it comes back).
+pub fn start_loop(app: Rc<RefCell<App>>) {
+    type FrameCallback = Rc<RefCell<Option<Closure<dyn FnMut(f64)>>>>;
+    let f: FrameCallback = Rc::new(RefCell::new(None));
+    let g = f.clone();
+    *g.borrow_mut() = Some(Closure::new(move |t: f64| {
+        let hidden = window().document().is_some_and(|d| d.hidden());
+        if hidden {
+            app.borrow_mut().ctx.last_time = None;
+        } else {
+            app.borrow_mut().frame(t);
+        }
+        if let Some(cb) = f.borrow().as_ref() {
+            let _ = window().request_animation_frame(cb.as_ref().unchecked_ref());
+        }
+    }));
+    if let Some(cb) = g.borrow().as_ref() {
+        let _ = window().request_animation_frame(cb.as_ref().unchecked_ref());
+    }
+}
+
+/// Hooks the browser tests read: frame statistics, the game's counters, the driver's state,
+/// a trajectory hash computed by the same code the native tests use, the speed figures, and
+/// the offscreen pixel check.
+pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
+    let w = window();
+    let set = |name: &str, f: &JsValue| {
+        js_sys::Reflect::set(&w, &JsValue::from_str(name), f)
+            .map(|_| ())
+            .map_err(|_| format!("cannot set window.{name}"))
+    };
+    let a = app.clone();
+    let stats = Closure::<dyn Fn() -> String>::new(move || a.borrow().ctx.stats.json());
+    set("saFrameStats", stats.as_ref())?;
+    stats.forget();
+    let a = app.clone();
+    let state = Closure::<dyn Fn() -> String>::new(move || a.borrow().state_json());
+    set("saState", state.as_ref())?;
+    state.forget();
+    let a = app.clone();
+    let study = Closure::<dyn Fn() -> String>::new(move || a.borrow().driver.state_json());
+    set("saStudy", study.as_ref())?;
+    study.forget();
+    let hash = Closure::<dyn Fn(String, f64, String) -> String>::new(
+        |scene: String, seed: f64, actions: String| match trajectory_hash(
+            &scene,
+            seed as u64,
+            &actions,
+        ) {
+            Ok(h) => format!("{h:#018x}"),
+            Err(e) => format!("error: {e}"),
+        },
+    );
+    set("saTrajectoryHash", hash.as_ref())?;
+    hash.forget();
+    // The same work as `sa speed`, on the main thread (blocks it for 3 x `seconds`).
+    let speed = Closure::<dyn Fn(f64) -> String>::new(|seconds: f64| {
+        let now = || now() / 1000.0;
+        serde_json::to_string(&crate::experiments::speed::measure(&now, seconds))
+            .unwrap_or_default()
+    });
+    set("saSpeed", speed.as_ref())?;
+    speed.forget();
+    let a = app.clone();
+    let pixels = Closure::<dyn Fn() -> js_sys::Promise>::new(move || {
+        let a = a.clone();
+        wasm_bindgen_futures::future_to_promise(async move {
+            let check = {
+                let app = a.borrow();
+                let c = &app.ctx;
+                let view = c.game.env().view();
+                gpu::pixel_check(&c.gpu, |w, h| draw(&view, Some(&c.exhaust), w, h))
+            };
+            // Awaited with the app released: the frame loop goes on meanwhile.
+            let r = check.await;
+            Ok(JsValue::from_str(
+                &r.unwrap_or_else(|e| format!("error: {e}")),
+            ))
+        })
+    });
+    set("saPixelCheck", pixels.as_ref())?;
+    pixels.forget();
+    Ok(())
+}
+
+/// The same hash as `sa hash`: reset with `seed`, step the comma-separated actions.
+pub fn trajectory_hash(scene: &str, seed: u64, actions: &str) -> Result<u64, String> {
+    let scene: crate::sim::SceneKind = scene.parse().map_err(|e| format!("scene: {e}"))?;
+    let actions = crate::sim::hash::parse_actions(actions)?;
+    Ok(crate::sim::hash::episode_hash(scene, seed, &actions))
+}

@@ -1,0 +1,331 @@
+//! Study mode in the page (`?study=NAME`): the participant's path from consent to the
+//! completion screen as a [`Driver`] of the frame loop, with every finished episode written
+//! to IndexedDB, resume on reload, export, and the optional upload.
+//!
+//! Contract: the cards' buttons queue [`Event`]s; the driver handles them at the start of the
+//! next frame, with the game in hand (no global, no callback touching the app). Each
+//! finished episode is committed before it counts as saved; reopening the same URL reads
+//! the record back and continues at the stage it implies, so a closed tab loses at most the
+//! episode in progress. Nothing leaves the browser unless the study names an upload address.
+//! What the page shows and the keys it stores under come from `study::progress`.
+
+pub mod cards;
+mod persistence;
+pub mod researcher;
+mod upload;
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen::JsValue;
+
+use super::app::{Ctx, Driver};
+use super::dom::{self, by_id, set_text};
+use super::{now, window};
+use crate::agent::weights;
+use crate::episode::EpisodeRecord;
+use crate::game::{Game, shipped_copilot};
+use crate::sim::make_env_limited;
+use crate::study::progress::{copilot_key, episode_key, meta_key, progress_text, snapshot_key};
+use crate::study::record::{CopilotSnapshot, Environment, EpisodeLog, Session, file_safe};
+use crate::study::{Plan, Stage};
+
+use cards::render_stage;
+pub use persistence::prepare;
+use persistence::{Store, iso_now};
+
+/// What a card's button asks for.
+pub enum Event {
+    Consented,
+    Instructed,
+    StartBlock { block: usize, episode: u32 },
+    Submit { after_block: Option<usize> },
+    DownloadJson,
+    DownloadCsv,
+}
+
+pub struct StudyRun {
+    pub plan: Plan,
+    pub session: Session,
+    store: Store,
+    pub stage: Stage,
+    /// The scene steps only while a block is being played.
+    pub playing: bool,
+    /// The block whose last episode finished, waiting for its training to end.
+    block_ending: Option<usize>,
+    /// An assisted episode's training is running; save the copilot when it ends.
+    copilot_dirty: bool,
+    episode_started_ms: f64,
+    /// The page was reopened on a session already under way.
+    resumed: bool,
+    upload: Rc<RefCell<String>>,
+    events: Rc<RefCell<Vec<Event>>>,
+}
+
+impl StudyRun {
+    fn sid(&self) -> String {
+        self.session.session_id.clone()
+    }
+
+    /// The session without its episodes and weights (those are stored one per record).
+    fn save_meta(&self) {
+        let meta = serde_json::to_string(&self.session.header()).expect("a session serializes");
+        self.store.write(meta_key(&self.sid()), meta);
+    }
+
+    fn advance(&mut self) {
+        self.stage = self.plan.stage(
+            &self.session,
+            !self.session.study.final_questions.is_empty(),
+        );
+        if self.stage == Stage::Complete && self.session.completed_at.is_none() {
+            self.session.completed_at = Some(iso_now());
+            self.save_meta();
+        }
+    }
+
+    /// Saves the session's header, moves to the stage it now implies and shows its card.
+    fn save_and_advance(&mut self) {
+        self.save_meta();
+        self.advance();
+        render_stage(self, None);
+    }
+
+    fn json(&self) -> String {
+        serde_json::to_string(&self.session).expect("a session serializes")
+    }
+
+    fn file_stem(&self) -> String {
+        format!("study-{}", file_safe(&self.session.session_id))
+    }
+
+    fn download_json(&self) {
+        dom::download(
+            &format!("{}.json", self.file_stem()),
+            self.json().as_bytes(),
+            "application/json",
+        );
+    }
+
+    /// Shows the first card and wires the panel; the run then drives the page's frames.
+    pub fn install(self, note: Option<String>) -> Result<StudyRun, String> {
+        if let Ok(b) = window()
+            .document()
+            .ok_or("no document")?
+            .body()
+            .ok_or("no body")
+        {
+            let _ = b.class_list().add_1("study-mode");
+        }
+        render_stage(&self, note.as_deref());
+        let q = self.events.clone();
+        cards::click("study-save-now", move || {
+            q.borrow_mut().push(Event::DownloadJson)
+        });
+        Ok(self)
+    }
+
+    fn start_block(&mut self, ctx: &mut Ctx, block: usize, episode: u32) {
+        let def = self.session.study.clone();
+        let b = self.plan.blocks[block].clone();
+        if self.session.environment.is_none() {
+            let w = window();
+            let num = |v: Result<JsValue, JsValue>| v.ok().and_then(|v| v.as_f64()).unwrap_or(0.0);
+            self.session.environment = Some(Environment {
+                user_agent: w.navigator().user_agent().unwrap_or_default(),
+                window_width: num(w.inner_width()) as u32,
+                window_height: num(w.inner_height()) as u32,
+                device_pixel_ratio: w.device_pixel_ratio(),
+                refresh_hz: ctx.stats.refresh_hz(),
+                backend: ctx.gpu.backend.clone(),
+                fullscreen: w
+                    .document()
+                    .is_some_and(|d| d.fullscreen_element().is_some()),
+            });
+            self.save_meta();
+        }
+        let seed = self.plan.block_seed(&b);
+        // The copilot carries over from block to block.
+        let copilot = std::mem::replace(&mut ctx.game.copilot, shipped_copilot(def.scene));
+        let env = make_env_limited(def.scene, def.max_episode_steps);
+        let mut game = match Game::with_env(env, b.condition.into(), def.alpha, copilot, seed) {
+            Ok(g) => g,
+            Err(e) => {
+                dom::show_fatal(&format!("The block could not start: {e}"));
+                return;
+            }
+        };
+        game.record_steps = true;
+        game.learning = def.learn_online;
+        game.between_episodes = f64::from(def.pause_between_episodes_s);
+        game.restart_at(episode);
+        ctx.game = game;
+        ctx.exhaust.clear();
+        self.stage = Stage::Block { block, episode };
+        self.playing = true;
+        self.episode_started_ms = now();
+        cards::hide_card();
+        if let Ok(c) = by_id("game") {
+            let _ = c.unchecked_into::<web_sys::HtmlElement>().focus();
+        }
+    }
+
+    fn submit(&mut self, after_block: Option<usize>) {
+        let def = &self.session.study;
+        let items = match after_block {
+            Some(_) => &def.block_questions,
+            None => &def.final_questions,
+        };
+        let condition = after_block.map(|b| self.plan.blocks[b].condition);
+        match cards::read_answers(items, after_block, condition) {
+            Ok(answers) => {
+                self.session.answers.push(answers);
+                self.save_and_advance();
+            }
+            Err(missing) => set_text(
+                "study-form-error",
+                &format!("Please answer: {}", missing.join(" · ")),
+            ),
+        }
+    }
+
+    fn stage_json(&self) -> serde_json::Value {
+        match self.stage {
+            Stage::Consent => serde_json::json!({"stage": "consent"}),
+            Stage::Instructions => serde_json::json!({"stage": "instructions"}),
+            Stage::Block { block, episode } => {
+                serde_json::json!({"stage": "block", "block": block, "episode": episode})
+            }
+            Stage::Questionnaire { after_block } => {
+                serde_json::json!({"stage": "questionnaire", "after_block": after_block})
+            }
+            Stage::Complete => serde_json::json!({"stage": "complete"}),
+        }
+    }
+}
+
+impl Driver for StudyRun {
+    fn playing(&self) -> bool {
+        self.playing
+    }
+
+    fn before_frame(&mut self, ctx: &mut Ctx) {
+        let events = std::mem::take(&mut *self.events.borrow_mut());
+        for e in events {
+            match e {
+                Event::Consented => {
+                    self.session.consented_at = Some(iso_now());
+                    self.save_and_advance();
+                }
+                Event::Instructed => {
+                    self.session.instructed_at = Some(iso_now());
+                    self.save_and_advance();
+                }
+                Event::StartBlock { block, episode } => self.start_block(ctx, block, episode),
+                Event::Submit { after_block } => self.submit(after_block),
+                Event::DownloadJson => self.download_json(),
+                Event::DownloadCsv => dom::download(
+                    &format!("{}.csv", self.file_stem()),
+                    Session::csv(std::slice::from_ref(&self.session)).as_bytes(),
+                    "text/csv",
+                ),
+            }
+        }
+    }
+
+    fn episode_finished(&mut self, ctx: &mut Ctx, r: EpisodeRecord) {
+        let steps = std::mem::take(&mut ctx.game.steps);
+        let clock = now();
+        let Stage::Block { block, episode } = self.stage else {
+            return;
+        };
+        let b = self.plan.blocks[block].clone();
+        let log = EpisodeLog::new(
+            &self.session.study,
+            &self.session.participant,
+            &b,
+            episode,
+            &r,
+            steps,
+            self.episode_started_ms,
+            clock,
+        );
+        self.store.write(
+            episode_key(&self.sid(), &log),
+            serde_json::to_string(&log).expect("an episode serializes"),
+        );
+        self.session.episodes.push(log);
+        self.episode_started_ms = clock;
+        if b.condition.assisted() && ctx.game.learning {
+            self.copilot_dirty = true;
+        }
+        if episode + 1 >= b.episodes {
+            self.playing = false;
+            self.block_ending = Some(block);
+        } else {
+            self.stage = Stage::Block {
+                block,
+                episode: episode + 1,
+            };
+        }
+    }
+
+    /// Saves the copilot once training ends, closes a finished block, refreshes the bar.
+    fn after_frame(&mut self, ctx: &mut Ctx) {
+        let pending = ctx.game.training().pending;
+        if self.playing && ctx.game.between() && self.episode_started_ms > 0.0 {
+            // The next episode starts after the pause: time it from there.
+            self.episode_started_ms = now();
+        }
+        if pending == 0 && self.copilot_dirty {
+            self.copilot_dirty = false;
+            let def = &self.session.study;
+            let (body, _) = weights::save(&ctx.game.copilot, def.scene.name(), def.seed, def.alpha);
+            self.store
+                .write(copilot_key(&self.sid()), crate::base64::encode(&body));
+            if let Some(block) = self.block_ending {
+                let snap = CopilotSnapshot {
+                    block,
+                    updates: ctx.game.copilot.dqn.updates,
+                    safetensors_base64: crate::base64::encode(&body),
+                };
+                self.store.write(
+                    snapshot_key(&self.sid(), block),
+                    serde_json::to_string(&snap).expect("a snapshot serializes"),
+                );
+                self.session.copilots.push(snap);
+            }
+        }
+        if pending == 0 && !self.copilot_dirty && self.block_ending.take().is_some() {
+            self.advance();
+            render_stage(self, None);
+        }
+        let text = progress_text(&self.plan, self.stage, &self.store.save.borrow());
+        set_text("study-bar", &text);
+    }
+
+    fn state_json(&self) -> String {
+        let s = self.store.save.borrow();
+        serde_json::json!({
+            "stage": self.stage_json(),
+            "playing": self.playing,
+            // A finished block waiting for the copilot's training before the next stage.
+            "closing": self.block_ending.is_some(),
+            "session_id": self.session.session_id,
+            "participant_number": self.session.participant_number,
+            "order": self.session.order,
+            "episodes": self.session.episodes.len(),
+            "answers": self.session.answers.len(),
+            "copilots": self.session.copilots.len(),
+            "visits": self.session.visits,
+            "resumed": self.resumed,
+            "pending_writes": s.pending,
+            "saved_writes": s.saved,
+            "save_failed": s.failed,
+            "upload": *self.upload.borrow(),
+            "completed": self.session.completed_at.is_some(),
+        })
+        .to_string()
+    }
+}

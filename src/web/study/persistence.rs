@@ -1,0 +1,272 @@
+//! The study's storage in the page: reading the study, the URL and a stored session before
+//! the first frame, and committing each part of the session to IndexedDB as it is made.
+//!
+//! Contract: nothing starts until the study file and every URL parameter have been checked
+//! (a bad one is an error for the researcher). Each part is written under the keys of
+//! `study::progress`; a write counts as saved only once its transaction has committed, and a
+//! stored part that does not parse is an error, never skipped.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use wasm_bindgen::JsCast;
+
+use super::StudyRun;
+use crate::game::{load_copilot, shipped_copilot};
+use crate::study::plan::participant_number;
+use crate::study::progress::{
+    SaveState, copilot_key, episodes_prefix, meta_key, session_of_meta_key, snapshots_prefix,
+};
+use crate::study::record::{Platform, Session};
+use crate::study::{Plan, StudyDef, query_pairs};
+use crate::web::dom;
+use crate::web::idb::Db;
+use crate::web::window;
+
+/// The session's database (if the browser has one) and what its writes have come to.
+pub struct Store {
+    db: Option<Db>,
+    pub save: Rc<RefCell<SaveState>>,
+}
+
+impl Store {
+    fn new(db: Option<Db>) -> Store {
+        Store {
+            db,
+            save: Rc::default(),
+        }
+    }
+
+    /// Writes `value` under `key` in the background; the save state follows the commit.
+    pub fn write(&self, key: String, value: String) {
+        let Some(db) = self.db.clone() else { return };
+        let save = self.save.clone();
+        save.borrow_mut().pending += 1;
+        wasm_bindgen_futures::spawn_local(async move {
+            let r = db.put(&key, &value).await;
+            let mut s = save.borrow_mut();
+            s.pending -= 1;
+            match r {
+                Ok(()) => s.saved += 1,
+                Err(e) => {
+                    dom::error(&format!(
+                        "Your data could not be saved in this browser ({e}). Please download it from the end screen, or now with the button below."
+                    ));
+                    s.failed = Some(e);
+                }
+            }
+        });
+    }
+}
+
+/// Everything a study page needs before the first frame: the checked definition, the
+/// participant's session (new or read back), and the copilot to start from.
+pub struct Prepared {
+    pub run: StudyRun,
+    pub copilot: crate::agent::copilot::Copilot,
+    pub note: Option<String>,
+}
+
+pub fn iso_now() -> String {
+    String::from(js_sys::Date::new_0().to_iso_string())
+}
+
+async fn fetch_bytes(url: &str) -> Result<Vec<u8>, String> {
+    let resp = wasm_bindgen_futures::JsFuture::from(window().fetch_with_str(url))
+        .await
+        .map_err(|_| format!("{url} could not be fetched"))?;
+    let resp: web_sys::Response = resp.unchecked_into();
+    if !resp.ok() {
+        return Err(format!("{url} answered {}", resp.status()));
+    }
+    let buf = wasm_bindgen_futures::JsFuture::from(
+        resp.array_buffer().map_err(|_| format!("{url}: no body"))?,
+    )
+    .await
+    .map_err(|_| format!("{url}: the body could not be read"))?;
+    Ok(js_sys::Uint8Array::new(&buf).to_vec())
+}
+
+fn random_id() -> String {
+    let n = (js_sys::Math::random() * 4_294_967_296.0) as u64;
+    let m = (js_sys::Math::random() * 65_536.0) as u64;
+    format!("anon-{n:08x}{m:04x}")
+}
+
+/// Reads the study, the URL and the stored session. Errors are for the researcher.
+pub async fn prepare(search: &str) -> Result<Prepared, String> {
+    let params = query_pairs(search);
+    let get = |k: &str| {
+        params
+            .iter()
+            .find(|(n, _)| n == k)
+            .map(|(_, v)| v.clone())
+            .filter(|v| !v.is_empty())
+    };
+    let name = get("study").ok_or("no study named")?;
+    if !name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        || name.starts_with('.')
+    {
+        return Err(format!(
+            "URL parameter 'study': '{name}' is not a study file name"
+        ));
+    }
+    let url = format!("studies/{name}.json");
+    let text = fetch_bytes(&url)
+        .await
+        .map_err(|e| format!("The study '{name}' could not be loaded: {e}."))?;
+    let def = StudyDef::parse(&String::from_utf8_lossy(&text))
+        .map_err(|e| format!("The study file {url} is not valid: {e}."))?;
+    let def = def.with_params(&params).map_err(|e| format!("{e}."))?;
+    let number = match get("number") {
+        Some(n) => Some(
+            n.parse::<u64>()
+                .map_err(|_| format!("URL parameter 'number': '{n}' is not a whole number"))?,
+        ),
+        None => None,
+    };
+    let storage = window().local_storage().ok().flatten();
+    let remembered_key = format!("shared-autonomy.study.{}.participant", def.id);
+    let participant = match get("participant").or_else(|| get("PROLIFIC_PID")) {
+        Some(p) => p,
+        None => {
+            // Reopening the same URL must find the same session.
+            let stored = storage
+                .as_ref()
+                .and_then(|s| s.get_item(&remembered_key).ok().flatten());
+            stored.unwrap_or_else(random_id)
+        }
+    };
+    if participant.len() > 128 || participant.chars().any(|c| c.is_control()) {
+        return Err("URL parameter 'participant': too long or has control characters".into());
+    }
+    if let Some(s) = &storage {
+        let _ = s.set_item(&remembered_key, &participant);
+    }
+    let sid = Session::id_for(&def.id, &participant);
+    let db = Db::open().await;
+    let mut note = None;
+    let (db, stored) = match db {
+        Ok(db) => {
+            let stored = load_session(&db, &sid).await?;
+            (Some(db), stored)
+        }
+        Err(e) => {
+            note = Some(format!(
+                "This browser cannot store the study ({e}); please keep the page open until the end and download your data there."
+            ));
+            (None, None)
+        }
+    };
+    let resumed = stored.is_some();
+    let session = match stored {
+        Some(mut s) => {
+            s.visits += 1;
+            if s.study != def {
+                note = Some(
+                    "This session was started with other study settings; it continues with those."
+                        .into(),
+                );
+            }
+            s
+        }
+        None => Session::new(
+            def.clone(),
+            participant.clone(),
+            participant_number(&participant, number),
+            Platform {
+                prolific_pid: get("PROLIFIC_PID"),
+                study_id: get("STUDY_ID"),
+                session_id: get("SESSION_ID"),
+            },
+            iso_now(),
+        ),
+    };
+    session.study.validate().map_err(|e| e.to_string())?;
+    let def = session.study.clone();
+    let plan = Plan::new(&def, session.participant_number);
+    // The copilot: where the session left it, else the study's starting one.
+    let mut copilot = None;
+    if let (Some(db), true) = (&db, resumed)
+        && let Some(text) = db.get(&copilot_key(&sid)).await?
+    {
+        match crate::base64::decode(&text)
+            .ok_or_else(|| "not base64".to_string())
+            .and_then(|b| load_copilot(def.scene, &b, None).map_err(|e| e.to_string()))
+        {
+            Ok(c) => copilot = Some(c),
+            Err(e) => {
+                note = Some(format!(
+                    "The copilot saved with this session could not be read ({e}); starting from the study's copilot."
+                ))
+            }
+        }
+    }
+    let copilot = match copilot {
+        Some(c) => c,
+        None if def.copilot == "shipped" => shipped_copilot(def.scene),
+        None => {
+            let body = fetch_bytes(&def.copilot)
+                .await
+                .map_err(|e| format!("The study's copilot could not be loaded: {e}."))?;
+            load_copilot(def.scene, &body, None)
+                .map_err(|e| format!("The study's copilot {} does not load: {e}.", def.copilot))?
+        }
+    };
+    let stage = plan.stage(&session, !def.final_questions.is_empty());
+    let run = StudyRun {
+        plan,
+        session,
+        store: Store::new(db),
+        stage,
+        playing: false,
+        block_ending: None,
+        copilot_dirty: false,
+        episode_started_ms: 0.0,
+        resumed,
+        upload: Rc::new(RefCell::new(String::new())),
+        events: Rc::default(),
+    };
+    run.save_meta();
+    Ok(Prepared { run, copilot, note })
+}
+
+/// Reads a session back from its parts; a part that does not parse is an error (shown to
+/// the researcher), never skipped.
+async fn load_session(db: &Db, sid: &str) -> Result<Option<Session>, String> {
+    let Some(meta) = db.get(&meta_key(sid)).await? else {
+        return Ok(None);
+    };
+    assemble(db, sid, &meta).await.map(Some)
+}
+
+async fn assemble(db: &Db, sid: &str, meta: &str) -> Result<Session, String> {
+    let bad = |what: &str, e: String| format!("The stored session {sid} is damaged ({what}: {e}).");
+    let value: serde_json::Value =
+        serde_json::from_str(meta).map_err(|e| bad("meta", e.to_string()))?;
+    let mut s = Session::from_value(value).map_err(|e| bad("meta", e.to_string()))?;
+    for (k, v) in db.with_prefix(&episodes_prefix(sid)).await? {
+        s.episodes
+            .push(serde_json::from_str(&v).map_err(|e| bad(&k, e.to_string()))?);
+    }
+    for (k, v) in db.with_prefix(&snapshots_prefix(sid)).await? {
+        s.copilots
+            .push(serde_json::from_str(&v).map_err(|e| bad(&k, e.to_string()))?);
+    }
+    s.check().map_err(|e| bad("record", e.to_string()))?;
+    Ok(s)
+}
+
+/// Every session stored in this browser (the researcher page).
+pub async fn all_sessions(db: &Db) -> Result<Vec<Session>, String> {
+    let all = db.with_prefix("").await?;
+    let mut out = Vec::new();
+    for (k, v) in &all {
+        if let Some(sid) = session_of_meta_key(k) {
+            out.push(assemble(db, sid, v).await?);
+        }
+    }
+    Ok(out)
+}
