@@ -279,3 +279,25 @@ pub fn run_episode(
     ep.record(env, loss)
         .expect("the loop ran to the episode's end")
 }
+
+/// Replays a recorded episode from its seed and executed actions through the same step.
+/// `Ok(outcome)` (the scene's; `None` if the record ends before the episode does) when every
+/// recorded observation comes back bit for bit, `Err(i)` at the first step whose recorded
+/// observation differs. `on_step` sees the scene after the reset and after every step.
+pub fn replay(
+    env: &mut dyn Env,
+    seed: u64,
+    t: &Trajectory,
+    mut on_step: impl FnMut(&dyn Env),
+) -> Result<Option<Outcome>, usize> {
+    let mut ep = Episode::begin(env, 0, seed);
+    on_step(env);
+    for (i, &a) in t.action.iter().enumerate() {
+        if t.obs.get(i).map(Vec::as_slice) != Some(ep.obs()) {
+            return Err(i);
+        }
+        ep.step(env, usize::from(a), None);
+        on_step(env);
+    }
+    Ok(ep.outcome())
+}

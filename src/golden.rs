@@ -9,7 +9,7 @@
 
 use crate::agent::dqn::{Dqn, DqnConfig};
 use crate::agent::replay::Transition;
-use crate::sim::hash::TrajectoryHash;
+use crate::sim::hash::{TrajectoryHash, hash_episode};
 use crate::sim::rng::SimRng;
 use crate::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Wind};
 
@@ -20,17 +20,9 @@ fn trajectory_hash(env: &mut dyn Env, seed: u64, episodes: u32, max_steps: u32) 
     let mut actions = SimRng::new(seed ^ 0xa5a5);
     let n = env.action_space().len() as i64;
     for ep in 0..episodes {
-        h.f32s(&env.reset(seed + ep as u64));
-        h.f32s(&env.goal());
-        for _ in 0..max_steps {
-            let a = actions.int_inclusive(0, n - 1) as usize;
-            let step = env.step(a);
-            h.step(&step);
-            if step.outcome.is_some() {
-                break;
-            }
-        }
-        h.u32(env.steps());
+        hash_episode(&mut h, env, seed + ep as u64, max_steps as usize, || {
+            actions.int_inclusive(0, n - 1) as usize
+        });
     }
     h.finish()
 }

@@ -39,7 +39,7 @@ fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
     s.instructed_at = Some("t".into());
     let mut copilot = Some(shipped_copilot(def.scene));
     loop {
-        match plan.stage(&s, true) {
+        match s.stage(&plan, true) {
             Stage::Block { block, episode } => {
                 let b = plan.blocks[block].clone();
                 let env = make_env_limited(def.scene, def.max_episode_steps);

@@ -452,12 +452,8 @@ mod tests {
         assert!(t.keys.contains(&4) && t.keys.contains(&0));
         assert!(t.alpha.iter().all(|&a| a == 0.0 || a == 0.6));
         let mut env = crate::sim::make_env_limited(SceneKind::Lander, Some(120));
-        let mut obs = env.reset(f.seed);
-        for (o, &a) in t.obs.iter().zip(&t.action) {
-            assert_eq!(*o, obs);
-            obs = env.step(usize::from(a)).obs;
-        }
-        assert_eq!(env.outcome(), Some(f.outcome));
+        let replayed = crate::episode::replay(env.as_mut(), f.seed, t, |_| {});
+        assert_eq!(replayed, Ok(Some(f.outcome)));
     }
 
     /// The page once stored each transition's next input with the tick's own pilot action

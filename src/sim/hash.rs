@@ -55,22 +55,38 @@ impl Fnv1a {
     }
 }
 
-/// Hashes one episode of a scene: reset with `seed`, then `actions` in order (stopping at the
-/// outcome); every observation, reward part and the outcome, bit for bit. The page and
-/// `sa hash` compute it with this same function, so equal hashes mean equal trajectories.
-pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u64 {
-    let mut env = super::make_env(scene);
-    let mut h = TrajectoryHash::default();
+/// Hashes one episode into `h`: reset with `seed`, then actions from `next` until the
+/// outcome or `max_steps`; every observation, reward part and the outcome, bit for bit, and
+/// the episode's length. The golden tests, the page and `sa hash` all hash through here.
+pub fn hash_episode(
+    h: &mut TrajectoryHash,
+    env: &mut dyn super::Env,
+    seed: u64,
+    max_steps: usize,
+    mut next: impl FnMut() -> usize,
+) {
     h.f32s(&env.reset(seed));
     h.f32s(&env.goal());
-    for &a in actions {
-        let step = env.step(a);
+    for _ in 0..max_steps {
+        let step = env.step(next());
         h.step(&step);
         if step.outcome.is_some() {
             break;
         }
     }
     h.u32(env.steps());
+}
+
+/// Hashes one episode of a scene: reset with `seed`, then `actions` in order (stopping at the
+/// outcome). The page and `sa hash` compute it with this same function, so equal hashes mean
+/// equal trajectories.
+pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u64 {
+    let mut env = super::make_env(scene);
+    let mut h = TrajectoryHash::default();
+    let mut it = actions.iter().copied();
+    hash_episode(&mut h, env.as_mut(), seed, actions.len(), || {
+        it.next().expect("at most actions.len() steps")
+    });
     h.finish()
 }
 

@@ -15,6 +15,7 @@ use serde::Serialize;
 use super::definition::{Condition, ItemKind};
 use super::plan::BlockKind;
 use super::record::{EpisodeLog, Session};
+use crate::episode::replay;
 use crate::sim::{SceneKind, SceneView, make_env_limited};
 use crate::stats::{Anova, binom_test_two_sided, mean, rm_anova, std_err};
 
@@ -362,33 +363,25 @@ fn replay_all(
             .filter(|e| e.block_kind == BlockKind::Test)
         {
             replayed += 1;
-            let mut obs = env.reset(e.seed);
-            let mut path = Vec::with_capacity(e.trajectory.len() + 1);
-            let mut ok = true;
             let position = |v: &SceneView| match v {
                 SceneView::Lander(l) => [l.hull.x, l.hull.y],
                 SceneView::Quadrotor(q) => [q.pos[0], q.pos[1]],
             };
-            let first = env.view();
-            path.push(position(&first));
-            for (i, &a) in e.trajectory.action.iter().enumerate() {
-                if e.trajectory.obs[i] != obs {
-                    ok = false;
-                    break;
-                }
-                obs = env.step(usize::from(a)).obs;
-                path.push(position(&env.view()));
-            }
-            if ok && env.outcome() != Some(e.outcome) {
-                ok = false;
-            }
-            if !ok {
+            let mut first = None;
+            let mut path = Vec::with_capacity(e.trajectory.len() + 1);
+            let outcome = replay(env.as_mut(), e.seed, &e.trajectory, |env| {
+                let view = env.view();
+                path.push(position(&view));
+                first.get_or_insert(view);
+            });
+            if outcome != Ok(Some(e.outcome)) {
                 mismatches.push(format!(
                     "{} block {} episode {} (seed {})",
                     s.session_id, e.block, e.episode, e.seed
                 ));
                 continue;
             }
+            let first = first.expect("the reset is always seen");
             let k = kept.entry(e.condition).or_default();
             if *k < per_condition {
                 *k += 1;

@@ -8,7 +8,6 @@
 use serde::{Deserialize, Serialize};
 
 use super::definition::{Condition, Counterbalance, StudyDef};
-use super::record::Session;
 
 /// The number counterbalancing uses: an explicit number, else the participant id read as a
 /// number (`7`, `P07`), else a stable hash of the id (FNV-1a, the same on every platform).
@@ -174,34 +173,6 @@ impl Plan {
     /// game seeded with [`Plan::block_seed`]).
     pub fn episode_seed(&self, block: &Block, episode: u32) -> u64 {
         crate::episode::episode_seed(self.block_seed(block), episode)
-    }
-
-    /// The stage a session is at, from what it has recorded.
-    pub fn stage(&self, s: &Session, final_questions: bool) -> Stage {
-        if s.consented_at.is_none() {
-            return Stage::Consent;
-        }
-        if s.instructed_at.is_none() {
-            return Stage::Instructions;
-        }
-        for b in &self.blocks {
-            let done = s.episodes.iter().filter(|e| e.block == b.index).count() as u32;
-            if done < b.episodes {
-                return Stage::Block {
-                    block: b.index,
-                    episode: done,
-                };
-            }
-            if b.questionnaire && !s.answers.iter().any(|a| a.after_block == Some(b.index)) {
-                return Stage::Questionnaire {
-                    after_block: Some(b.index),
-                };
-            }
-        }
-        if final_questions && !s.answers.iter().any(|a| a.after_block.is_none()) {
-            return Stage::Questionnaire { after_block: None };
-        }
-        Stage::Complete
     }
 }
 

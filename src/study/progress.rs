@@ -96,6 +96,36 @@ pub fn progress_text(plan: &Plan, stage: Stage, save: &SaveState) -> String {
 }
 
 impl Session {
+    /// The stage the session is at in `plan`, from what it has recorded: resuming is just
+    /// reading the record back.
+    pub fn stage(&self, plan: &Plan, final_questions: bool) -> Stage {
+        let s = self;
+        if s.consented_at.is_none() {
+            return Stage::Consent;
+        }
+        if s.instructed_at.is_none() {
+            return Stage::Instructions;
+        }
+        for b in &plan.blocks {
+            let done = s.episodes.iter().filter(|e| e.block == b.index).count() as u32;
+            if done < b.episodes {
+                return Stage::Block {
+                    block: b.index,
+                    episode: done,
+                };
+            }
+            if b.questionnaire && !s.answers.iter().any(|a| a.after_block == Some(b.index)) {
+                return Stage::Questionnaire {
+                    after_block: Some(b.index),
+                };
+            }
+        }
+        if final_questions && !s.answers.iter().any(|a| a.after_block.is_none()) {
+            return Stage::Questionnaire { after_block: None };
+        }
+        Stage::Complete
+    }
+
     /// The session without its episodes and copilot snapshots: what `S|meta` holds (those
     /// are stored one per record). Every other field is copied; the destructuring makes a
     /// new field a compile error here until it is decided where it is stored.

@@ -75,10 +75,9 @@ impl StudyRun {
     }
 
     fn advance(&mut self) {
-        self.stage = self.plan.stage(
-            &self.session,
-            !self.session.study.final_questions.is_empty(),
-        );
+        self.stage = self
+            .session
+            .stage(&self.plan, !self.session.study.final_questions.is_empty());
         if self.stage == Stage::Complete && self.session.completed_at.is_none() {
             self.session.completed_at = Some(iso_now());
             self.save_meta();

@@ -215,7 +215,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
                 .map_err(|e| format!("The study's copilot {} does not load: {e}.", def.copilot))?
         }
     };
-    let stage = plan.stage(&session, !def.final_questions.is_empty());
+    let stage = session.stage(&plan, !def.final_questions.is_empty());
     let run = StudyRun {
         plan,
         session,

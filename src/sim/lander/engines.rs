@@ -1,0 +1,117 @@
+//! The lander's engines and wind: what pushes the hull on a tick, from the action, the
+//! engines' per-tick dispersion (two draws every tick, whatever the action, as in Gymnasium)
+//! and the optional wind, at Gymnasium's application points.
+
+use rapier2d::prelude::*;
+
+use super::{
+    Lander, MAIN_ENGINE_POWER, SCALE, SIDE_ENGINE_AWAY, SIDE_ENGINE_HEIGHT, SIDE_ENGINE_POWER,
+};
+use crate::sim::Env;
+
+/// Everything pushing the lander this tick, collected first and applied to whichever model
+/// carries it (rapier, or the rigid free flight).
+pub(super) struct Push {
+    impulses: [(Vector, Vector); 2],
+    n: usize,
+    pub wind_force: Vector,
+    pub wind_torque: f32,
+    /// Engine powers fired (0 or 1), for the fuel cost.
+    pub main_power: f32,
+    pub side_power: f32,
+}
+
+impl Push {
+    /// The engine impulses and the points they act at.
+    pub fn impulses(&self) -> &[(Vector, Vector)] {
+        &self.impulses[..self.n]
+    }
+}
+
+impl Lander {
+    pub(super) fn engines(&mut self, action: usize) -> Push {
+        let space = self.action_space();
+        let comp = if action < space.len() {
+            space.components(action)
+        } else {
+            space.components(self.noop_action())
+        };
+        let side_dir: i8 = comp[0] as i8 - 1;
+        let main_on = comp[1] == 1;
+
+        let legs_touching = self.obs[6] > 0.5 || self.obs[7] > 0.5;
+        // Everything pushing the lander this tick, collected first and applied to whichever
+        // model carries it (rapier, or the rigid free flight).
+        let mut pushes: [(Vector, Vector); 2] = [(Vector::ZERO, Vector::ZERO); 2];
+        let mut n_pushes = 0;
+        let mut wind_force = Vector::ZERO;
+        let mut wind_torque = 0.0;
+        if let Some(wind) = self.cfg.wind
+            && !legs_touching
+        {
+            let wave = |k: i64| {
+                let k = k as f32;
+                libm::tanhf(libm::sinf(0.02 * k) + libm::sinf(core::f32::consts::PI * 0.01 * k))
+            };
+            wind_force = Vector::new(wave(self.wind_idx) * wind.power, 0.0);
+            wind_torque = wave(self.torque_idx) * wind.turbulence;
+            self.wind_idx += 1;
+            self.torque_idx += 1;
+        }
+
+        // Two dispersion draws every tick, whatever the action, as in Gymnasium.
+        let (d0, d1) = if self.cfg.dispersion {
+            (
+                self.rng.uniform(-1.0, 1.0) / SCALE,
+                self.rng.uniform(-1.0, 1.0) / SCALE,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let angle = self.angle;
+        let tip = [libm::sinf(angle), libm::cosf(angle)];
+        let side = [-tip[1], tip[0]];
+        let pos = self.hull_origin();
+
+        let mut m_power = 0.0;
+        if main_on {
+            m_power = 1.0;
+            let k = 4.0 / SCALE + 2.0 * d0;
+            let ox = tip[0] * k + side[0] * d1;
+            let oy = -tip[1] * k - side[1] * d1;
+            let impulse = Vector::new(
+                -ox * MAIN_ENGINE_POWER * m_power,
+                -oy * MAIN_ENGINE_POWER * m_power,
+            );
+            pushes[n_pushes] = (impulse, Vector::new(pos.x + ox, pos.y + oy));
+            n_pushes += 1;
+        }
+        let mut s_power = 0.0;
+        if side_dir != 0 {
+            s_power = 1.0;
+            let k = 3.0 * d1 + side_dir as f32 * SIDE_ENGINE_AWAY / SCALE;
+            let ox = tip[0] * d0 + side[0] * k;
+            let oy = -tip[1] * d0 - side[1] * k;
+            let at = Vector::new(
+                pos.x + ox - tip[0] * 17.0 / SCALE,
+                pos.y + oy + tip[1] * SIDE_ENGINE_HEIGHT / SCALE,
+            );
+            let impulse = Vector::new(
+                -ox * SIDE_ENGINE_POWER * s_power,
+                -oy * SIDE_ENGINE_POWER * s_power,
+            );
+            pushes[n_pushes] = (impulse, at);
+            n_pushes += 1;
+        }
+        self.last_main = m_power;
+        self.last_side = side_dir;
+        Push {
+            impulses: pushes,
+            n: n_pushes,
+            wind_force,
+            wind_torque,
+            main_power: m_power,
+            side_power: s_power,
+        }
+    }
+}

@@ -1,0 +1,105 @@
+//! The task on the lander's physics: the observation (Gymnasium's normalisation), the
+//! reward split into general shaping, fuel and terminal feedback (with the goal's distance
+//! shaping apart), and the outcome (the paper's landing rule or Gymnasium's).
+
+use super::engines::Push;
+use super::physics::Contacts;
+use super::*;
+
+impl Lander {
+    pub(super) fn score(&mut self, contacts: Contacts, push: &Push) -> Reward {
+        let (hull_contact, leg_contact) = (contacts.hull, contacts.legs);
+        let (m_power, s_power) = (push.main_power, push.side_power);
+        let pos = self.hull_origin();
+        let (vel, omega) = self.velocity();
+        let speed = libm::sqrtf(vel.x * vel.x + vel.y * vel.y);
+        match &self.flight {
+            // The free flight integrates the angle itself, unwrapped like Box2D's.
+            Some(f) => self.angle = f.angle,
+            None => {
+                let wrapped = self.phys.world.bodies[self.phys.hull].rotation().angle();
+                let turn = wrap_angle(wrapped - self.angle);
+                self.angle += turn;
+            }
+        }
+        // Box2D's sleep test: below 0.01 m/s and 2 deg/s for half a second.
+        let still = speed < 0.01 && omega.abs() < 2.0f32.to_radians();
+        self.rest_ticks = if still { self.rest_ticks + 1 } else { 0 };
+        let asleep = self.rest_ticks >= FPS / 2;
+        self.obs = [
+            (pos.x - W / 2.0) / (W / 2.0),
+            (pos.y - (HELIPAD_Y + LEG_DOWN / SCALE)) / (H / 2.0),
+            vel.x * (W / 2.0) / FPS as f32,
+            vel.y * (H / 2.0) / FPS as f32,
+            self.angle,
+            20.0 * omega / FPS as f32,
+            if leg_contact[0] { 1.0 } else { 0.0 },
+            if leg_contact[1] { 1.0 } else { 0.0 },
+        ];
+        let s = &self.obs;
+        let shaping = -100.0 * libm::sqrtf(s[2] * s[2] + s[3] * s[3]) - 100.0 * s[4].abs()
+            + 10.0 * s[6]
+            + 10.0 * s[7];
+        let pad_dx = match self.cfg.task {
+            LanderTask::Gym => s[0],
+            // The paper's pad moves; distance shaping is measured to it.
+            LanderTask::Paper => s[0] - self.pad_center_norm,
+        };
+        let goal_shaping = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
+        let mut reward = Reward {
+            general: self.prev_shaping.map_or(0.0, |prev| shaping - prev)
+                - 0.30 * m_power
+                - 0.03 * s_power,
+            feedback: 0.0,
+            goal_shaping: self
+                .prev_goal_shaping
+                .map_or(0.0, |prev| goal_shaping - prev),
+        };
+        self.prev_shaping = Some(shaping);
+        self.prev_goal_shaping = Some(goal_shaping);
+
+        self.legs_down_streak = if leg_contact[0] && leg_contact[1] {
+            self.legs_down_streak + 1
+        } else {
+            0
+        };
+        let between_flags = pos.x >= self.pad_x[0] && pos.x <= self.pad_x[1];
+        let forgiven = self.cfg.forgiving_legs && leg_contact[0] && leg_contact[1] && speed < 1.5;
+        let landed = asleep
+            || (self.cfg.task == LanderTask::Paper && self.legs_down_streak >= LEGS_DOWN_TICKS);
+
+        let outcome = if hull_contact && !forgiven {
+            Some(Outcome::Crash)
+        } else if s[0].abs() >= 1.0 {
+            Some(Outcome::OutOfBounds)
+        } else if landed {
+            Some(if between_flags {
+                Outcome::Success
+            } else {
+                Outcome::LandedOffTarget
+            })
+        } else if self.steps >= self.cfg.max_steps {
+            Some(Outcome::Timeout)
+        } else {
+            None
+        };
+        // Like Gymnasium, a terminal tick's reward is replaced by the terminal value.
+        let terminal = match (outcome, self.cfg.task) {
+            (Some(Outcome::Crash | Outcome::OutOfBounds), _) => Some(-100.0),
+            (Some(Outcome::Success), _) => Some(100.0),
+            // Gymnasium rewards coming to rest anywhere; the paper only at the site.
+            (Some(Outcome::LandedOffTarget), LanderTask::Gym) => Some(100.0),
+            (Some(Outcome::LandedOffTarget), LanderTask::Paper) => Some(0.0),
+            _ => None,
+        };
+        if let Some(v) = terminal {
+            reward = Reward {
+                general: 0.0,
+                feedback: v,
+                goal_shaping: 0.0,
+            };
+        }
+        self.outcome = outcome;
+        reward
+    }
+}
