@@ -42,8 +42,8 @@ ensure_wasm_target() {
 
 ensure_wasm_bindgen_cli() {
   if ! wasm-bindgen --version 2>/dev/null | grep -q " ${WASM_BINDGEN_VERSION}\$"; then
-    step "installing wasm-bindgen-cli ${WASM_BINDGEN_VERSION} (about 5 minutes)"
-    cargo install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
+    step "installing wasm-bindgen-cli ${WASM_BINDGEN_VERSION} (about 3.5 minutes)"
+    quick_install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
   fi
   export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
 }
@@ -57,11 +57,22 @@ ensure_node() {
 
 TRUNK_VERSION=0.21.14
 
+# Build tools, installed the quick way: their own release profiles ask for fat LTO and one
+# codegen unit (Trunk's alone took about 10 minutes on 2 cores), which a tool that mostly
+# runs other programs does not need; and without default features, so no TLS stack is
+# compiled for downloads that cannot happen here. Measured on 2 cores: Trunk 303 s,
+# wasm-bindgen-cli 206 s.
+quick_install() {
+  CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
+    CARGO_PROFILE_RELEASE_OPT_LEVEL=1 CARGO_PROFILE_RELEASE_DEBUG=0 \
+    cargo install --no-default-features "$@"
+}
+
 ensure_trunk() {
   export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
   if ! trunk --version 2>/dev/null | grep -q " ${TRUNK_VERSION}\$"; then
-    step "installing Trunk ${TRUNK_VERSION} (about 10 minutes on 2 cores)"
-    cargo install --locked trunk --version "${TRUNK_VERSION}"
+    step "installing Trunk ${TRUNK_VERSION} (about 5 minutes on 2 cores)"
+    quick_install --locked trunk --version "${TRUNK_VERSION}"
   fi
 }
 
@@ -85,13 +96,11 @@ apt_install() {
   fi
 }
 
-ensure_chromium() {
-  if [ ! -x /usr/bin/chromium ]; then apt_install chromium; fi
-}
-
-# lavapipe: the software Vulkan adapter the native renderer draws with when there is no GPU.
-ensure_lavapipe() {
-  if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
-    apt_install mesa-vulkan-drivers
-  fi
+# Debian's Chromium (browser tests) and lavapipe (mesa-vulkan-drivers: the software Vulkan
+# adapter the native renderer draws with when there is no GPU), in one apt run.
+ensure_apt_packages() {
+  local missing=()
+  [ -x /usr/bin/chromium ] || missing+=(chromium)
+  ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || missing+=(mesa-vulkan-drivers)
+  if [ "${#missing[@]}" -gt 0 ]; then apt_install "${missing[@]}"; fi
 }

@@ -3,7 +3,8 @@
 # Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied),
 # native tests (reference images included), the wasm32 golden-hash tests in Node, the
 # experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
-# and WebGL2, and the whole-study test. `.ci/run` calls this script.
+# and WebGL2, and the whole-study test. `.ci/run` calls this script; it prints each step's
+# wall time at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
@@ -12,8 +13,7 @@ trap step_times EXIT
 ensure_wasm_target
 ensure_wasm_bindgen_cli
 ensure_node_packages
-ensure_lavapipe
-ensure_chromium
+ensure_apt_packages
 ensure_trunk
 
 step "cargo fmt --check"
@@ -28,19 +28,19 @@ cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D
 step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --locked
 
-step "wasm32 tests (Node): golden trajectory hashes"
-cargo test --target wasm32-unknown-unknown --test golden --locked
-
-step "release build of the page (trunk build --release, wasm-opt)"
+step "release build of the page (trunk build --release, wasm-opt -O1)"
 trunk build --release --locked
-ls -l dist/*.wasm
 printf 'wasm bundle: %s bytes, %s bytes gzipped\n' "$(stat -c %s dist/*.wasm)" "$(gzip -9c dist/*.wasm | wc -c)"
 
+# In release, so it reuses the page's wasm32 build instead of compiling everything again.
+step "wasm32 tests (Node): golden trajectory and learner hashes"
+cargo test --release --target wasm32-unknown-unknown --test golden --locked
+
+# The native `sa` is the test build above: one native build for the whole script.
 step "browser tests (Playwright, headless Chromium, WebGPU and WebGL2)"
-cargo build --release --locked --bin sa
-SA_BIN=target/release/sa node web/tests/browser.mjs
+SA_BIN=target/debug/sa node web/tests/browser.mjs
 
 step "study test (Playwright: three participants, a reload, upload to sa receive, sa analyze)"
-SA_BIN=target/release/sa node web/tests/study.mjs
+SA_BIN=target/debug/sa node web/tests/study.mjs
 
 step "all checks passed"

@@ -141,7 +141,7 @@ fn recorded_sessions_replay_and_the_analysis_pairs_participants() {
         .unwrap();
     assert_eq!((helpful.answers, helpful.mean), (4, 5.0));
     assert_eq!(a.paths.len(), 3 * 3);
-    let report = analysis::report(std::slice::from_ref(a));
+    let report = shared_autonomy::study::report::report(std::slice::from_ref(a));
     assert!(report.contains("Repeated-measures ANOVA"));
     assert!(report.contains("0 did not reproduce"));
 }

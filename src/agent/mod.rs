@@ -6,6 +6,7 @@
 pub mod adam;
 pub mod copilot;
 pub mod dqn;
+mod kernels;
 pub mod mlp;
 pub mod replay;
 pub mod sharing;

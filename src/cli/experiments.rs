@@ -26,7 +26,7 @@ use shared_autonomy::stats::{band, mean, moving_average, std_err};
 use super::plot::{Series, line_chart};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum Which {
+pub enum ExperimentKind {
     /// Each pilot alone, with the copilot, and the solo copilot (the paper's Table 1).
     Table1,
     /// Copilots trained with one pilot, evaluated with each other pilot (Table 2).
@@ -40,7 +40,7 @@ pub enum Which {
 #[derive(clap::Args)]
 pub struct ExperimentArgs {
     #[arg(value_enum)]
-    which: Which,
+    which: ExperimentKind,
     #[arg(long, default_value = "lander")]
     scene: SceneKind,
     /// Seeds per configuration (the paper: 10).
@@ -107,12 +107,12 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
     let wall = start.elapsed().as_secs_f64();
     let tail = a.eval_episodes as usize;
     let (rows, markdown) = match a.which {
-        Which::Table1 => table1(&results, &pilots, tail),
-        Which::Table2 => table2(&results, &pilots),
-        Which::Curves => (json!(null), String::new()),
-        Which::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
+        ExperimentKind::Table1 => table1(&results, &pilots, tail),
+        ExperimentKind::Table2 => table2(&results, &pilots),
+        ExperimentKind::Curves => (json!(null), String::new()),
+        ExperimentKind::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
     };
-    if matches!(a.which, Which::Table1 | Which::Curves) {
+    if matches!(a.which, ExperimentKind::Table1 | ExperimentKind::Curves) {
         curves(&results, &pilots, &dir)?;
     }
     let md_path = dir.join(format!("{}.md", which_name(a.which)));
@@ -143,12 +143,12 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
-fn which_name(w: Which) -> &'static str {
+fn which_name(w: ExperimentKind) -> &'static str {
     match w {
-        Which::Table1 => "table1",
-        Which::Table2 => "table2",
-        Which::Curves => "curves",
-        Which::AlphaSweep => "alpha-sweep",
+        ExperimentKind::Table1 => "table1",
+        ExperimentKind::Table2 => "table2",
+        ExperimentKind::Curves => "curves",
+        ExperimentKind::AlphaSweep => "alpha-sweep",
     }
 }
 
@@ -194,22 +194,22 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
     for &seed in seeds {
         for &p in pilots {
             match a.which {
-                Which::Table1 | Which::Curves => {
+                ExperimentKind::Table1 | ExperimentKind::Curves => {
                     specs.push(assisted(a.scene, p, p.paper_alpha(), a, seed))
                 }
-                Which::Table2 => specs.push(RunSpec {
+                ExperimentKind::Table2 => specs.push(RunSpec {
                     eval: pilots.to_vec(),
                     eval_episodes: a.eval_episodes,
                     ..assisted(a.scene, p, p.paper_alpha(), a, seed)
                 }),
-                Which::AlphaSweep => {
+                ExperimentKind::AlphaSweep => {
                     for &alpha in alphas {
                         specs.push(assisted(a.scene, p, alpha, a, seed));
                     }
                 }
             }
         }
-        if matches!(a.which, Which::Table1) {
+        if matches!(a.which, ExperimentKind::Table1) {
             for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
                 specs.push(RunSpec {
                     scene: a.scene,

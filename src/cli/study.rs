@@ -141,7 +141,7 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         );
     }
     let analyses = analysis::analyze(&sessions, args.paths);
-    let report = analysis::report(&analyses);
+    let report = shared_autonomy::study::report::report(&analyses);
     print!("{report}");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

@@ -20,7 +20,7 @@ use crate::sim::{SceneKind, SceneView, make_env_limited};
 use crate::stats::{Anova, binom_test_two_sided, mean, rm_anova, std_err};
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Rates {
+pub struct ParticipantRates {
     pub participant: String,
     pub condition: Condition,
     pub episodes: u32,
@@ -30,7 +30,7 @@ pub struct Rates {
     pub action_change_rate: f64,
 }
 
-impl Rates {
+impl ParticipantRates {
     pub fn success(&self) -> f64 {
         f64::from(self.successes) / f64::from(self.episodes.max(1))
     }
@@ -96,7 +96,7 @@ pub struct SceneAnalysis {
     pub scene: SceneKind,
     pub studies: Vec<String>,
     pub participants: Vec<String>,
-    pub rates: Vec<Rates>,
+    pub rates: Vec<ParticipantRates>,
     pub conditions: Vec<ConditionSummary>,
     /// Solo pilot vs pilot + copilot, over participants who flew both.
     pub anova_success: Option<Anova>,
@@ -145,13 +145,13 @@ pub fn dedupe(sessions: Vec<Session>) -> (Vec<Session>, Vec<String>) {
     (by_id.into_values().collect(), notes)
 }
 
-fn rates_of(participant: &str, condition: Condition, eps: &[&EpisodeLog]) -> Rates {
+fn rates_of(participant: &str, condition: Condition, eps: &[&EpisodeLog]) -> ParticipantRates {
     let steps: u64 = eps.iter().map(|e| u64::from(e.length)).sum();
     let changes: u64 = eps
         .iter()
         .map(|e| u64::from(e.trajectory.action_changes()))
         .sum();
-    Rates {
+    ParticipantRates {
         participant: participant.to_string(),
         condition,
         episodes: eps.len() as u32,
@@ -201,15 +201,17 @@ fn analyze_scene(
     let conditions = Condition::ALL
         .into_iter()
         .filter_map(|c| {
-            let rs: Vec<&Rates> = rates.iter().filter(|r| r.condition == c).collect();
+            let rs: Vec<&ParticipantRates> = rates.iter().filter(|r| r.condition == c).collect();
             if rs.is_empty() {
                 return None;
             }
-            let col = |f: &dyn Fn(&Rates) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
+            let col = |f: &dyn Fn(&ParticipantRates) -> f64| {
+                rs.iter().map(|r| f(r)).collect::<Vec<f64>>()
+            };
             let (s, k, a) = (
-                col(&Rates::success),
-                col(&Rates::crash),
-                col(&|r: &Rates| r.action_change_rate),
+                col(&ParticipantRates::success),
+                col(&ParticipantRates::crash),
+                col(&|r: &ParticipantRates| r.action_change_rate),
             );
             Some(ConditionSummary {
                 condition: c,
@@ -225,7 +227,7 @@ fn analyze_scene(
         })
         .collect();
     // Within-subject table: [solo, assisted] per participant who flew both.
-    let paired: Vec<(&Rates, &Rates)> = participants
+    let paired: Vec<(&ParticipantRates, &ParticipantRates)> = participants
         .iter()
         .filter_map(|p| {
             let find = |c| {
@@ -236,14 +238,14 @@ fn analyze_scene(
             Some((find(Condition::Pilot)?, find(Condition::PilotCopilot)?))
         })
         .collect();
-    let table = |f: fn(&Rates) -> f64| -> Vec<Vec<f64>> {
+    let table = |f: fn(&ParticipantRates) -> f64| -> Vec<Vec<f64>> {
         paired.iter().map(|(a, b)| vec![f(a), f(b)]).collect()
     };
-    let anova_success = rm_anova(&table(Rates::success));
-    let anova_crash = rm_anova(&table(Rates::crash));
+    let anova_success = rm_anova(&table(ParticipantRates::success));
+    let anova_crash = rm_anova(&table(ParticipantRates::crash));
     let anova_participants = paired.len();
     // The solo copilot's pooled rates.
-    let solo: Vec<&Rates> = rates
+    let solo: Vec<&ParticipantRates> = rates
         .iter()
         .filter(|r| r.condition == Condition::Copilot)
         .collect();
@@ -408,151 +410,11 @@ fn replay_all(
     (paths, mismatches, replayed)
 }
 
-fn fmt_p(p: f64) -> String {
-    if p < 0.001 {
-        format!("{p:.2e}")
-    } else {
-        format!("{p:.3}")
-    }
-}
-
-fn fmt_anova(a: &Option<Anova>) -> String {
-    match a {
-        Some(a) => format!(
-            "F({:.0}, {:.0}) = {:.3}, p = {}",
-            a.df_effect,
-            a.df_error,
-            a.f,
-            fmt_p(a.p)
-        ),
-        None => "not computable (fewer than two participants with both conditions, or no error variance)".into(),
-    }
-}
-
-/// The report the analysis command prints, as Markdown.
-pub fn report(analyses: &[SceneAnalysis]) -> String {
-    use std::fmt::Write;
-    let mut out = String::new();
-    for a in analyses {
-        let _ = writeln!(
-            out,
-            "# {} ({} participants; studies: {})\n",
-            a.scene.name(),
-            a.participants.len(),
-            a.studies.join(", ")
-        );
-        let _ = writeln!(out, "## Per participant (test blocks)\n");
-        let _ = writeln!(
-            out,
-            "| participant | condition | episodes | success | crash | action changes / step |"
-        );
-        let _ = writeln!(out, "|---|---|---|---|---|---|");
-        for r in &a.rates {
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} | {:.3} | {:.3} | {:.3} |",
-                r.participant,
-                r.condition.name(),
-                r.episodes,
-                r.success(),
-                r.crash(),
-                r.action_change_rate
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\n## Overall (mean ± standard error over participants)\n"
-        );
-        let _ = writeln!(
-            out,
-            "| condition | participants | episodes | success | crash | action changes / step |"
-        );
-        let _ = writeln!(out, "|---|---|---|---|---|---|");
-        for c in &a.conditions {
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} |",
-                c.condition.name(),
-                c.participants,
-                c.episodes,
-                c.success_mean,
-                c.success_se,
-                c.crash_mean,
-                c.crash_se,
-                c.action_change_mean,
-                c.action_change_se
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\n## Repeated-measures ANOVA, factor: copilot present (pilot vs pilot-copilot, {} participants)\n",
-            a.anova_participants
-        );
-        let _ = writeln!(out, "- success rate: {}", fmt_anova(&a.anova_success));
-        let _ = writeln!(out, "- crash rate: {}", fmt_anova(&a.anova_crash));
-        let _ = writeln!(
-            out,
-            "\n## Binomial tests of pilot-copilot against the solo copilot (two-sided, exact)\n"
-        );
-        if a.binomial.is_empty() {
-            let _ = writeln!(out, "No copilot-alone episodes to test against.");
-        } else {
-            let _ = writeln!(
-                out,
-                "| participant | measure | k / n | solo copilot rate | p |"
-            );
-            let _ = writeln!(out, "|---|---|---|---|---|");
-            for b in &a.binomial {
-                let _ = writeln!(
-                    out,
-                    "| {} | {} | {} / {} | {:.3} | {} |",
-                    b.participant,
-                    b.measure,
-                    b.k,
-                    b.n,
-                    b.p0,
-                    fmt_p(b.p_value)
-                );
-            }
-        }
-        let _ = writeln!(
-            out,
-            "\n## Questionnaires (7-point, 1 = strongly disagree)\n"
-        );
-        if a.questionnaire.is_empty() {
-            let _ = writeln!(out, "No answers.");
-        } else {
-            let _ = writeln!(
-                out,
-                "| after | item | n | mean ± se | median | counts 1..7 |"
-            );
-            let _ = writeln!(out, "|---|---|---|---|---|---|");
-            for q in &a.questionnaire {
-                let _ = writeln!(
-                    out,
-                    "| {} | {} | {} | {:.2} ± {:.2} | {} | {:?} |",
-                    q.after, q.item, q.answers, q.mean, q.se, q.median, q.counts
-                );
-            }
-        }
-        let _ = writeln!(
-            out,
-            "\nReplayed {} test episodes through the simulator: {} did not reproduce their recorded observations.{}\n",
-            a.replayed,
-            a.replay_mismatches.len(),
-            a.replay_mismatches
-                .iter()
-                .map(|m| format!("\n- {m}"))
-                .collect::<String>()
-        );
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::study::record::tests::session;
+    use crate::study::report::report;
 
     #[test]
     fn rates_exclude_practice_and_the_anova_pairs_participants() {

@@ -8,7 +8,6 @@
 //! recruitment platforms add.
 
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
 use super::{StudyError, field};
 use crate::sim::SceneKind;
@@ -110,7 +109,7 @@ pub struct Item {
     #[serde(default = "default_high")]
     pub high: String,
     /// Whether the participant must answer before going on (free text never is).
-    #[serde(default = "yes")]
+    #[serde(default = "default_required")]
     pub required: bool,
 }
 
@@ -120,7 +119,11 @@ fn default_low() -> String {
 fn default_high() -> String {
     "Strongly agree".into()
 }
-fn yes() -> bool {
+fn default_required() -> bool {
+    true
+}
+
+fn default_learn_online() -> bool {
     true
 }
 
@@ -147,7 +150,7 @@ pub struct StudyDef {
     pub id: String,
     #[serde(default)]
     pub title: String,
-    #[serde(default = "lander")]
+    #[serde(default = "default_scene")]
     pub scene: SceneKind,
     /// The condition blocks, in the order counterbalancing starts from.
     #[serde(default = "default_conditions")]
@@ -155,25 +158,25 @@ pub struct StudyDef {
     #[serde(default = "default_counterbalance")]
     pub counterbalance: Counterbalance,
     /// Who flies the practice block.
-    #[serde(default = "pilot")]
+    #[serde(default = "default_practice_condition")]
     pub practice_condition: Condition,
-    #[serde(default = "twenty")]
+    #[serde(default = "default_practice_episodes")]
     pub practice_episodes: u32,
-    #[serde(default = "thirty")]
+    #[serde(default = "default_episodes_per_condition")]
     pub episodes_per_condition: u32,
     /// Tolerance of the control-sharing rule while a key is held (0 while none is).
     #[serde(default = "default_alpha")]
     pub alpha: f32,
     /// The copilot to start from: `shipped`, or the address of a `.safetensors` file
     /// (relative to the page) exported by the page or `sa train-copilot`.
-    #[serde(default = "shipped")]
+    #[serde(default = "default_copilot")]
     pub copilot: String,
     /// Whether the copilot keeps learning from the participant's assisted episodes.
-    #[serde(default = "yes")]
+    #[serde(default = "default_learn_online")]
     pub learn_online: bool,
-    #[serde(default = "ten")]
+    #[serde(default = "default_pause_between_blocks_s")]
     pub pause_between_blocks_s: f32,
-    #[serde(default = "one")]
+    #[serde(default = "default_pause_between_episodes_s")]
     pub pause_between_episodes_s: f32,
     /// Ends an episode as a timeout after this many ticks (the scene's own limit if absent).
     #[serde(default)]
@@ -201,7 +204,7 @@ pub struct StudyDef {
     pub upload: Option<Upload>,
 }
 
-fn lander() -> SceneKind {
+fn default_scene() -> SceneKind {
     SceneKind::Lander
 }
 fn default_conditions() -> Vec<Condition> {
@@ -214,25 +217,25 @@ fn default_conditions() -> Vec<Condition> {
 fn default_counterbalance() -> Counterbalance {
     Counterbalance::Latin
 }
-fn pilot() -> Condition {
+fn default_practice_condition() -> Condition {
     Condition::Pilot
 }
-fn twenty() -> u32 {
+fn default_practice_episodes() -> u32 {
     20
 }
-fn thirty() -> u32 {
+fn default_episodes_per_condition() -> u32 {
     30
 }
 fn default_alpha() -> f32 {
     0.6
 }
-fn shipped() -> String {
+fn default_copilot() -> String {
     "shipped".into()
 }
-fn ten() -> f32 {
+fn default_pause_between_blocks_s() -> f32 {
     10.0
 }
-fn one() -> f32 {
+fn default_pause_between_episodes_s() -> f32 {
     1.0
 }
 fn default_consent() -> String {
@@ -290,94 +293,12 @@ fn default_final_questions() -> Vec<Item> {
     ]
 }
 
-/// URL parameters that recruitment platforms or the page itself use; never refused.
-pub const PASS_THROUGH_PARAMS: [&str; 7] = [
-    "study",
-    "participant",
-    "number",
-    "PROLIFIC_PID",
-    "STUDY_ID",
-    "SESSION_ID",
-    "researcher",
-];
-
-/// Short URL names for the fields researchers change most; every field also answers to
-/// its own name.
-const ALIASES: [(&str, &str); 6] = [
-    ("practice", "practice_episodes"),
-    ("episodes", "episodes_per_condition"),
-    ("pause_blocks", "pause_between_blocks_s"),
-    ("pause_episodes", "pause_between_episodes_s"),
-    ("max_steps", "max_episode_steps"),
-    ("upload_url", "upload"),
-];
-
 impl StudyDef {
     /// Reads and validates a study file.
     pub fn parse(json: &str) -> Result<StudyDef, StudyError> {
         let def: StudyDef =
             serde_json::from_str(json).map_err(|e| StudyError::StudyJson(e.to_string()))?;
         def.validate()?;
-        Ok(def)
-    }
-
-    /// Applies URL parameter overrides, one at a time so that an error names its parameter.
-    /// `order=a,b,c` fixes the condition order (and sets `counterbalance` to `fixed`);
-    /// list fields take comma-separated values; questionnaire fields take JSON.
-    pub fn with_params(&self, params: &[(String, String)]) -> Result<StudyDef, StudyError> {
-        let mut value = serde_json::to_value(self).expect("a study serializes");
-        let names: Vec<String> = value
-            .as_object()
-            .expect("a study is an object")
-            .keys()
-            .cloned()
-            .collect();
-        for (name, raw) in params {
-            if PASS_THROUGH_PARAMS.contains(&name.as_str())
-                || name.starts_with("utm_")
-                || name == "order"
-            {
-                continue;
-            }
-            let key = ALIASES
-                .iter()
-                .find(|(a, _)| a == name)
-                .map_or(name.as_str(), |(_, f)| f);
-            if !names.iter().any(|n| n == key) {
-                return Err(StudyError::Param {
-                    name: name.clone(),
-                    message: format!(
-                        "not a study field (fields: {}; platform parameters: {})",
-                        names.join(", "),
-                        PASS_THROUGH_PARAMS.join(", ")
-                    ),
-                });
-            }
-            let param_err = |message: String| StudyError::Param {
-                name: name.clone(),
-                message,
-            };
-            let new = param_value(key, raw).map_err(param_err)?;
-            let mut candidate = value.clone();
-            candidate[key] = new;
-            let def: StudyDef = serde_json::from_value(candidate.clone())
-                .map_err(|e| param_err(format!("'{raw}' does not fit: {e}")))?;
-            def.validate().map_err(|e| param_err(e.to_string()))?;
-            value = candidate;
-        }
-        let mut def: StudyDef = serde_json::from_value(value).expect("checked above");
-        if let Some((_, order)) = params.iter().find(|(n, _)| n == "order") {
-            let list = parse_conditions(order).map_err(|message| StudyError::Param {
-                name: "order".into(),
-                message,
-            })?;
-            def.conditions = list;
-            def.counterbalance = Counterbalance::Fixed;
-            def.validate().map_err(|e| StudyError::Param {
-                name: "order".into(),
-                message: e.to_string(),
-            })?;
-        }
         Ok(def)
     }
 
@@ -493,74 +414,13 @@ fn is_http(url: &str) -> bool {
     (url.starts_with("https://") || url.starts_with("http://")) && url.len() > 8
 }
 
-fn parse_conditions(s: &str) -> Result<Vec<Condition>, String> {
-    s.split(',')
-        .filter(|p| !p.trim().is_empty())
-        .map(str::parse)
-        .collect()
-}
-
-/// A URL parameter's text as the JSON value of field `key`.
-fn param_value(key: &str, raw: &str) -> Result<Value, String> {
-    Ok(match key {
-        "conditions" => serde_json::to_value(parse_conditions(raw)?).expect("serializes"),
-        "upload" => {
-            if raw.trim_start().starts_with('{') {
-                serde_json::from_str(raw).map_err(|e| format!("not JSON: {e}"))?
-            } else {
-                serde_json::json!({ "url": raw })
-            }
-        }
-        "block_questions" | "final_questions" => {
-            serde_json::from_str(raw).map_err(|e| format!("expects a JSON list of items: {e}"))?
-        }
-        "completion_code" | "completion_url" | "id" | "title" | "copilot" | "consent"
-        | "instructions" | "scene" | "counterbalance" | "practice_condition" => {
-            if raw.is_empty() && matches!(key, "completion_code" | "completion_url") {
-                Value::Null
-            } else {
-                Value::String(raw.to_string())
-            }
-        }
-        "learn_online" => match raw {
-            "true" | "1" | "yes" => Value::Bool(true),
-            "false" | "0" | "no" => Value::Bool(false),
-            _ => return Err(format!("'{raw}' is not true or false")),
-        },
-        _ => {
-            if raw.is_empty() {
-                Value::Null
-            } else {
-                let n: f64 = raw
-                    .parse()
-                    .map_err(|_| format!("'{raw}' is not a number"))?;
-                serde_json::Number::from_f64(n)
-                    .map(|num| {
-                        if n.fract() == 0.0 && (0.0..9.0e15).contains(&n) {
-                            Value::from(n as u64)
-                        } else {
-                            Value::Number(num)
-                        }
-                    })
-                    .ok_or_else(|| format!("'{raw}' is not a finite number"))?
-            }
-        }
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::Value;
 
     fn paper() -> StudyDef {
         StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap()
-    }
-
-    fn p(pairs: &[(&str, &str)]) -> Vec<(String, String)> {
-        pairs
-            .iter()
-            .map(|(a, b)| (a.to_string(), b.to_string()))
-            .collect()
     }
 
     #[test]
@@ -576,69 +436,6 @@ mod tests {
         assert_eq!(q.practice_episodes, 2);
         assert_eq!(q.episodes_per_condition, 20);
         assert_eq!(q.alpha, 1.0);
-    }
-
-    #[test]
-    fn url_parameters_override_fields_by_name_and_alias() {
-        let d = paper()
-            .with_params(&p(&[
-                ("practice", "1"),
-                ("episodes_per_condition", "2"),
-                ("alpha", "0.5"),
-                ("conditions", "pilot,pilot-copilot"),
-                ("upload_url", "http://127.0.0.1:9000/upload"),
-                ("completion_code", "C0DE"),
-                ("PROLIFIC_PID", "abc"),
-                ("utm_source", "mail"),
-            ]))
-            .unwrap();
-        assert_eq!(d.practice_episodes, 1);
-        assert_eq!(d.episodes_per_condition, 2);
-        assert_eq!(d.alpha, 0.5);
-        assert_eq!(
-            d.conditions,
-            vec![Condition::Pilot, Condition::PilotCopilot]
-        );
-        assert_eq!(d.upload.unwrap().attempts, 5);
-        assert_eq!(d.completion_code.as_deref(), Some("C0DE"));
-        let fixed = paper()
-            .with_params(&p(&[("order", "copilot,pilot,pilot-copilot")]))
-            .unwrap();
-        assert_eq!(fixed.counterbalance, Counterbalance::Fixed);
-        assert_eq!(fixed.conditions[0], Condition::Copilot);
-    }
-
-    #[test]
-    fn every_refused_parameter_is_named() {
-        let cases = [
-            ("alpha", "1.5"),
-            ("alpha", "lots"),
-            ("alhpa", "0.5"),
-            ("episodes", "0"),
-            ("conditions", "pilot,robot"),
-            ("conditions", "pilot,pilot"),
-            ("order", "pilot,driver"),
-            ("scene", "submarine"),
-            ("counterbalance", "random"),
-            ("upload", "ftp://x"),
-            ("completion_url", "javascript:alert(1)"),
-            ("copilot", "weights.bin"),
-            ("max_steps", "3"),
-            ("pause_blocks", "-1"),
-            ("block_questions", "[{\"id\": \"a\"}]"),
-            ("learn_online", "maybe"),
-        ];
-        for (name, value) in cases {
-            let before = paper();
-            match before.with_params(&p(&[(name, value)])) {
-                Err(StudyError::Param { name: n, message }) => {
-                    assert_eq!(n, name, "{message}");
-                    assert!(!message.is_empty());
-                }
-                other => panic!("{name}={value} was not refused: {other:?}"),
-            }
-            assert_eq!(before, paper(), "a refused parameter changed the study");
-        }
     }
 
     #[test]

@@ -8,9 +8,11 @@
 
 pub mod analysis;
 pub mod definition;
+pub mod overrides;
 pub mod plan;
 pub mod progress;
 pub mod record;
+pub mod report;
 
 pub use crate::episode::Trajectory;
 pub use definition::{Condition, Counterbalance, Item, ItemKind, StudyDef, Upload};

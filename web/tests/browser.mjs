@@ -1,7 +1,9 @@
 // Browser tests: the Trunk build in `dist/`, served on localhost, driven by Playwright in
 // Debian's headless Chromium, once on WebGPU (SwiftShader) and once on the WebGL2 fallback.
 //
-//   node web/tests/browser.mjs            (SA_BIN: the native `sa`, default target/release/sa)
+//   node web/tests/browser.mjs            (SA_BIN: the native `sa`, default target/release/sa;
+//                                          scripts/test.sh passes its test build, so the printed
+//                                          wasm/native speed ratio is against that build)
 //
 // Prints the frame-time figures and time to first frame; exits non-zero on the first failure.
 
@@ -138,7 +140,7 @@ async function runBackend(backend, base, figures) {
       const native = JSON.parse(execFileSync(SA, ['speed', '--seconds', '2', '--json']).toString());
       const ratio = (k) => (web[k] / native[k]).toFixed(2);
       figures.speed = { web, native };
-      console.log(`  speed, wasm32 in the page / native: lander steps ${web.lander_steps_per_s.toFixed(0)} / ${native.lander_steps_per_s.toFixed(0)} = ${ratio('lander_steps_per_s')}; ` +
+      console.log(`  speed, wasm32 in the page / native (${SA}): lander steps ${web.lander_steps_per_s.toFixed(0)} / ${native.lander_steps_per_s.toFixed(0)} = ${ratio('lander_steps_per_s')}; ` +
         `quadrotor steps ${web.quadrotor_steps_per_s.toFixed(0)} / ${native.quadrotor_steps_per_s.toFixed(0)} = ${ratio('quadrotor_steps_per_s')}; ` +
         `copilot updates ${web.updates_per_s.toFixed(0)} / ${native.updates_per_s.toFixed(0)} = ${ratio('updates_per_s')}`);
       check(web.updates_per_s > 0 && web.lander_steps_per_s > 0, 'the page measured its speed');

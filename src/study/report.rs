@@ -1,0 +1,146 @@
+//! The analysis as a Markdown report: per scene, the rates per condition and participant, the
+//! repeated-measures ANOVA, the binomial tests, the questionnaires and the replay check.
+
+use super::analysis::SceneAnalysis;
+use crate::stats::Anova;
+
+fn fmt_p(p: f64) -> String {
+    if p < 0.001 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+fn fmt_anova(a: &Option<Anova>) -> String {
+    match a {
+        Some(a) => format!(
+            "F({:.0}, {:.0}) = {:.3}, p = {}",
+            a.df_effect,
+            a.df_error,
+            a.f,
+            fmt_p(a.p)
+        ),
+        None => "not computable (fewer than two participants with both conditions, or no error variance)".into(),
+    }
+}
+
+/// The report the analysis command prints, as Markdown.
+pub fn report(analyses: &[SceneAnalysis]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    for a in analyses {
+        let _ = writeln!(
+            out,
+            "# {} ({} participants; studies: {})\n",
+            a.scene.name(),
+            a.participants.len(),
+            a.studies.join(", ")
+        );
+        let _ = writeln!(out, "## Per participant (test blocks)\n");
+        let _ = writeln!(
+            out,
+            "| participant | condition | episodes | success | crash | action changes / step |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
+        for r in &a.rates {
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} |",
+                r.participant,
+                r.condition.name(),
+                r.episodes,
+                r.success(),
+                r.crash(),
+                r.action_change_rate
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n## Overall (mean ± standard error over participants)\n"
+        );
+        let _ = writeln!(
+            out,
+            "| condition | participants | episodes | success | crash | action changes / step |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
+        for c in &a.conditions {
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} |",
+                c.condition.name(),
+                c.participants,
+                c.episodes,
+                c.success_mean,
+                c.success_se,
+                c.crash_mean,
+                c.crash_se,
+                c.action_change_mean,
+                c.action_change_se
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n## Repeated-measures ANOVA, factor: copilot present (pilot vs pilot-copilot, {} participants)\n",
+            a.anova_participants
+        );
+        let _ = writeln!(out, "- success rate: {}", fmt_anova(&a.anova_success));
+        let _ = writeln!(out, "- crash rate: {}", fmt_anova(&a.anova_crash));
+        let _ = writeln!(
+            out,
+            "\n## Binomial tests of pilot-copilot against the solo copilot (two-sided, exact)\n"
+        );
+        if a.binomial.is_empty() {
+            let _ = writeln!(out, "No copilot-alone episodes to test against.");
+        } else {
+            let _ = writeln!(
+                out,
+                "| participant | measure | k / n | solo copilot rate | p |"
+            );
+            let _ = writeln!(out, "|---|---|---|---|---|");
+            for b in &a.binomial {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} / {} | {:.3} | {} |",
+                    b.participant,
+                    b.measure,
+                    b.k,
+                    b.n,
+                    b.p0,
+                    fmt_p(b.p_value)
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\n## Questionnaires (7-point, 1 = strongly disagree)\n"
+        );
+        if a.questionnaire.is_empty() {
+            let _ = writeln!(out, "No answers.");
+        } else {
+            let _ = writeln!(
+                out,
+                "| after | item | n | mean ± se | median | counts 1..7 |"
+            );
+            let _ = writeln!(out, "|---|---|---|---|---|---|");
+            for q in &a.questionnaire {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} | {:.2} ± {:.2} | {} | {:?} |",
+                    q.after, q.item, q.answers, q.mean, q.se, q.median, q.counts
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\nReplayed {} test episodes through the simulator: {} did not reproduce their recorded observations.{}\n",
+            a.replayed,
+            a.replay_mismatches.len(),
+            a.replay_mismatches
+                .iter()
+                .map(|m| format!("\n- {m}"))
+                .collect::<String>()
+        );
+    }
+    out
+}
