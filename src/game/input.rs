@@ -43,16 +43,14 @@ const fn c(code: &'static str, label: &'static str, key: Key, does: &'static str
     }
 }
 
+/// What the explicit no-op key does, in both scenes.
+const KEEP_GOING: &str = "“keep doing what you do” (shares control without steering)";
+
 const LANDER: [Control; 4] = [
     c("ArrowLeft", "←", Key::Left, "steer left"),
     c("ArrowRight", "→", Key::Right, "steer right"),
     c("ArrowUp", "↑", Key::Up, "main engine"),
-    c(
-        "ArrowDown",
-        "↓",
-        Key::Noop,
-        "“keep doing what you do” (shares control without steering)",
-    ),
+    c("ArrowDown", "↓", Key::Noop, KEEP_GOING),
 ];
 
 const QUADROTOR: [Control; 7] = [
@@ -62,12 +60,7 @@ const QUADROTOR: [Control; 7] = [
     c("ArrowDown", "↓", Key::Down, "descend"),
     c("KeyQ", "Q", Key::YawLeft, "turn left"),
     c("KeyE", "E", Key::YawRight, "turn right"),
-    c(
-        "Space",
-        "Space",
-        Key::Noop,
-        "“keep doing what you do” (shares control without steering)",
-    ),
+    c("Space", "Space", Key::Noop, KEEP_GOING),
 ];
 
 /// The scene's controls, in the order the help text lists them.

@@ -331,17 +331,21 @@ mod tests {
         )
     }
 
+    fn human_lander() -> Game {
+        Game::new(
+            SceneKind::Lander,
+            Mode::Human,
+            0.6,
+            copilot(SceneKind::Lander),
+            0,
+        )
+        .unwrap()
+    }
+
     #[test]
     fn the_scene_steps_at_its_own_rate_whatever_the_display_rate() {
         let count = |hz: f64| {
-            let mut g = Game::new(
-                SceneKind::Lander,
-                Mode::Human,
-                0.6,
-                copilot(SceneKind::Lander),
-                0,
-            )
-            .unwrap();
+            let mut g = human_lander();
             let mut ticks = 0;
             for _ in 0..(hz as usize) {
                 let r = g.frame(1.0 / hz, Keys::default(), 0);
@@ -361,14 +365,7 @@ mod tests {
 
     #[test]
     fn a_stall_does_not_fast_forward() {
-        let mut g = Game::new(
-            SceneKind::Lander,
-            Mode::Human,
-            0.6,
-            copilot(SceneKind::Lander),
-            0,
-        )
-        .unwrap();
+        let mut g = human_lander();
         let r = g.frame(3.0, Keys::default(), 0);
         assert!(r.ticks <= MAX_TICKS_PER_FRAME);
     }

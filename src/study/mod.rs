@@ -7,6 +7,7 @@
 //! versioned schema is refused the same way, and nothing is ever silently dropped.
 
 pub mod analysis;
+pub mod cards;
 pub mod definition;
 pub mod overrides;
 pub mod plan;

@@ -3,8 +3,9 @@
 
 use std::rc::Rc;
 
-use super::cards::{click, esc};
+use super::cards::click;
 use super::persistence::all_sessions;
+use crate::study::cards::esc;
 use crate::study::record::{Session, file_safe};
 use crate::web::dom::{self, by_id};
 use crate::web::idb::Db;

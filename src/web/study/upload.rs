@@ -5,7 +5,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 use super::StudyRun;
-use super::cards::esc;
+use crate::study::cards::esc;
 use crate::web::dom::{self, by_id, set_text};
 use crate::web::window;
 

@@ -1,0 +1,238 @@
+//! The study's cards as HTML, without the page: consent, instructions, the start of each
+//! block with its break, the questionnaires and the completion screen.
+//!
+//! Contract: pure functions of the plan, the session and the stage, tested natively; every
+//! text from the study file or the URL is escaped. The page (wasm32) puts the card on screen
+//! and wires the buttons, whose ids are the `*_BUTTON` constants here.
+
+use super::definition::ItemKind;
+use super::plan::{BlockKind, Plan, Stage};
+use super::record::Session;
+
+pub const CONSENT_BUTTON: &str = "study-consent";
+pub const FULLSCREEN_BUTTON: &str = "study-fullscreen";
+pub const INSTRUCTED_BUTTON: &str = "study-instructed";
+pub const START_BUTTON: &str = "study-start";
+pub const SUBMIT_BUTTON: &str = "study-submit";
+pub const JSON_BUTTON: &str = "study-json";
+pub const CSV_BUTTON: &str = "study-csv";
+
+/// Text made safe for HTML, in elements and in quoted attributes.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn paragraphs(text: &str) -> String {
+    text.split("\n\n")
+        .map(|p| format!("<p>{}</p>", esc(p)))
+        .collect()
+}
+
+/// A card to show.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Card {
+    pub html: String,
+    /// Seconds before the start button is enabled (the break between blocks).
+    pub pause_s: f32,
+}
+
+/// The card of `stage`. `bindings` is the scene's controls help text (from the page's one
+/// controls table); `note` a message to show on it; `resumed` whether the page was reopened
+/// on a session under way (no break then).
+pub fn card(
+    plan: &Plan,
+    session: &Session,
+    stage: Stage,
+    resumed: bool,
+    note: Option<&str>,
+    bindings: &str,
+) -> Card {
+    let def = &session.study;
+    let note = note
+        .map(|n| format!("<p class=\"note\">{}</p>", esc(n)))
+        .unwrap_or_default();
+    let keys = format!("<p class=\"keys\">{}</p>", esc(bindings));
+    let html = |html: String| Card { html, pause_s: 0.0 };
+    match stage {
+        Stage::Consent => html(format!(
+            "<h2>{}</h2>{note}{}<p class=\"small\">Participant: {}</p>\
+             <button id=\"{CONSENT_BUTTON}\">I agree to take part</button> \
+             <button id=\"{FULLSCREEN_BUTTON}\">Full screen</button>",
+            esc(if def.title.is_empty() {
+                "Study"
+            } else {
+                &def.title
+            }),
+            paragraphs(&def.consent),
+            esc(&session.participant)
+        )),
+        Stage::Instructions => html(format!(
+            "<h2>How to play</h2>{note}{}{keys}<button id=\"{INSTRUCTED_BUTTON}\">Start the practice</button>",
+            paragraphs(&def.instructions),
+        )),
+        Stage::Block { block, episode } => {
+            let b = &plan.blocks[block];
+            let first_test = b.kind == BlockKind::Test
+                && plan.blocks[..block]
+                    .iter()
+                    .all(|x| x.kind == BlockKind::Practice);
+            let heading = match (b.kind, episode) {
+                (_, e) if e > 0 => format!(
+                    "Welcome back: continuing at episode {} of {}",
+                    e + 1,
+                    b.episodes
+                ),
+                (BlockKind::Practice, _) => "Practice".to_string(),
+                (BlockKind::Test, _) if first_test => "The practice is over".to_string(),
+                (BlockKind::Test, _) => "Next block".to_string(),
+            };
+            Card {
+                html: format!(
+                    "<h2>{}</h2>{note}<p>{}: {} episodes.</p>{keys}\
+                     <p id=\"study-countdown\"></p><button id=\"{START_BUTTON}\" disabled>Start</button>",
+                    esc(&heading),
+                    esc(b.condition.label()),
+                    b.episodes,
+                ),
+                pause_s: if episode == 0 && block > 0 && !resumed {
+                    def.pause_between_blocks_s
+                } else {
+                    0.0
+                },
+            }
+        }
+        Stage::Questionnaire { after_block } => html(questionnaire(session, after_block, &note)),
+        Stage::Complete => {
+            let code = def
+                .completion_code
+                .as_ref()
+                .map(|c| {
+                    format!(
+                        "<p>Your completion code: <strong id=\"study-code\">{}</strong></p>",
+                        esc(c)
+                    )
+                })
+                .unwrap_or_default();
+            html(format!(
+                "<h2>Thank you!</h2>{note}<p>The study is complete.</p>{code}\
+                 <p id=\"study-upload\"></p>\
+                 <p><button id=\"{JSON_BUTTON}\">Download my data (JSON)</button> \
+                 <button id=\"{CSV_BUTTON}\">Download a summary (CSV)</button></p>\
+                 <p id=\"study-redirect\"></p>"
+            ))
+        }
+    }
+}
+
+/// The form of the questionnaire after `after_block` (`None`: the final one). Each item's
+/// inputs are named `q-ID`, which the page reads back.
+fn questionnaire(session: &Session, after_block: Option<usize>, note: &str) -> String {
+    let def = &session.study;
+    let items = match after_block {
+        Some(_) => &def.block_questions,
+        None => &def.final_questions,
+    };
+    let mut html = String::from(match after_block {
+        Some(_) => "<h2>About the block you just flew with the assistant</h2>",
+        None => "<h2>A last few questions</h2>",
+    });
+    html.push_str(note);
+    html.push_str("<form id=\"study-form\" onsubmit=\"return false\">");
+    for item in items {
+        match item.kind {
+            ItemKind::Likert7 => {
+                html.push_str(&format!(
+                    "<fieldset class=\"likert\"><legend>{}</legend><span class=\"small\">{}</span>",
+                    esc(&item.text),
+                    esc(&item.low)
+                ));
+                for v in 1..=7 {
+                    html.push_str(&format!(
+                        "<label><input type=\"radio\" name=\"q-{id}\" value=\"{v}\">{v}</label>",
+                        id = esc(&item.id)
+                    ));
+                }
+                html.push_str(&format!(
+                    "<span class=\"small\">{}</span></fieldset>",
+                    esc(&item.high)
+                ));
+            }
+            ItemKind::Text => html.push_str(&format!(
+                "<label class=\"text\">{}<textarea name=\"q-{}\" rows=\"3\"></textarea></label>",
+                esc(&item.text),
+                esc(&item.id)
+            )),
+        }
+    }
+    html.push_str(&format!(
+        "<p id=\"study-form-error\" class=\"error\"></p><button id=\"{SUBMIT_BUTTON}\">Continue</button></form>"
+    ));
+    html
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::StudyDef;
+    use crate::study::record::Platform;
+
+    fn setup(participant: &str) -> (Plan, Session) {
+        let mut def =
+            StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        def.completion_code = Some("C<1>".into());
+        let s = Session::new(
+            def.clone(),
+            participant.into(),
+            0,
+            Platform::default(),
+            "t".into(),
+        );
+        (Plan::new(&def, 0), s)
+    }
+
+    #[test]
+    fn every_stage_has_its_button_and_escapes_what_it_shows() {
+        let (plan, s) = setup("<b>P1</b>");
+        let at = |stage| card(&plan, &s, stage, false, Some("a & b"), "← steer");
+        let consent = at(Stage::Consent);
+        assert!(consent.html.contains(CONSENT_BUTTON));
+        assert!(consent.html.contains("&lt;b&gt;P1&lt;/b&gt;") && !consent.html.contains("<b>P1"));
+        assert!(consent.html.contains("a &amp; b"));
+        assert!(at(Stage::Instructions).html.contains("← steer"));
+        let q = at(Stage::Questionnaire {
+            after_block: Some(1),
+        });
+        assert!(q.html.contains(SUBMIT_BUTTON) && q.html.contains("type=\"radio\""));
+        let done = at(Stage::Complete);
+        assert!(done.html.contains("C&lt;1&gt;") && done.html.contains(JSON_BUTTON));
+    }
+
+    #[test]
+    fn a_new_block_waits_for_its_break_but_a_resumed_one_does_not() {
+        let (plan, s) = setup("P1");
+        let block = Stage::Block {
+            block: 1,
+            episode: 0,
+        };
+        let fresh = card(&plan, &s, block, false, None, "");
+        assert_eq!(fresh.pause_s, s.study.pause_between_blocks_s);
+        assert!(fresh.html.contains("The practice is over"));
+        assert_eq!(card(&plan, &s, block, true, None, "").pause_s, 0.0);
+        let middle = card(
+            &plan,
+            &s,
+            Stage::Block {
+                block: 1,
+                episode: 3,
+            },
+            false,
+            None,
+            "",
+        );
+        assert_eq!(middle.pause_s, 0.0);
+        assert!(middle.html.contains("continuing at episode 4"));
+    }
+}
