@@ -38,6 +38,12 @@ pub struct CopilotMeta {
     pub crate_version: String,
 }
 
+/// The largest network a file may name: far above any copilot here (14-64-64-6 has 5,574
+/// parameters), far below what would exhaust a browser tab.
+pub const MAX_LAYERS: usize = 16;
+pub const MAX_LAYER_WIDTH: usize = 4096;
+pub const MAX_PARAMS: usize = 4_000_000;
+
 #[derive(Debug, Error, PartialEq)]
 pub enum WeightsError {
     #[error("not a readable safetensors file: {0}")]
@@ -223,6 +229,14 @@ pub fn load_into(
     let n = q.len();
     let m = tensor(&st, "adam.m", &[n])?;
     let v = tensor(&st, "adam.v", &[n])?;
+    // A second moment is a running mean of squares: a negative one would turn the first
+    // update's step into NaN.
+    if let Some(i) = v.iter().position(|x| *x < 0.0) {
+        return Err(WeightsError::Tensor {
+            name: "adam.v".into(),
+            problem: format!("element {i} is negative ({})", v[i]),
+        });
+    }
     // Everything checked: commit.
     let dqn = &mut copilot.dqn;
     dqn.q.params_mut().copy_from_slice(&q);
@@ -277,6 +291,21 @@ pub fn load_new(
     let bad = |why: &str| WeightsError::Meta(format!("sizes {:?}: {why}", meta.sizes));
     if meta.sizes.len() < 2 || meta.sizes.contains(&0) {
         return Err(bad("need an input and an output layer"));
+    }
+    // Checked before anything is allocated: the record comes from a file anyone can edit,
+    // and the network it names is built before its tensors are read.
+    if meta.sizes.len() > MAX_LAYERS + 1 || meta.sizes.iter().any(|&n| n > MAX_LAYER_WIDTH) {
+        return Err(bad(&format!(
+            "at most {MAX_LAYERS} layers of at most {MAX_LAYER_WIDTH} units"
+        )));
+    }
+    let params = meta.sizes.windows(2).try_fold(0usize, |acc, w| {
+        w[0].checked_mul(w[1])
+            .and_then(|m| m.checked_add(w[1]))
+            .and_then(|n| acc.checked_add(n))
+    });
+    if params.is_none_or(|n| n > MAX_PARAMS) {
+        return Err(bad(&format!("more than {MAX_PARAMS} parameters")));
     }
     if *meta.sizes.last().unwrap() != space.len() {
         return Err(bad("the output does not match the scene's actions"));
@@ -420,5 +449,42 @@ mod tests {
             check(&mut target, &body, &other_json, "lander"),
             WeightsError::Mismatch
         );
+    }
+
+    /// A record naming a huge network used to allocate it (3.6 GB for 30,000-unit layers,
+    /// a capacity-overflow panic for 2^31) before any tensor was checked.
+    #[test]
+    fn a_record_naming_a_huge_network_is_refused_before_allocating() {
+        let a = copilot(1);
+        let (body, json) = save(&a, "lander", 1, 0.6);
+        for sizes in ["[14, 30000, 30000, 6]", "[14, 2147483648, 2147483648, 6]"] {
+            let huge = json.replace(
+                "\"sizes\": [\n    14,\n    64,\n    64,\n    6\n  ]",
+                &format!("\"sizes\": {sizes}"),
+            );
+            assert_ne!(huge, json, "the sizes were replaced");
+            let Err(e) = load_new("lander", 8, &PAPER_ACTIONS, &body, &huge) else {
+                panic!("{sizes} was loaded");
+            };
+            assert!(
+                matches!(e, WeightsError::Meta(ref m) if m.contains("at most")),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_negative_adam_second_moment_is_refused() {
+        let mut a = copilot(1);
+        a.dqn.adam.v[5] = -1.0;
+        let (body, json) = save(&a, "lander", 1, 0.6);
+        let mut b = copilot(2);
+        let before = b.dqn.q.params().to_vec();
+        let e = load_into(&mut b, "lander", &body, &json).unwrap_err();
+        assert!(
+            matches!(e, WeightsError::Tensor { ref name, .. } if name == "adam.v"),
+            "{e}"
+        );
+        assert_eq!(b.dqn.q.params(), &before[..]);
     }
 }

@@ -145,15 +145,24 @@ pub fn drive() -> Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut driver = Driver::default();
-    for line in stdin.lock().lines() {
-        let line = line.context("reading stdin")?;
-        if line.trim().is_empty() {
+    let mut input = stdin.lock();
+    let mut line = Vec::new();
+    loop {
+        line.clear();
+        // Bytes, not text: a line that is not UTF-8 gets an error answer, not the end.
+        if input
+            .read_until(b'\n', &mut line)
+            .context("reading stdin")?
+            == 0
+        {
+            return Ok(());
+        }
+        if line.iter().all(u8::is_ascii_whitespace) {
             continue;
         }
-        writeln!(out, "{}", driver.handle(&line))?;
+        writeln!(out, "{}", driver.handle_bytes(&line))?;
         out.flush()?;
     }
-    Ok(())
 }
 
 /// The trajectory hash of one episode (the page computes the same).

@@ -104,11 +104,30 @@ fn view_json(view: &SceneView) -> Value {
     }
 }
 
+/// The largest reset push accepted, in newtons (Gymnasium's random one is at most 1000).
+const MAX_PUSH: f32 = 100_000.0;
+/// Error messages quote the bad input; they are cut to this many characters.
+const MAX_ERROR_CHARS: usize = 300;
+
 fn error(msg: impl Into<String>) -> Value {
-    json!({"ok": false, "error": msg.into()})
+    let msg: String = msg.into();
+    let msg = match msg.char_indices().nth(MAX_ERROR_CHARS) {
+        Some((cut, _)) => format!("{}… (cut)", &msg[..cut]),
+        None => msg,
+    };
+    json!({"ok": false, "error": msg})
 }
 
 impl Driver {
+    /// Handles one request line as raw bytes: a line that is not UTF-8 is answered with an
+    /// error and the driver goes on.
+    pub fn handle_bytes(&mut self, line: &[u8]) -> String {
+        match std::str::from_utf8(line) {
+            Ok(text) => self.handle(text),
+            Err(e) => error(format!("the line is not UTF-8 ({e})")).to_string(),
+        }
+    }
+
     /// Handles one request line and returns the response line (without the newline).
     pub fn handle(&mut self, line: &str) -> String {
         let response = match serde_json::from_str::<Request>(line) {
@@ -127,10 +146,13 @@ impl Driver {
                     SceneKind::Lander => {
                         let cfg: LanderConfig = serde_json::from_value(config)
                             .map_err(|e| format!("bad lander config: {e}"))?;
+                        cfg.check().map_err(|e| format!("bad lander config: {e}"))?;
                         Scene::Lander(Box::new(Lander::new(cfg)))
                     }
                     SceneKind::Quadrotor => {
                         let cfg: QuadrotorConfig = serde_json::from_value(config)
+                            .map_err(|e| format!("bad quadrotor config: {e}"))?;
+                        cfg.check()
                             .map_err(|e| format!("bad quadrotor config: {e}"))?;
                         Scene::Quadrotor(Quadrotor::new(cfg))
                     }
@@ -149,6 +171,14 @@ impl Driver {
                             && !(1..=9).contains(&k)
                         {
                             return Err(format!("pad_chunk must be in 1..=9, got {k}"));
+                        }
+                        // An f64 beyond f32's range arrives here as infinity.
+                        if let Some(p) = push
+                            && p.iter().any(|v| !v.is_finite() || v.abs() > MAX_PUSH)
+                        {
+                            return Err(format!(
+                                "push must be finite and within {MAX_PUSH} N, got {p:?}"
+                            ));
                         }
                         l.reset_with(seed, ResetOptions { push, pad_chunk })
                     }
@@ -257,5 +287,27 @@ mod tests {
         assert_eq!(info["actions"].as_array().unwrap().len(), 18);
         let info = ok(&s.handle(r#"{"cmd":"make","scene":"lander","config":{"task":"gym"}}"#));
         assert_eq!(info["actions"].as_array().unwrap().len(), 4);
+    }
+
+    /// A non-UTF-8 line once ended the session, a solver count of u32::MAX hung it, an f32
+    /// overflow in the push froze the lander, and a long bad name was echoed whole.
+    #[test]
+    fn hostile_lines_are_answered_and_the_driver_goes_on() {
+        let mut d = Driver::default();
+        assert!(err(&d.handle_bytes(b"{\"cmd\": \"info\"}\xff")).contains("UTF-8"));
+        let e = err(&d.handle(
+            r#"{"cmd":"make","scene":"lander","config":{"solver_iterations":4294967295}}"#,
+        ));
+        assert!(e.contains("solver_iterations"), "{e}");
+        ok(&d.handle(r#"{"cmd":"make","scene":"lander"}"#));
+        let e = err(&d.handle(r#"{"cmd":"reset","seed":1,"push":[1e39,0]}"#));
+        assert!(e.contains("push"), "{e}");
+        let long = format!(r#"{{"cmd":"make","scene":"{}"}}"#, "x".repeat(1_000_000));
+        let e = err(&d.handle(&long));
+        assert!(e.chars().count() < 400, "{} characters", e.len());
+        let e = err(&d.handle(r#"{"cmd":"make","scene":"quadrotor","config":{"max_steps":0}}"#));
+        assert!(e.contains("max_steps"), "{e}");
+        ok(&d.handle(r#"{"cmd":"reset","seed":1}"#));
+        ok(&d.handle(r#"{"cmd":"step","action":1}"#));
     }
 }

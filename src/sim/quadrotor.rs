@@ -77,6 +77,27 @@ pub struct QuadrotorConfig {
     pub max_steps: u32,
 }
 
+impl QuadrotorConfig {
+    /// Refuses settings the scene cannot run with, naming the field.
+    pub fn check(&self) -> Result<(), String> {
+        if !self.yaw_tolerance.is_finite()
+            || !(0.0..=core::f32::consts::PI).contains(&self.yaw_tolerance)
+        {
+            return Err(format!(
+                "yaw_tolerance must be in [0, pi], got {}",
+                self.yaw_tolerance
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.max_steps) {
+            return Err(format!(
+                "max_steps must be in 1..=1000000, got {}",
+                self.max_steps
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for QuadrotorConfig {
     fn default() -> Self {
         QuadrotorConfig {

@@ -5,18 +5,21 @@
 //! Contract: practice episodes never enter the statistics. A participant counts in the
 //! ANOVA only if they flew both the solo and the assisted condition; the binomial tests use
 //! the solo copilot's success (or crash) rate pooled over every participant's copilot
-//! block. Every recorded trajectory is replayed through the simulator, and a replay that
-//! does not reproduce the recorded observations is reported, never hidden.
+//! block. Nothing recorded is trusted unchecked: every test episode is replayed through the
+//! simulator and counted only if it reproduces its recorded observations and outcome, with
+//! success and crash read from the replay; duplicates, episodes outside the plan, actions
+//! and answers out of range are named and not counted; participants are keyed by study and
+//! id. What was refused is reported, never hidden.
 
 use std::collections::BTreeMap;
 
 use serde::Serialize;
 
 use super::definition::{Condition, ItemKind};
-use super::plan::BlockKind;
+use super::plan::{BlockKind, Plan};
 use super::record::{EpisodeLog, Session};
 use crate::episode::replay;
-use crate::sim::{SceneKind, SceneView, make_env_limited};
+use crate::sim::{Outcome, SceneKind, SceneView, make_env_limited};
 use crate::stats::{Anova, binom_test_two_sided, mean, rm_anova, std_err};
 
 #[derive(Clone, Debug, Serialize)]
@@ -105,9 +108,13 @@ pub struct SceneAnalysis {
     pub binomial: Vec<BinomialRow>,
     pub questionnaire: Vec<ItemSummary>,
     pub paths: Vec<PathSample>,
-    /// Episodes whose replay did not reproduce the recorded observations.
+    /// Episodes whose replay did not reproduce the recorded observations or outcome (not
+    /// counted).
     pub replay_mismatches: Vec<String>,
     pub replayed: usize,
+    /// Records refused or corrected before counting: duplicates, episodes outside the
+    /// plan, actions or answers out of range, flags that disagree with the replay.
+    pub problems: Vec<String>,
 }
 
 /// Several files may hold the same session (an upload and a download): keep the most
@@ -145,18 +152,23 @@ pub fn dedupe(sessions: Vec<Session>) -> (Vec<Session>, Vec<String>) {
     (by_id.into_values().collect(), notes)
 }
 
-fn rates_of(participant: &str, condition: Condition, eps: &[&EpisodeLog]) -> ParticipantRates {
-    let steps: u64 = eps.iter().map(|e| u64::from(e.length)).sum();
+/// Rates over checked episodes, from their replayed outcomes.
+fn rates_of(
+    participant: &str,
+    condition: Condition,
+    eps: &[&(&EpisodeLog, Outcome)],
+) -> ParticipantRates {
+    let steps: u64 = eps.iter().map(|(e, _)| u64::from(e.length)).sum();
     let changes: u64 = eps
         .iter()
-        .map(|e| u64::from(e.trajectory.action_changes()))
+        .map(|(e, _)| u64::from(e.trajectory.action_changes()))
         .sum();
     ParticipantRates {
         participant: participant.to_string(),
         condition,
         episodes: eps.len() as u32,
-        successes: eps.iter().filter(|e| e.success).count() as u32,
-        crashes: eps.iter().filter(|e| e.crash).count() as u32,
+        successes: eps.iter().filter(|(_, o)| *o == Outcome::Success).count() as u32,
+        crashes: eps.iter().filter(|(_, o)| o.is_crash()).count() as u32,
         action_change_rate: changes as f64 / steps.max(1) as f64,
     }
 }
@@ -184,17 +196,17 @@ fn analyze_scene(
     let mut studies: Vec<String> = group.iter().map(|s| s.study.id.clone()).collect();
     studies.sort();
     studies.dedup();
-    let participants: Vec<String> = group.iter().map(|s| s.participant.clone()).collect();
+    // A participant is one session: (study, participant id). Two studies of one scene
+    // that both have a `P1` are two participants.
+    let participants: Vec<String> = group.iter().map(|s| s.session_id.clone()).collect();
+    let checked = check_episodes(scene, group, paths_per_condition);
     let mut rates = Vec::new();
-    for s in group {
+    for (s, eps) in group.iter().zip(&checked.episodes) {
         for c in Condition::ALL {
-            let eps: Vec<&EpisodeLog> = s
-                .episodes
-                .iter()
-                .filter(|e| e.block_kind == BlockKind::Test && e.condition == c)
-                .collect();
+            let eps: Vec<&(&EpisodeLog, Outcome)> =
+                eps.iter().filter(|(e, _)| e.condition == c).collect();
             if !eps.is_empty() {
-                rates.push(rates_of(&s.participant, c, &eps));
+                rates.push(rates_of(&s.session_id, c, &eps));
             }
         }
     }
@@ -274,8 +286,8 @@ fn analyze_scene(
             }
         }
     }
-    let questionnaire = summarize_answers(group);
-    let (paths, replay_mismatches, replayed) = replay_all(scene, group, paths_per_condition);
+    let mut problems = checked.problems;
+    let questionnaire = summarize_answers(group, &mut problems);
     SceneAnalysis {
         scene,
         studies,
@@ -287,13 +299,16 @@ fn analyze_scene(
         anova_participants,
         binomial,
         questionnaire,
-        paths,
-        replay_mismatches,
-        replayed,
+        paths: checked.paths,
+        replay_mismatches: checked.mismatches,
+        replayed: checked.replayed,
+        problems,
     }
 }
 
-fn summarize_answers(group: &[&Session]) -> Vec<ItemSummary> {
+/// Likert answers per questionnaire and item; an answer outside 1..=7 is named in
+/// `problems` and not counted.
+fn summarize_answers(group: &[&Session], problems: &mut Vec<String>) -> Vec<ItemSummary> {
     let mut values: BTreeMap<(String, String), Vec<u8>> = BTreeMap::new();
     for s in group {
         for a in &s.answers {
@@ -307,6 +322,13 @@ fn summarize_answers(group: &[&Session]) -> Vec<ItemSummary> {
             };
             for item in items.iter().filter(|i| i.kind == ItemKind::Likert7) {
                 if let Some(v) = a.likert.get(&item.id) {
+                    if !(1..=7).contains(v) {
+                        problems.push(format!(
+                            "{} {after} questionnaire, item {}: answer {v} is outside 1..7, not counted",
+                            s.session_id, item.id
+                        ));
+                        continue;
+                    }
                     values
                         .entry((after.clone(), item.id.clone()))
                         .or_default()
@@ -345,26 +367,76 @@ fn summarize_answers(group: &[&Session]) -> Vec<ItemSummary> {
         .collect()
 }
 
-/// Replays every test episode from its seed and executed actions: the recorded
-/// observations must come back bit for bit (the simulation is deterministic), which
-/// verifies the log; the first `per_condition` of each condition keep their paths.
-fn replay_all(
+/// What the analysis may count: every test episode of a session that survived the checks,
+/// with the outcome its replay produced.
+struct Checked<'a> {
+    /// Per session of the group: its counted test episodes and their replayed outcomes.
+    episodes: Vec<Vec<(&'a EpisodeLog, Outcome)>>,
+    paths: Vec<PathSample>,
+    mismatches: Vec<String>,
+    problems: Vec<String>,
+    replayed: usize,
+}
+
+/// Checks every test episode before anything counts it, trusting no recorded flag: its
+/// (block, episode) must be unique and inside the study's plan, its actions inside the
+/// scene's action space, and its replay from the seed and executed actions must reproduce
+/// every recorded observation and the recorded outcome bit for bit. Success and crash are
+/// then read from the replayed outcome; recorded flags that disagree with it are named. The
+/// first `per_condition` episodes of each condition keep their paths for the figure.
+fn check_episodes<'a>(
     scene: SceneKind,
-    group: &[&Session],
+    group: &[&'a Session],
     per_condition: usize,
-) -> (Vec<PathSample>, Vec<String>, usize) {
-    let mut paths = Vec::new();
-    let mut mismatches = Vec::new();
-    let mut replayed = 0;
+) -> Checked<'a> {
+    let n_actions = scene.spec().actions.len();
+    let mut checked = Checked {
+        episodes: Vec::new(),
+        paths: Vec::new(),
+        mismatches: Vec::new(),
+        problems: Vec::new(),
+        replayed: 0,
+    };
     let mut kept: BTreeMap<Condition, usize> = BTreeMap::new();
     for s in group {
+        let plan = Plan::new(&s.study, s.participant_number);
         let mut env = make_env_limited(scene, s.study.max_episode_steps);
+        let mut seen = std::collections::BTreeSet::new();
+        let mut counted = Vec::new();
         for e in s
             .episodes
             .iter()
             .filter(|e| e.block_kind == BlockKind::Test)
         {
-            replayed += 1;
+            let name = format!("{} block {} episode {}", s.session_id, e.block, e.episode);
+            let in_plan = plan
+                .blocks
+                .get(e.block)
+                .is_some_and(|b| e.episode < b.episodes);
+            if !in_plan {
+                checked
+                    .problems
+                    .push(format!("{name}: not in the study's plan, not counted"));
+                continue;
+            }
+            if !seen.insert((e.block, e.episode)) {
+                checked
+                    .problems
+                    .push(format!("{name}: recorded more than once, counted once"));
+                continue;
+            }
+            if let Some(a) = e
+                .trajectory
+                .action
+                .iter()
+                .find(|&&a| usize::from(a) >= n_actions)
+            {
+                checked.problems.push(format!(
+                    "{name}: action {a} is outside the scene's 0..{n_actions}, not counted"
+                ));
+                continue;
+            }
+            checked.replayed += 1;
             let position = |v: &SceneView| match v {
                 SceneView::Lander(l) => [l.hull.x, l.hull.y],
                 SceneView::Quadrotor(q) => [q.pos[0], q.pos[1]],
@@ -376,13 +448,24 @@ fn replay_all(
                 path.push(position(&view));
                 first.get_or_insert(view);
             });
-            if outcome != Ok(Some(e.outcome)) {
-                mismatches.push(format!(
-                    "{} block {} episode {} (seed {})",
-                    s.session_id, e.block, e.episode, e.seed
+            let outcome = match outcome {
+                Ok(Some(o)) if o == e.outcome => o,
+                _ => {
+                    checked.mismatches.push(format!("{name} (seed {})", e.seed));
+                    continue;
+                }
+            };
+            let (success, crash) = (outcome == Outcome::Success, outcome.is_crash());
+            if (e.success, e.crash) != (success, crash) {
+                checked.problems.push(format!(
+                    "{name}: the recorded success/crash flags ({}/{}) disagree with the replayed \
+                     outcome ({}); counted as replayed",
+                    e.success,
+                    e.crash,
+                    outcome.name()
                 ));
-                continue;
             }
+            counted.push((e, outcome));
             let first = first.expect("the reset is always seen");
             let k = kept.entry(e.condition).or_default();
             if *k < per_condition {
@@ -394,66 +477,87 @@ fn replay_all(
                     ),
                     SceneView::Quadrotor(q) => (Vec::new(), q.pad),
                 };
-                paths.push(PathSample {
-                    participant: s.participant.clone(),
+                checked.paths.push(PathSample {
+                    participant: s.session_id.clone(),
                     condition: e.condition,
                     seed: e.seed,
                     path,
                     terrain,
                     pad,
-                    success: e.success,
-                    crash: e.crash,
+                    success,
+                    crash,
                 });
             }
         }
+        checked.episodes.push(counted);
     }
-    (paths, mismatches, replayed)
+    checked
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::study::record::tests::session;
+    use crate::study::StudyDef;
+    use crate::study::record::tests::{session, session_with};
     use crate::study::report::report;
+
+    /// Success rate of a session's condition, from the outcomes its episodes really had.
+    fn true_success(s: &Session, c: Condition) -> f64 {
+        let eps: Vec<_> = s
+            .episodes
+            .iter()
+            .filter(|e| e.block_kind == BlockKind::Test && e.condition == c)
+            .collect();
+        eps.iter().filter(|e| e.outcome == Outcome::Success).count() as f64 / eps.len() as f64
+    }
 
     #[test]
     fn rates_exclude_practice_and_the_anova_pairs_participants() {
-        let mut sessions = vec![
-            session("P0", 0, 4),
-            session("P1", 1, 4),
-            session("P2", 2, 4),
-        ];
-        // Make the assisted condition better for everyone, by different amounts.
-        for (i, s) in sessions.iter_mut().enumerate() {
-            for e in s
-                .episodes
-                .iter_mut()
-                .filter(|e| e.condition == Condition::PilotCopilot)
-            {
-                if e.episode <= i as u32 + 1 {
-                    e.success = true;
-                    e.crash = false;
-                }
-            }
-        }
+        // The assisted condition lands more often, by different amounts per participant.
+        let sessions: Vec<Session> = (0..3u64)
+            .map(|i| {
+                let mut def =
+                    StudyDef::parse(include_str!("../../assets/studies/lander-paper.json"))
+                        .unwrap();
+                def.practice_episodes = 1;
+                def.episodes_per_condition = 4;
+                let plan = Plan::new(&def, i);
+                session_with(&format!("P{i}"), i, 4, |block, ep| {
+                    if plan.blocks[block].condition == Condition::PilotCopilot {
+                        ep <= i as u32 + 1
+                    } else {
+                        ep % 2 == 0
+                    }
+                })
+            })
+            .collect();
         let a = &analyze(&sessions, 2)[0];
         assert_eq!(a.participants.len(), 3);
+        assert!(
+            a.replay_mismatches.is_empty() && a.problems.is_empty(),
+            "{:?}",
+            a.problems
+        );
         // Practice is the pilot condition too, but only test blocks count: 4 episodes.
         let r = a
             .rates
             .iter()
-            .find(|r| r.participant == "P0" && r.condition == Condition::Pilot)
+            .find(|r| r.participant == sessions[0].session_id && r.condition == Condition::Pilot)
             .unwrap();
         assert_eq!(r.episodes, 4);
-        assert_eq!(r.successes, 2);
+        assert_eq!(r.success(), true_success(&sessions[0], Condition::Pilot));
         assert_eq!(a.anova_participants, 3);
-        // Solo 0.5 for all; assisted 0.75, 0.75, 1.0.
-        let f = a.anova_success.unwrap();
-        assert_eq!((f.df_effect, f.df_error), (1.0, 2.0));
-        let want = rm_anova(&[vec![0.5, 0.75], vec![0.5, 0.75], vec![0.5, 1.0]]).unwrap();
-        assert_eq!(f, want);
+        let want: Vec<Vec<f64>> = sessions
+            .iter()
+            .map(|s| {
+                vec![
+                    true_success(s, Condition::Pilot),
+                    true_success(s, Condition::PilotCopilot),
+                ]
+            })
+            .collect();
+        assert_eq!(a.anova_success, rm_anova(&want));
         assert_eq!(a.binomial.len(), 6);
-        assert!(a.binomial.iter().all(|b| b.p0 == 0.5));
     }
 
     #[test]
@@ -469,10 +573,108 @@ mod tests {
 
     #[test]
     fn fabricated_trajectories_are_reported_by_the_replay() {
-        // The test sessions' observations are zeros, which no real episode starts from.
-        let a = &analyze(&[session("P0", 0, 1)], 1)[0];
+        let mut s = session("P0", 0, 1);
+        for e in &mut s.episodes {
+            for o in &mut e.trajectory.obs {
+                o.fill(0.0);
+            }
+        }
+        let a = &analyze(&[s], 1)[0];
         assert_eq!(a.replayed, 3);
         assert_eq!(a.replay_mismatches.len(), 3);
+        assert!(a.rates.is_empty(), "a failed replay is not counted");
         assert!(report(std::slice::from_ref(a)).contains("did not reproduce"));
+    }
+
+    /// Rates once counted the stored flags, which nothing checked: a success flag set on a
+    /// crash moved the success rate with no mismatch reported.
+    #[test]
+    fn a_tampered_success_flag_counts_as_replayed_and_is_named() {
+        let honest = session("P0", 0, 2);
+        let mut tampered = honest.clone();
+        let e = tampered
+            .episodes
+            .iter_mut()
+            .find(|e| e.block_kind == BlockKind::Test && e.outcome != Outcome::Success)
+            .expect("a test episode that did not land");
+        (e.success, e.crash) = (true, false);
+        let (a, b) = (&analyze(&[honest], 0)[0], &analyze(&[tampered], 0)[0]);
+        let succ = |x: &SceneAnalysis| x.rates.iter().map(|r| r.successes).sum::<u32>();
+        assert_eq!(succ(a), succ(b));
+        assert_eq!(b.problems.len(), 1);
+        assert!(b.problems[0].contains("flags"), "{:?}", b.problems);
+        assert!(report(std::slice::from_ref(b)).contains("refused or corrected"));
+    }
+
+    /// A record repeated three times once tripled its condition's episodes; an episode index
+    /// past the block's end and an action outside the scene counted too.
+    #[test]
+    fn duplicated_out_of_plan_and_out_of_range_episodes_are_not_counted() {
+        let honest = session("P0", 0, 2);
+        let mut s = honest.clone();
+        let test = s
+            .episodes
+            .iter()
+            .position(|e| e.block_kind == BlockKind::Test)
+            .unwrap();
+        let dup = s.episodes[test].clone();
+        s.episodes.push(dup.clone());
+        s.episodes.push(dup.clone());
+        let mut late = dup.clone();
+        late.episode = 999;
+        s.episodes.push(late);
+        let mut bad_action = s.episodes[test + 1].clone();
+        bad_action.trajectory.action[0] = 200;
+        s.episodes[test + 1] = bad_action;
+        let (a, b) = (&analyze(&[honest], 0)[0], &analyze(&[s], 0)[0]);
+        let eps = |x: &SceneAnalysis| x.rates.iter().map(|r| r.episodes).sum::<u32>();
+        assert_eq!(
+            eps(b),
+            eps(a) - 1,
+            "only the honest episodes, less the bad action's"
+        );
+        let joined = b.problems.join("\n");
+        assert_eq!(b.problems.len(), 4, "{joined}");
+        assert!(joined.contains("more than once") && joined.contains("not in the study's plan"));
+        assert!(joined.contains("action 200"));
+    }
+
+    /// A Likert answer of 255 once entered the mean of a 7-point scale.
+    #[test]
+    fn an_answer_outside_the_scale_is_not_counted() {
+        let mut s = session("P0", 0, 1);
+        let item = s.study.final_questions[0].id.clone();
+        let mut likert = BTreeMap::new();
+        likert.insert(item.clone(), 255u8);
+        s.answers.push(crate::study::record::Answers {
+            after_block: None,
+            condition: None,
+            at: "t".into(),
+            likert,
+            text: BTreeMap::new(),
+        });
+        let a = &analyze(&[s], 0)[0];
+        assert!(
+            a.questionnaire
+                .iter()
+                .all(|q| q.item != item || q.answers == 0)
+        );
+        assert!(
+            a.problems.iter().any(|p| p.contains("255")),
+            "{:?}",
+            a.problems
+        );
+    }
+
+    /// The ANOVA once paired participants by id alone, merging two studies' `P1`.
+    #[test]
+    fn participants_of_two_studies_with_one_id_stay_two() {
+        let a = session("P1", 1, 2);
+        let mut b = session("P1", 1, 2);
+        b.study.id = "lander-replication".into();
+        b.session_id = Session::id_for(&b.study.id, &b.participant);
+        let an = &analyze(&[a, b], 0)[0];
+        assert_eq!(an.participants.len(), 2);
+        assert_eq!(an.anova_participants, 2);
     }
 }

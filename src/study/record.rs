@@ -305,7 +305,15 @@ impl Session {
     }
 }
 
+/// A text cell for spreadsheets: quoted when it must be, and a cell a spreadsheet would run
+/// as a formula (`=`, `+`, `-`, `@`, tab, carriage return first: a participant id comes from
+/// the URL) is prefixed with `'` so it stays text.
 fn csv_cell(s: &str) -> String {
+    let s = if s.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+        format!("'{s}")
+    } else {
+        s.to_string()
+    };
     if s.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
@@ -340,7 +348,17 @@ pub(crate) mod tests {
     use crate::study::plan::Plan;
 
     /// A small session with `n` episodes per block, for tests here and in the analysis.
-    pub fn session(participant: &str, number: u64, n: u32) -> Session {
+    /// Its episodes are real: flown from their plan seeds by the heuristic lander (which
+    /// lands) when `lands(block, episode)`, else by the no-op pilot (which falls), so the
+    /// analysis's replay reproduces them.
+    pub fn session_with(
+        participant: &str,
+        number: u64,
+        n: u32,
+        lands: impl Fn(usize, u32) -> bool,
+    ) -> Session {
+        use crate::episode::{Episode, EpisodeRecord};
+        use crate::pilots::HeuristicLander;
         let mut def =
             StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
         def.practice_episodes = 1;
@@ -353,44 +371,39 @@ pub(crate) mod tests {
             "2026-12-13T10:00:00Z".into(),
         );
         let plan = Plan::new(&def, number);
+        let mut env = crate::sim::make_env_limited(def.scene, def.max_episode_steps);
+        let space = env.action_space();
         for b in &plan.blocks {
             for ep in 0..b.episodes {
-                let len = 3 + ep as usize;
-                s.episodes.push(EpisodeLog {
-                    study: def.id.clone(),
-                    participant: participant.into(),
-                    block: b.index,
-                    block_kind: b.kind,
-                    condition: b.condition,
-                    episode: ep,
-                    seed: plan.episode_seed(b, ep),
-                    alpha: def.alpha,
-                    outcome: if ep % 2 == 0 {
-                        Outcome::Success
+                let seed = plan.episode_seed(b, ep);
+                let mut episode = Episode::begin(env.as_mut(), ep, seed);
+                let mut t = Trajectory::default();
+                while episode.outcome().is_none() {
+                    let action = if lands(b.index, ep) {
+                        HeuristicLander.act(episode.obs(), env.goal()[0], space)
                     } else {
-                        Outcome::Crash
-                    },
-                    success: ep % 2 == 0,
-                    crash: ep % 2 == 1,
-                    return_general: 1.5,
-                    return_feedback: 100.0,
-                    length: len as u32,
-                    overrides: 1,
-                    started_at_ms: 0.0,
-                    ended_at_ms: 10.0,
-                    trajectory: Trajectory {
-                        t_ms: (0..len).map(|i| i as f64 * 20.0).collect(),
-                        obs: vec![vec![0.0; 8]; len],
-                        pilot: vec![1; len],
-                        action: (0..len).map(|i| (i % 2) as u8).collect(),
-                        overrode: vec![false; len],
-                        keys: vec![4; len],
-                        alpha: vec![0.6; len],
-                    },
-                });
+                        env.noop_action()
+                    };
+                    t.t_ms.push(t.len() as f64 * 20.0);
+                    t.obs.push(episode.obs().to_vec());
+                    t.pilot.push(action as u8);
+                    t.action.push(action as u8);
+                    t.overrode.push(false);
+                    t.keys.push(if action == 1 { 0 } else { 4 });
+                    t.alpha.push(def.alpha);
+                    episode.step(env.as_mut(), action, None);
+                }
+                let r: EpisodeRecord = episode.record(env.as_ref(), None).unwrap();
+                s.episodes
+                    .push(EpisodeLog::new(&def, participant, b, ep, &r, t, 0.0, 10.0));
             }
         }
         s
+    }
+
+    /// [`session_with`] landing every other episode.
+    pub fn session(participant: &str, number: u64, n: u32) -> Session {
+        session_with(participant, number, n, |_, ep| ep % 2 == 0)
     }
 
     #[test]
@@ -454,5 +467,16 @@ pub(crate) mod tests {
         // The quoted cell holds one comma.
         assert_eq!(lines[1].split(',').count(), header_cells + 1);
         assert!(lines[1].contains(",practice,pilot,0,"));
+    }
+
+    /// A participant id from the URL reached spreadsheets as a formula.
+    #[test]
+    fn csv_cells_that_a_spreadsheet_would_run_stay_text() {
+        assert_eq!(csv_cell("=HYPERLINK(\"x\")"), "\"'=HYPERLINK(\"\"x\"\")\"");
+        assert_eq!(csv_cell("+1"), "'+1");
+        assert_eq!(csv_cell("@SUM(A1)"), "'@SUM(A1)");
+        assert_eq!(csv_cell("P-1"), "P-1");
+        let csv = Session::csv(&[session("-2+3", 1, 1)]);
+        assert!(csv.lines().nth(1).unwrap().contains(",'-2+3,"), "{csv}");
     }
 }

@@ -141,6 +141,17 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
                 .map(|m| format!("\n- {m}"))
                 .collect::<String>()
         );
+        if !a.problems.is_empty() {
+            let _ = writeln!(
+                out,
+                "Records refused or corrected before counting ({}):\n{}",
+                a.problems.len(),
+                a.problems
+                    .iter()
+                    .map(|m| format!("- {m}\n"))
+                    .collect::<String>()
+            );
+        }
     }
     out
 }

@@ -63,6 +63,29 @@ impl Default for LanderConfig {
 }
 
 impl LanderConfig {
+    /// Refuses settings that would hang or break the simulation (solver counts that take
+    /// forever, a non-finite or absurd wind), naming the field; the defaults pass.
+    pub fn check(&self) -> Result<(), String> {
+        let within = |name: &str, v: u32, max: u32| {
+            if (1..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in 1..={max}, got {v}"))
+            }
+        };
+        within("solver_iterations", self.solver_iterations, 64)?;
+        within("pgs_iterations", self.pgs_iterations, 256)?;
+        within("max_steps", self.max_steps, 1_000_000)?;
+        if let Some(w) = self.wind {
+            for (name, v) in [("wind.power", w.power), ("wind.turbulence", w.turbulence)] {
+                if !v.is_finite() || v.abs() > 1000.0 {
+                    return Err(format!("{name} must be finite and within 1000, got {v}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
     pub fn gym() -> Self {
         LanderConfig {
             task: LanderTask::Gym,
