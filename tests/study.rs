@@ -276,6 +276,20 @@ fn http(addr: &str, request: &str, body: &[u8]) -> String {
     resp
 }
 
+/// One upload; a connection the receiver closed unanswered is an error.
+fn try_post(addr: &str, body: &[u8]) -> std::io::Result<String> {
+    let mut s = TcpStream::connect(addr)?;
+    write!(
+        s,
+        "POST /upload HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    )?;
+    s.write_all(body)?;
+    let mut resp = String::new();
+    s.read_to_string(&mut resp)?;
+    Ok(resp)
+}
+
 fn post(addr: &str, body: &[u8]) -> String {
     http(
         addr,
@@ -345,4 +359,87 @@ fn the_receiver_stores_valid_sessions_and_refuses_the_rest() {
         back == session,
         "the stored upload differs from the one sent"
     );
+}
+
+/// 200 concurrent uploads for one participant once left 160 files: stored names were handed
+/// out twice. Each must get its own file.
+#[test]
+fn concurrent_uploads_of_one_participant_each_keep_their_file() {
+    let dir = temp("receive-concurrent");
+    let r = receiver(&dir);
+    let json = serde_json::to_string(&participant(&study(0, 1), "C1", 3)).unwrap();
+    let ok: usize = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..200)
+            .map(|_| {
+                let (addr, json) = (&r.addr, &json);
+                scope.spawn(move || {
+                    // A busy receiver answers 503, or past its queues closes the connection;
+                    // the page retries either way, and so does this.
+                    for _ in 0..50 {
+                        match try_post(addr, json.as_bytes()) {
+                            Ok(resp) if resp.starts_with("HTTP/1.1 200") => return 1,
+                            Ok(resp) => assert!(resp.starts_with("HTTP/1.1 503"), "{resp}"),
+                            Err(_) => {}
+                        }
+                        std::thread::sleep(std::time::Duration::from_millis(50));
+                    }
+                    0
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).sum()
+    });
+    assert_eq!(ok, 200);
+    assert_eq!(stored(&dir), 200);
+    let leftovers = std::fs::read_dir(dir.join("lander-paper"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_none_or(|x| x != "json")
+        })
+        .count();
+    assert_eq!(leftovers, 0, "temporary files were left behind");
+}
+
+/// Requests the receiver must answer with a status rather than stall, crash or obey: long
+/// headers, oversized bodies, short bodies, other paths, and `Expect: 100-continue`.
+#[test]
+fn the_receiver_answers_hostile_requests_with_a_status() {
+    let dir = temp("receive-hostile");
+    let r = receiver(&dir);
+    let long = format!(
+        "GET /health HTTP/1.1\r\nX-Long: {}\r\n\r\n",
+        "a".repeat(20_000)
+    );
+    assert!(http(&r.addr, &long, b"").starts_with("HTTP/1.1 431"));
+    let huge = "POST /upload HTTP/1.1\r\nContent-Length: 999999999999\r\n\r\n";
+    assert!(http(&r.addr, huge, b"").starts_with("HTTP/1.1 413"));
+    let short = "POST /upload HTTP/1.1\r\nContent-Length: 100\r\n\r\n";
+    let mut s = TcpStream::connect(&r.addr).unwrap();
+    s.write_all(short.as_bytes()).unwrap();
+    s.write_all(b"{\"a\":").unwrap();
+    s.shutdown(std::net::Shutdown::Write).unwrap();
+    let mut resp = String::new();
+    s.read_to_string(&mut resp).unwrap();
+    assert!(resp.starts_with("HTTP/1.1 400"), "{resp}");
+    let json = serde_json::to_string(&participant(&study(0, 1), "E1", 3)).unwrap();
+    let elsewhere = format!(
+        "POST /elsewhere HTTP/1.1\r\nContent-Length: {}\r\n\r\n",
+        json.len()
+    );
+    assert!(http(&r.addr, &elsewhere, json.as_bytes()).starts_with("HTTP/1.1 404"));
+    let expect = format!(
+        "POST /upload HTTP/1.1\r\nExpect: 100-continue\r\nContent-Length: {}\r\n\r\n",
+        json.len()
+    );
+    let resp = http(&r.addr, &expect, json.as_bytes());
+    assert!(
+        resp.starts_with("HTTP/1.1 100 Continue\r\n\r\nHTTP/1.1 200"),
+        "{resp}"
+    );
+    assert_eq!(stored(&dir), 1);
+    assert!(http(&r.addr, "GET /health HTTP/1.1\r\n\r\n", b"").starts_with("HTTP/1.1 200"));
 }

@@ -2,12 +2,17 @@
 //! sessions, and receive uploads.
 //!
 //! Contract: `analyze` refuses a file that does not parse and names it (a truncated export is
-//! never half-read); `receive` stores a session only after it parses, writes it atomically
-//! under a fresh name (never over an earlier upload), and answers the page's CORS preflight.
+//! never half-read); `receive` stores a session only after it parses, writes and syncs it
+//! under a fresh name (never over an earlier upload) before answering 200, answers every
+//! failure with a status, serves a bounded number of requests at once (503 past its queue,
+//! never a crash), bounds each request's lines, size and time, and answers the page's CORS
+//! preflight.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
@@ -255,10 +260,26 @@ pub struct ReceiveArgs {
     /// 0 picks a free port (printed).
     #[arg(long, default_value_t = 8787)]
     port: u16,
+    /// Uploads larger than this many MiB are refused (a 30-minute session is a few MiB).
+    #[arg(long, default_value_t = 32)]
+    max_body_mib: usize,
 }
 
-/// Uploads larger than this are refused (a 30-minute session is a few megabytes).
-const MAX_BODY: usize = 256 << 20;
+/// Requests served at once: a fixed pool of workers, started with the receiver, so no thread
+/// is ever spawned (or fails to be) under load.
+const WORKERS: usize = 32;
+/// Connections accepted beyond the busy workers, waiting their turn; past this the receiver
+/// answers 503 at once and stays up.
+const QUEUE: usize = 64;
+/// Connections waiting for their 503 beyond that; past this they are closed unanswered (the
+/// page retries either way).
+const BUSY_QUEUE: usize = 256;
+/// The whole request (line, headers, body) must arrive within this, however it trickles.
+const REQUEST_DEADLINE: Duration = Duration::from_secs(30);
+/// A request line or header longer than this is refused (431), as are more headers than
+/// `MAX_HEADERS`.
+const MAX_LINE: u64 = 8 << 10;
+const MAX_HEADERS: usize = 64;
 
 pub fn receive(args: ReceiveArgs) -> Result<()> {
     std::fs::create_dir_all(&args.dir)
@@ -271,19 +292,59 @@ pub fn receive(args: ReceiveArgs) -> Result<()> {
         args.dir.display()
     );
     std::io::stdout().flush()?;
-    for stream in listener.incoming() {
-        let Ok(stream) = stream else { continue };
-        let dir = args.dir.clone();
-        std::thread::spawn(move || {
-            if let Err(e) = serve(stream, &dir) {
-                eprintln!("upload connection: {e:#}");
+    let max_body = args.max_body_mib << 20;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<TcpStream>(QUEUE);
+    let rx = std::sync::Arc::new(std::sync::Mutex::new(rx));
+    for i in 0..WORKERS {
+        let (rx, dir) = (rx.clone(), args.dir.clone());
+        std::thread::Builder::new()
+            .name(format!("upload-{i}"))
+            .spawn(move || {
+                loop {
+                    let next = rx.lock().map(|r| r.recv());
+                    let Ok(Ok(stream)) = next else { return };
+                    if let Err(e) = serve(&stream, &dir, max_body) {
+                        eprintln!("upload connection: {e:#}");
+                    }
+                }
+            })
+            .context("starting the upload workers")?;
+    }
+    // Refusals are answered off the accept loop, so a flood of them never stalls it; past
+    // this queue too, a connection is closed unanswered.
+    let (busy_tx, busy_rx) = std::sync::mpsc::sync_channel::<TcpStream>(BUSY_QUEUE);
+    std::thread::Builder::new()
+        .name("upload-busy".into())
+        .spawn(move || {
+            for stream in busy_rx {
+                let _ = respond(
+                    &stream,
+                    "503 Service Unavailable",
+                    &json_err("the receiver is busy; try again in a moment"),
+                );
+                linger(&stream);
             }
-        });
+        })
+        .context("starting the receiver")?;
+    for stream in listener.incoming() {
+        match stream {
+            Ok(stream) => {
+                if let Err(std::sync::mpsc::TrySendError::Full(stream)) = tx.try_send(stream) {
+                    let _ = busy_tx.try_send(stream);
+                }
+            }
+            // Out of descriptors, say: wait a little instead of spinning on accept.
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
     }
     Ok(())
 }
 
-fn respond(stream: &mut TcpStream, status: &str, body: &str) -> Result<()> {
+fn json_err(m: &str) -> String {
+    serde_json::json!({ "ok": false, "error": m }).to_string()
+}
+
+fn respond(mut stream: &TcpStream, status: &str, body: &str) -> Result<()> {
     write!(
         stream,
         "HTTP/1.1 {status}\r\nAccess-Control-Allow-Origin: *\r\nAccess-Control-Allow-Methods: POST, OPTIONS, GET\r\nAccess-Control-Allow-Headers: Content-Type\r\nAccess-Control-Max-Age: 600\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
@@ -293,83 +354,194 @@ fn respond(stream: &mut TcpStream, status: &str, body: &str) -> Result<()> {
     Ok(())
 }
 
-fn serve(mut stream: TcpStream, dir: &Path) -> Result<()> {
-    stream.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
-    let mut reader = BufReader::new(stream.try_clone()?);
-    let mut line = String::new();
-    reader.read_line(&mut line)?;
+/// After an early answer: stop sending and read away what the client is still sending, for a
+/// moment, so closing does not reset the connection before the client reads the answer.
+fn linger(stream: &TcpStream) {
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
+    let mut sink = [0u8; 16 << 10];
+    let mut left = 1usize << 20;
+    let mut s = stream;
+    while left > 0 {
+        match s.read(&mut sink) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => left = left.saturating_sub(n),
+        }
+    }
+}
+
+/// Reads from the connection until one deadline for the whole request, whatever the pace of
+/// the bytes (a per-read timeout never ends a one-byte trickle).
+struct DeadlineReader<'a> {
+    stream: &'a TcpStream,
+    end: Instant,
+}
+
+impl Read for DeadlineReader<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let left = self.end.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "the request took too long",
+            ));
+        }
+        self.stream.set_read_timeout(Some(left))?;
+        let mut s = self.stream;
+        s.read(buf)
+    }
+}
+
+/// One line of at most `MAX_LINE` bytes; `None` if it is longer.
+fn read_line(reader: &mut impl BufRead) -> std::io::Result<Option<String>> {
+    let mut line = Vec::new();
+    reader.take(MAX_LINE).read_until(b'\n', &mut line)?;
+    if !line.ends_with(b"\n") && line.len() as u64 >= MAX_LINE {
+        return Ok(None);
+    }
+    Ok(Some(String::from_utf8_lossy(&line).into_owned()))
+}
+
+/// Answers one request, then lingers so that an early answer (to a request not read to its
+/// end) still reaches the client.
+fn serve(stream: &TcpStream, dir: &Path, max_body: usize) -> Result<()> {
+    let r = answer(stream, dir, max_body);
+    linger(stream);
+    r
+}
+
+/// Answers one request; every failure the client can still hear is answered with a status.
+fn answer(stream: &TcpStream, dir: &Path, max_body: usize) -> Result<()> {
+    let mut reader = BufReader::new(DeadlineReader {
+        stream,
+        end: Instant::now() + REQUEST_DEADLINE,
+    });
+    let too_long = || {
+        respond(
+            stream,
+            "431 Request Header Fields Too Large",
+            &json_err("a request line or header is too long, or there are too many headers"),
+        )
+    };
+    let Some(line) = read_line(&mut reader)? else {
+        return too_long();
+    };
     let mut parts = line.split_whitespace();
     let method = parts.next().unwrap_or("").to_string();
     let path = parts.next().unwrap_or("").to_string();
-    let mut length: Option<usize> = None;
+    let (mut length, mut expect_continue, mut chunked) = (None::<usize>, false, false);
+    let mut headers = 0;
     loop {
-        let mut h = String::new();
-        if reader.read_line(&mut h)? == 0 || h.trim().is_empty() {
+        let Some(h) = read_line(&mut reader)? else {
+            return too_long();
+        };
+        if h.trim().is_empty() {
             break;
         }
-        if let Some((k, v)) = h.split_once(':')
-            && k.trim().eq_ignore_ascii_case("content-length")
-        {
-            length = v.trim().parse().ok();
+        headers += 1;
+        if headers > MAX_HEADERS {
+            return too_long();
+        }
+        if let Some((k, v)) = h.split_once(':') {
+            let (k, v) = (k.trim(), v.trim());
+            if k.eq_ignore_ascii_case("content-length") {
+                length = v.parse().ok();
+            } else if k.eq_ignore_ascii_case("expect") {
+                expect_continue = v.eq_ignore_ascii_case("100-continue");
+            } else if k.eq_ignore_ascii_case("transfer-encoding") {
+                chunked = !v.eq_ignore_ascii_case("identity");
+            }
         }
     }
-    let json_err = |m: &str| serde_json::json!({ "ok": false, "error": m }).to_string();
-    match method.as_str() {
-        "OPTIONS" => respond(&mut stream, "204 No Content", ""),
-        "GET" if path == "/health" => respond(&mut stream, "200 OK", "{\"ok\":true}"),
-        "POST" => {
+    match (method.as_str(), path.as_str()) {
+        ("OPTIONS", _) => respond(stream, "204 No Content", ""),
+        ("GET", "/health") => respond(stream, "200 OK", "{\"ok\":true}"),
+        ("POST", "/upload") => {
+            if chunked {
+                return respond(
+                    stream,
+                    "411 Length Required",
+                    &json_err("send the upload with a Content-Length, not chunked"),
+                );
+            }
             let Some(n) = length else {
                 return respond(
-                    &mut stream,
+                    stream,
                     "411 Length Required",
                     &json_err("Content-Length is required"),
                 );
             };
-            if n > MAX_BODY {
+            if n > max_body {
                 return respond(
-                    &mut stream,
+                    stream,
                     "413 Payload Too Large",
-                    &json_err("the upload is too large"),
+                    &json_err(&format!("the upload is larger than {} MiB", max_body >> 20)),
                 );
             }
+            if expect_continue {
+                let mut s = stream;
+                s.write_all(b"HTTP/1.1 100 Continue\r\n\r\n")?;
+            }
             let mut body = vec![0u8; n];
-            reader.read_exact(&mut body).context("reading the upload")?;
+            if let Err(e) = reader.read_exact(&mut body) {
+                return respond(
+                    stream,
+                    "400 Bad Request",
+                    &json_err(&format!("the body ended before its Content-Length ({e})")),
+                );
+            }
             let text = String::from_utf8_lossy(&body);
             let sessions = match parse_export(&text) {
                 Ok(s) => s,
-                Err(e) => {
-                    return respond(&mut stream, "400 Bad Request", &json_err(&e.to_string()));
-                }
+                Err(e) => return respond(stream, "400 Bad Request", &json_err(&e.to_string())),
             };
             let mut stored = Vec::new();
             for s in &sessions {
-                let name = store(dir, s, &text, sessions.len() == 1)?;
-                eprintln!(
-                    "stored {} ({} episodes) as {}",
-                    s.session_id,
-                    s.episodes.len(),
-                    name.display()
-                );
-                stored.push(name.display().to_string());
+                match store(dir, s, &text, sessions.len() == 1) {
+                    Ok(name) => {
+                        eprintln!(
+                            "stored {} ({} episodes) as {}",
+                            s.session_id,
+                            s.episodes.len(),
+                            name.display()
+                        );
+                        stored.push(name.display().to_string());
+                    }
+                    Err(e) => {
+                        return respond(
+                            stream,
+                            "500 Internal Server Error",
+                            &json_err(&format!("the upload could not be stored: {e:#}")),
+                        );
+                    }
+                }
             }
             respond(
-                &mut stream,
+                stream,
                 "200 OK",
                 &serde_json::json!({ "ok": true, "stored": stored }).to_string(),
             )
         }
         _ => respond(
-            &mut stream,
+            stream,
             "404 Not Found",
             &json_err("POST a session to /upload"),
         ),
     }
 }
 
-/// Writes to a temporary name then renames, so a reader never sees half a file; the name
-/// carries the time and a counter, so a repeated upload never replaces an earlier one.
+/// Stores one session under `DIR/STUDY/PARTICIPANT-MS-K.json`: written and synced under a
+/// name no other upload uses, then linked to its final name, which fails rather than replace
+/// an existing file (concurrent uploads of one participant each get their own), and the
+/// folder is synced before the 200. A reader never sees half a file.
 fn store(dir: &Path, s: &Session, original: &str, single: bool) -> Result<PathBuf> {
-    let sub = dir.join(file_safe(&s.study.id));
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let study = file_safe(&s.study.id);
+    // Validated studies never have such ids; the folder name is checked here all the same.
+    if study.is_empty() || study.starts_with('.') {
+        bail!("the study id '{}' cannot name a folder", s.study.id);
+    }
+    let sub = dir.join(study);
     std::fs::create_dir_all(&sub)?;
     let ms = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -380,15 +552,37 @@ fn store(dir: &Path, s: &Session, original: &str, single: bool) -> Result<PathBu
     } else {
         serde_json::to_string(s)?
     };
-    for k in 0..1000 {
-        let name = sub.join(format!("{}-{ms}-{k}.json", file_safe(&s.participant)));
-        if name.exists() {
-            continue;
+    let who = file_safe(&s.participant);
+    let tmp = sub.join(format!(
+        ".upload-{}-{}.tmp",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .with_context(|| format!("creating {}", tmp.display()))?;
+    f.write_all(body.as_bytes())?;
+    f.sync_all()?;
+    drop(f);
+    let mut linked = None;
+    for k in 0..10_000 {
+        let name = sub.join(format!("{who}-{ms}-{k}.json"));
+        match std::fs::hard_link(&tmp, &name) {
+            Ok(()) => {
+                linked = Some(name);
+                break;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e).with_context(|| format!("naming {}", name.display()));
+            }
         }
-        let tmp = sub.join(format!(".{}-{ms}-{k}.tmp", file_safe(&s.participant)));
-        std::fs::write(&tmp, &body)?;
-        std::fs::rename(&tmp, &name)?;
-        return Ok(name);
     }
-    bail!("could not find a free file name in {}", sub.display())
+    let _ = std::fs::remove_file(&tmp);
+    let name = linked.with_context(|| format!("no free file name in {}", sub.display()))?;
+    std::fs::File::open(&sub)?.sync_all()?;
+    Ok(name)
 }

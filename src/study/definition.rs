@@ -303,7 +303,9 @@ impl StudyDef {
     }
 
     pub fn validate(&self) -> Result<(), StudyError> {
+        // The id names the receiver's folder for the study: `..` or `.` would be another one.
         if self.id.is_empty()
+            || self.id.starts_with('.')
             || !self
                 .id
                 .chars()
@@ -312,7 +314,7 @@ impl StudyDef {
             return Err(field(
                 "id",
                 format!(
-                    "'{}' must be letters, digits, '-', '_' or '.', and not empty",
+                    "'{}' must be letters, digits, '-', '_' or '.', not start with '.', and not be empty",
                     self.id
                 ),
             ));
@@ -449,6 +451,9 @@ mod tests {
         };
         for (k, v, f) in [
             ("id", Value::from("has space"), "id"),
+            ("id", Value::from(".."), "id"),
+            ("id", Value::from("."), "id"),
+            ("id", Value::from("..."), "id"),
             ("conditions", serde_json::json!([]), "conditions"),
             ("alpha", Value::from(-0.1), "alpha"),
             (
