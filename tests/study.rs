@@ -215,21 +215,31 @@ fn analyze_writes_the_report_and_figures_and_refuses_a_truncated_file() {
 
 #[test]
 fn check_study_prints_orders_and_refuses_bad_parameters() {
+    // The shipped study is locked: a link names its participant, nothing else.
+    let shipped = "assets/studies/lander-paper.json";
+    let o = sa(&["check-study", shipped, "--params", "participant=P4"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("participant 'P4' is number 4"), "{text}");
     let o = sa(&[
         "check-study",
-        "assets/studies/lander-paper.json",
+        shipped,
         "--params",
         "episodes=2&participant=P4",
     ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("url_overrides"));
+    // A study that opens fields to links takes them, and still checks their values.
+    let mut open: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shipped).unwrap()).unwrap();
+    open["url_overrides"] = serde_json::json!(["episodes", "alpha"]);
+    let file = temp("check-study").join("open.json");
+    std::fs::write(&file, open.to_string()).unwrap();
+    let file = file.to_str().unwrap();
+    let o = sa(&["check-study", file, "--params", "episodes=2&participant=P4"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("2 per condition") && text.contains("participant 'P4' is number 4"));
-    let o = sa(&[
-        "check-study",
-        "assets/studies/lander-paper.json",
-        "--params",
-        "alpha=7",
-    ]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("2 per condition"));
+    let o = sa(&["check-study", file, "--params", "alpha=7"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("alpha"));
 }

@@ -202,6 +202,13 @@ pub struct StudyDef {
     pub completion_url: Option<String>,
     #[serde(default)]
     pub upload: Option<Upload>,
+    /// The fields a participant's link may change (by name or short name; `order` for the
+    /// condition order; `*` for every field, for trying a study out, never for real
+    /// participants). Empty, the default, locks the study: a link carries only the
+    /// participant, the counterbalancing number and the platform's ids, so no one can
+    /// shorten their study or send their data elsewhere by editing it.
+    #[serde(default)]
+    pub url_overrides: Vec<String>,
 }
 
 fn default_scene() -> SceneKind {

@@ -1,8 +1,10 @@
 //! URL overrides of a study definition: which parameters a link may carry, their short
 //! names, and how each one's text becomes the field's value.
 //!
-//! Contract: parameters are applied one at a time, so an error names its parameter; the
-//! result is validated like a study file, and nothing is applied when anything is refused.
+//! Contract: a link may change only the fields the study file lists in `url_overrides`
+//! (none by default); parameters are applied one at a time, so an error names its
+//! parameter; the result is validated like a study file, and nothing is applied when
+//! anything is refused.
 
 use serde_json::Value;
 
@@ -43,11 +45,26 @@ impl StudyDef {
             .keys()
             .cloned()
             .collect();
+        let allowed = |key: &str, name: &str| {
+            self.url_overrides
+                .iter()
+                .any(|o| o == "*" || o == key || o == name)
+        };
+        let locked = |name: &str, key: &str| StudyError::Param {
+            name: name.to_string(),
+            message: format!(
+                "this study does not let a link change {key} (the study file's url_overrides \
+                 lists what a link may change)"
+            ),
+        };
         for (name, raw) in params {
-            if PASS_THROUGH_PARAMS.contains(&name.as_str())
-                || name.starts_with("utm_")
-                || name == "order"
-            {
+            if PASS_THROUGH_PARAMS.contains(&name.as_str()) || name.starts_with("utm_") {
+                continue;
+            }
+            if name == "order" {
+                if !allowed("order", "order") {
+                    return Err(locked(name, "the condition order"));
+                }
                 continue;
             }
             let key = ALIASES
@@ -63,6 +80,9 @@ impl StudyDef {
                         PASS_THROUGH_PARAMS.join(", ")
                     ),
                 });
+            }
+            if key == "url_overrides" || !allowed(key, name) {
+                return Err(locked(name, key));
             }
             let param_err = |message: String| StudyError::Param {
                 name: name.clone(),
@@ -152,8 +172,12 @@ fn param_value(key: &str, raw: &str) -> Result<Value, String> {
 mod tests {
     use super::*;
 
+    /// The shipped study, opened to every override.
     fn paper() -> StudyDef {
-        StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap()
+        let mut d =
+            StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        d.url_overrides = vec!["*".into()];
+        d
     }
 
     fn p(pairs: &[(&str, &str)]) -> Vec<(String, String)> {
@@ -224,5 +248,46 @@ mod tests {
             }
             assert_eq!(before, paper(), "a refused parameter changed the study");
         }
+    }
+
+    /// Every study field could once be overridden from the URL, so a participant could
+    /// shorten their study or send their data elsewhere by editing their link.
+    #[test]
+    fn a_locked_study_refuses_every_change_but_the_participant() {
+        let locked =
+            StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        assert!(locked.url_overrides.is_empty());
+        for (k, v) in [
+            ("episodes", "1"),
+            ("practice", "0"),
+            ("upload_url", "https://elsewhere.example/upload"),
+            ("completion_code", "FREE"),
+            ("order", "copilot,pilot,pilot-copilot"),
+        ] {
+            let e = locked.with_params(&p(&[(k, v)])).unwrap_err().to_string();
+            assert!(e.contains(k) && e.contains("url_overrides"), "{e}");
+        }
+        let ok = locked
+            .with_params(&p(&[
+                ("participant", "P3"),
+                ("PROLIFIC_PID", "x"),
+                ("number", "2"),
+            ]))
+            .unwrap();
+        assert_eq!(ok, locked);
+        // A study may open some fields, by name or short name, never the list itself.
+        let mut some = locked.clone();
+        some.url_overrides = vec!["episodes".into(), "max_episode_steps".into()];
+        let d = some
+            .with_params(&p(&[("episodes", "2"), ("max_steps", "50")]))
+            .unwrap();
+        assert_eq!(
+            (d.episodes_per_condition, d.max_episode_steps),
+            (2, Some(50))
+        );
+        assert!(some.with_params(&p(&[("practice", "0")])).is_err());
+        let mut all = locked.clone();
+        all.url_overrides = vec!["*".into()];
+        assert!(all.with_params(&p(&[("url_overrides", "[]")])).is_err());
     }
 }

@@ -13,14 +13,16 @@ export const BASE_ARGS = ['--headless', '--no-sandbox', '--disable-background-ne
 const MIME = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm',
   '.css': 'text/css', '.json': 'application/json' };
 
-export function serve() {
+// `overlay` maps paths under the site (e.g. '/studies/x.json') to bodies served instead of
+// the built files: a test's own study definitions, without touching dist/.
+export function serve(overlay = {}) {
   const server = createServer(async (req, res) => {
     const path = decodeURIComponent(new URL(req.url, 'http://x').pathname);
     // Served under a sub-path, as on a static host.
     let rel = path.replace(/^\/sub\/study\//, '/');
     if (rel.endsWith('/')) rel += 'index.html';
     try {
-      const body = await readFile(join(DIST, rel));
+      const body = overlay[rel] ?? await readFile(join(DIST, rel));
       res.writeHead(200, { 'content-type': MIME[extname(rel)] ?? 'application/octet-stream' });
       res.end(body);
     } catch {

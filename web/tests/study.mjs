@@ -13,7 +13,7 @@ import { mkdtemp, readFile, readdir } from 'node:fs/promises';
 import { spawn, execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
+import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
 
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
 
@@ -70,7 +70,15 @@ async function walk(page, who, onState) {
   throw new Error(`participant ${who} did not finish`);
 }
 
-const server = await serve();
+// The shipped studies are locked (a link carries only the participant); the test shortens
+// them through its links, so it serves copies that open every field.
+const opened = {};
+for (const name of ['lander-paper', 'quadrotor-paper']) {
+  const def = JSON.parse(await readFile(join(DIST, 'studies', `${name}.json`), 'utf8'));
+  opened[`/studies/${name}.json`] = JSON.stringify({ ...def, url_overrides: ['*'] });
+  if (name === 'lander-paper') opened['/studies/lander-locked.json'] = JSON.stringify({ ...def, id: 'lander-locked' });
+}
+const server = await serve(opened);
 const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
 const work = await mkdtemp(join(tmpdir(), 'sa-study-'));
 const uploads = join(work, 'uploads');
@@ -145,7 +153,7 @@ try {
 
   console.log('\n== bad study links');
   for (const [q, word] of [['study=lander-paper&episodes=0', 'episodes'], ['study=no-such-study', 'no-such-study'],
-    ['study=lander-paper&alhpa=0.5', 'alhpa']]) {
+    ['study=lander-paper&alhpa=0.5', 'alhpa'], ['study=lander-locked&episodes=1', 'url_overrides']]) {
     const bad = await ctx.newPage();
     await bad.goto(`${base}?${q}`);
     await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');
