@@ -196,6 +196,22 @@ fn analyze_writes_the_report_and_figures_and_refuses_a_truncated_file() {
     }
     let csv = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3 * 6);
+    // Against the shipped file, these shortened sessions are named with what differs.
+    let (a, b, c) = (dir.join("A.json"), dir.join("B.json"), dir.join("C.json"));
+    let o = sa(&[
+        "analyze",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        c.to_str().unwrap(),
+        "--out",
+        temp("analyze-study").to_str().unwrap(),
+        "--study",
+        "assets/studies/lander-paper.json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("run with other settings"), "{text}");
+    assert!(text.contains("lander-paper/A: ") && text.contains("episodes_per_condition: 30 vs 2"));
 
     // A cut-short file: a clear message naming it, and nothing written.
     let full = std::fs::read_to_string(dir.join("A.json")).unwrap();

@@ -86,6 +86,10 @@ pub struct AnalyzeArgs {
     /// Episodes per condition drawn in the trajectory figure.
     #[arg(long, default_value_t = 10)]
     paths: usize,
+    /// The study file the sessions should have run: sessions of its id whose settings
+    /// differ from it are named in the report (an edited link, an older version of the file).
+    #[arg(long)]
+    study: Option<PathBuf>,
 }
 
 fn collect_files(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -146,7 +150,28 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         );
     }
     let analyses = analysis::analyze(&sessions, args.paths);
-    let report = shared_autonomy::study::report::report(&analyses);
+    let mut report = shared_autonomy::study::report::report(&analyses);
+    if let Some(path) = &args.study {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let def = StudyDef::parse(&text).with_context(|| format!("{}", path.display()))?;
+        let mut differ = String::new();
+        for s in sessions.iter().filter(|s| s.study.id == def.id) {
+            let d = def.differences(&s.study);
+            if !d.is_empty() {
+                differ.push_str(&format!("- {}: {}\n", s.session_id, d.join("; ")));
+            }
+        }
+        report.push_str(&if differ.is_empty() {
+            format!("\nEvery session of '{}' ran the settings of {}.\n", def.id, path.display())
+        } else {
+            format!(
+                "\n## Sessions of '{}' run with other settings than {} (study file vs session)\n\n{differ}",
+                def.id,
+                path.display()
+            )
+        });
+    }
     print!("{report}");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

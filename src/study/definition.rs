@@ -309,6 +309,29 @@ impl StudyDef {
         Ok(def)
     }
 
+    /// The fields whose values differ from `other`'s, as `field: this vs other` (in JSON):
+    /// how `sa analyze --study` names sessions run with other settings than the file.
+    pub fn differences(&self, other: &StudyDef) -> Vec<String> {
+        let (a, b) = (
+            serde_json::to_value(self).expect("a study serializes"),
+            serde_json::to_value(other).expect("a study serializes"),
+        );
+        let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
+            return Vec::new();
+        };
+        a.iter()
+            .filter(|(k, v)| b.get(*k) != Some(v))
+            .map(|(k, v)| {
+                let cut = |x: String| x.chars().take(80).collect::<String>();
+                format!(
+                    "{k}: {} vs {}",
+                    cut(v.to_string()),
+                    cut(b.get(k).map_or("absent".into(), |w| w.to_string()))
+                )
+            })
+            .collect()
+    }
+
     pub fn validate(&self) -> Result<(), StudyError> {
         // The id names the receiver's folder for the study: `..` or `.` would be another one.
         if self.id.is_empty()
@@ -482,5 +505,16 @@ mod tests {
             StudyDef::parse("{\"id\": \"x\""),
             Err(StudyError::StudyJson(_))
         ));
+    }
+
+    #[test]
+    fn differences_name_each_changed_field() {
+        let a = StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        assert!(a.differences(&a).is_empty());
+        let mut b = a.clone();
+        b.episodes_per_condition = 1;
+        b.upload = None;
+        let d = a.differences(&b);
+        assert_eq!(d, vec!["episodes_per_condition: 30 vs 1".to_string()]);
     }
 }
