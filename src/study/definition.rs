@@ -411,6 +411,18 @@ impl StudyDef {
                         format!("item {} needs an id and a text", i + 1),
                     ));
                 }
+                // The page finds an item's answer by a CSS selector built from its id: a quote
+                // or a bracket there would make a required item impossible to answer.
+                if !item
+                    .id
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_".contains(c))
+                {
+                    return Err(field(
+                        name,
+                        format!("item id '{}' must be letters, digits, '-' or '_'", item.id),
+                    ));
+                }
                 if items[..i].iter().any(|o| o.id == item.id) {
                     return Err(field(name, format!("item id '{}' is used twice", item.id)));
                 }
@@ -490,6 +502,11 @@ mod tests {
                 "final_questions",
                 serde_json::json!([{"id": "a", "text": "x", "kind": "likert7"}, {"id": "a", "text": "y", "kind": "text"}]),
                 "final_questions",
+            ),
+            (
+                "block_questions",
+                serde_json::json!([{"id": "a\"]", "text": "x", "kind": "likert7"}]),
+                "block_questions",
             ),
         ] {
             match StudyDef::parse(&mutate(k, v)) {
