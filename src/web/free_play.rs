@@ -90,7 +90,7 @@ fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)]) {
     match load_copilot(scene, body, json.as_deref()) {
         Ok(c) => {
             ctx.game.copilot = c;
-            storage::save_copilot(scene, &ctx.game.copilot);
+            storage::save_copilot(scene, &ctx.game.copilot, ctx.game.alpha);
             dom::message(&format!(
                 "Loaded {name}: {} updates.",
                 ctx.game.copilot.dqn.updates
@@ -124,7 +124,7 @@ impl Driver for FreePlay {
         let t = ctx.game.training();
         if t.pending == 0 && t.total_updates != self.saved_updates {
             self.saved_updates = t.total_updates;
-            storage::save_copilot(ctx.game.scene, &ctx.game.copilot);
+            storage::save_copilot(ctx.game.scene, &ctx.game.copilot, ctx.game.alpha);
         }
     }
 }

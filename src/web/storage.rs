@@ -18,8 +18,9 @@ fn storage() -> Option<web_sys::Storage> {
     web_sys::window()?.local_storage().ok()?
 }
 
-pub fn save_copilot(scene: SceneKind, copilot: &Copilot) {
-    let (body, _) = weights::save(copilot, scene.name(), 0, 0.0);
+/// Keeps `copilot` in this browser; `alpha` is the one it trained at, recorded in the file.
+pub fn save_copilot(scene: SceneKind, copilot: &Copilot, alpha: f32) {
+    let (body, _) = weights::save(copilot, scene.name(), 0, alpha);
     let ok = storage().is_some_and(|s| {
         s.set_item(&key(scene), &crate::base64::encode(&body))
             .is_ok()
