@@ -1,17 +1,39 @@
-//! The long run: a copilot trained with the noisy pilot for `SOAK_EPISODES` episodes
-//! (default 10,000, quadrotor, alpha 0.5), printing resident memory every tenth of the run
-//! and checking the weights for NaN. Memory should be flat once the replay buffer is full.
+//! The long run that can fail: copilots trained on the lander with the noisy (alpha 0.5) and
+//! the laggy (alpha 0.8) pilots for `SOAK_EPISODES` episodes each (default 3,000), seeds
+//! `SOAK_SEEDS` (default 0,7), under `SOAK_PRESET` (default paper), the runs in parallel.
 //!
-//! `cargo bench --bench soak` (`SOAK_EPISODES=2000` for a shorter one; Linux only for the
-//! memory figure, read from /proc/self/statm).
+//! It fails (exit code 1, naming the run and the figure) on:
+//! - a non-finite weight or Q value;
+//! - a Q value above the largest return the scene allows from that state, plus a margin: the
+//!   general reward is a difference of the potential phi(s) = -100 |v| - 100 |tilt| + 10 per
+//!   leg down (the paper preset; no leg term under the authors'), so over any episode its
+//!   discounted sum is at most max(phi) - phi(s) = 20 - phi(s), and the terminal feedback at
+//!   most +100; fuel only subtracts. Checked on every state the copilot acts in, for every
+//!   action. Below, a Q value under -1,000 (no episode can lose that much: -100 at the end,
+//!   at most 0.33 of fuel a tick over 1,000 ticks, and the potential's fall);
+//! - the crash rate of the last 500 episodes more than 0.15 above the best 500-episode
+//!   window of the run;
+//! - resident memory growing more than 10% after every run's replay is full.
+//!
+//! `cargo bench --bench soak` (about 8 minutes on two cores; `SOAK_EPISODES=1000` for a
+//! shorter one). Memory is read from /proc/self/statm (Linux only; skipped elsewhere).
 
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::DqnConfig;
-use shared_autonomy::episode::{episode_seed, run_episode};
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::sim::{SceneKind, make_env};
+use shared_autonomy::agent::sharing::SharingRule;
+use shared_autonomy::episode::{Assist, Episode, episode_seed};
+use shared_autonomy::pilots::{PilotCalls, PilotKind};
+use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
+
+const WINDOW: usize = 500;
+const CRASH_RISE: f64 = 0.15;
+const Q_MARGIN: f32 = 50.0;
+const Q_FLOOR: f32 = -1000.0;
+const RSS_GROWTH: f64 = 1.10;
 
 fn rss_mib() -> Option<f64> {
     let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
@@ -19,57 +41,222 @@ fn rss_mib() -> Option<f64> {
     Some(pages * 4096.0 / (1024.0 * 1024.0))
 }
 
+/// The largest return the lander allows from a state (see the module notes).
+fn q_ceiling(obs: &[f32], preset: Preset) -> f32 {
+    let legs = match preset {
+        Preset::Paper => 10.0 * (obs[6] + obs[7]),
+        Preset::Authors => 0.0,
+    };
+    let phi = -100.0 * (obs[2] * obs[2] + obs[3] * obs[3]).sqrt() - 100.0 * obs[4].abs() + legs;
+    let phi_max = match preset {
+        Preset::Paper => 20.0,
+        Preset::Authors => 0.0,
+    };
+    phi_max - phi + 100.0
+}
+
+struct Report {
+    name: String,
+    failures: Vec<String>,
+    lines: Vec<String>,
+}
+
+fn soak(
+    pilot_kind: PilotKind,
+    alpha: f32,
+    seed: u64,
+    preset: Preset,
+    episodes: u32,
+    full: &AtomicUsize,
+) -> Report {
+    let scene = SceneKind::Lander;
+    let name = format!("{pilot_kind} alpha {alpha} seed {seed} ({preset})");
+    let mut env = make_env_for(scene, preset);
+    let mut pilot = pilot_kind.make_for(scene, preset).expect("lander pilot");
+    let spec = scene.spec();
+    let mut copilot = Copilot::new(
+        spec.obs_dim,
+        spec.actions,
+        PilotInput::OneHot,
+        DqnConfig::for_preset(preset),
+        seed,
+    )
+    .with_sharing(SharingRule::of(preset));
+    let twice = PilotCalls::of(preset) == PilotCalls::TwicePerAssistedStep;
+    let mut failures = Vec::new();
+    let mut lines = Vec::new();
+    let mut crashes: Vec<bool> = Vec::with_capacity(episodes as usize);
+    let (mut worst_excess, mut lowest_q) = (f32::NEG_INFINITY, f32::INFINITY);
+    let mut reported_full = false;
+    let start = Instant::now();
+    for ep in 0..episodes {
+        let s = episode_seed(seed, ep);
+        let mut e = Episode::begin(env.as_mut(), ep, s);
+        pilot.reset(s);
+        while e.outcome().is_none() {
+            let goal = env.goal();
+            let shown = twice.then(|| pilot.act(e.obs(), &goal, spec.actions));
+            let p = pilot.act(e.obs(), &goal, spec.actions);
+            let input = copilot.input(e.obs(), shown.unwrap_or(p), &goal);
+            let q = copilot.dqn.q_values(&input);
+            let ceiling = q_ceiling(e.obs(), preset);
+            for &v in &q {
+                if !v.is_finite() {
+                    failures.push(format!("episode {ep}: non-finite Q value {v}"));
+                }
+                worst_excess = worst_excess.max(v - ceiling);
+                lowest_q = lowest_q.min(v);
+            }
+            e.step(
+                env.as_mut(),
+                p,
+                Some(Assist {
+                    copilot: &mut copilot,
+                    alpha,
+                    learn: true,
+                    shown,
+                }),
+            );
+            if failures.len() > 3 {
+                break;
+            }
+        }
+        copilot.train_after_episode(env.steps() as usize);
+        crashes.push(e.outcome().is_some_and(|o| o.is_crash()));
+        if !reported_full && copilot.dqn.replay_len() == copilot.dqn.cfg.buffer_size {
+            reported_full = true;
+            full.fetch_add(1, Ordering::SeqCst);
+        }
+        if copilot.dqn.q.params().iter().any(|p| !p.is_finite()) {
+            failures.push(format!("episode {ep}: non-finite weights"));
+        }
+        if !failures.is_empty() {
+            break;
+        }
+        if (ep + 1) % (episodes / 6).max(1) == 0 {
+            let tail = &crashes[crashes.len().saturating_sub(WINDOW)..];
+            lines.push(format!(
+                "{name}: episode {:>5}, crash over the last {} {:.3}, Q above its ceiling by at most {worst_excess:.1}, lowest Q {lowest_q:.1}, {:.0} s",
+                ep + 1,
+                tail.len(),
+                rate(tail),
+                start.elapsed().as_secs_f64()
+            ));
+        }
+    }
+    if worst_excess > Q_MARGIN {
+        failures.push(format!(
+            "a Q value exceeded the largest return its state allows by {worst_excess:.1} (margin {Q_MARGIN})"
+        ));
+    }
+    if lowest_q < Q_FLOOR {
+        failures.push(format!("a Q value fell to {lowest_q:.1} (floor {Q_FLOOR})"));
+    }
+    if crashes.len() >= 2 * WINDOW {
+        let windows: Vec<f64> = crashes.windows(WINDOW).map(rate).collect();
+        let best = windows.iter().copied().fold(f64::INFINITY, f64::min);
+        let last = *windows.last().expect("at least one window");
+        lines.push(format!(
+            "{name}: last-{WINDOW} crash {last:.3}, best {WINDOW}-episode window {best:.3} (allowed rise {CRASH_RISE})"
+        ));
+        if last > best + CRASH_RISE {
+            failures.push(format!(
+                "the last {WINDOW} episodes crash {last:.3}, more than {CRASH_RISE} above the best window's {best:.3}"
+            ));
+        }
+    }
+    Report {
+        name,
+        failures,
+        lines,
+    }
+}
+
+fn rate(xs: &[bool]) -> f64 {
+    xs.iter().filter(|&&c| c).count() as f64 / xs.len().max(1) as f64
+}
+
 fn main() {
     let episodes: u32 = std::env::var("SOAK_EPISODES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(10_000);
-    let scene = SceneKind::Quadrotor;
-    let mut env = make_env(scene);
-    let mut pilot = PilotKind::Noisy.make(scene).expect("noisy pilot");
-    let mut copilot = Copilot::new(
-        env.obs_dim(),
-        env.action_space(),
-        PilotInput::OneHot,
-        DqnConfig::default(),
-        0,
+        .unwrap_or(3000);
+    let seeds: Vec<u64> = std::env::var("SOAK_SEEDS")
+        .unwrap_or_else(|_| "0,7".into())
+        .split(',')
+        .map(|s| s.trim().parse().expect("SOAK_SEEDS: comma-separated integers"))
+        .collect();
+    let preset: Preset = std::env::var("SOAK_PRESET")
+        .unwrap_or_else(|_| "paper".into())
+        .parse()
+        .expect("SOAK_PRESET: paper or authors");
+    let runs: Vec<(PilotKind, f32, u64)> = seeds
+        .iter()
+        .flat_map(|&s| [(PilotKind::Noisy, 0.5, s), (PilotKind::Laggy, 0.8, s)])
+        .collect();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!(
+        "soak: {} runs of {episodes} episodes ({preset} preset) on {threads} threads",
+        runs.len()
     );
+    let full = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let reports = Mutex::new(Vec::new());
+    let rss = Mutex::new((None::<f64>, 0.0f64));
+    let done = AtomicUsize::new(0);
     let start = Instant::now();
-    let mut full_at: Option<f64> = None;
-    let mut peak_after_full = 0.0f64;
-    for ep in 0..episodes {
-        run_episode(
-            env.as_mut(),
-            &mut pilot,
-            Some(&mut copilot),
-            0.5,
-            ep,
-            episode_seed(0, ep),
-            true,
-        );
-        let rss = rss_mib().unwrap_or(f64::NAN);
-        if full_at.is_none() && copilot.dqn.replay_len() == copilot.dqn.cfg.buffer_size {
-            full_at = Some(rss);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&(p, a, s)) = runs.get(i) else { break };
+                    let r = soak(p, a, s, preset, episodes, &full);
+                    for l in &r.lines {
+                        println!("{l}");
+                    }
+                    reports.lock().unwrap().push(r);
+                    done.fetch_add(1, Ordering::SeqCst);
+                }
+            });
         }
-        if full_at.is_some() {
-            peak_after_full = peak_after_full.max(rss);
+        // Memory: from the moment every run's replay is full, the peak.
+        scope.spawn(|| {
+            while done.load(Ordering::SeqCst) < runs.len() {
+                if let Some(now) = rss_mib() {
+                    let mut g = rss.lock().unwrap();
+                    if full.load(Ordering::SeqCst) == runs.len() {
+                        let at_full = *g.0.get_or_insert(now);
+                        g.1 = g.1.max(now.max(at_full));
+                    }
+                }
+                std::thread::sleep(std::time::Duration::from_millis(500));
+            }
+        });
+    });
+    let mut failed = false;
+    for r in reports.into_inner().unwrap() {
+        for f in &r.failures {
+            println!("FAIL {}: {f}", r.name);
+            failed = true;
         }
-        if (ep + 1) % (episodes / 10).max(1) == 0 {
-            let finite = copilot.dqn.q.params().iter().all(|p| p.is_finite());
+    }
+    match rss.into_inner().unwrap() {
+        (Some(at_full), peak) => {
             println!(
-                "episode {:>6}: rss {rss:.1} MiB, replay {}, weights finite: {finite}, {:.0} s",
-                ep + 1,
-                copilot.dqn.replay_len(),
-                start.elapsed().as_secs_f64()
+                "rss when every replay was full {at_full:.1} MiB, peak after {peak:.1} MiB (ratio {:.3}, allowed {RSS_GROWTH})",
+                peak / at_full
             );
-            assert!(finite, "NaN weights after episode {}", ep + 1);
+            if peak / at_full > RSS_GROWTH {
+                println!("FAIL memory grew after the replays were full");
+                failed = true;
+            }
         }
+        (None, _) => println!("memory not measured (replays never all full, or not Linux)"),
     }
-    match full_at {
-        Some(full) => println!(
-            "rss when the replay filled {full:.1} MiB, peak after {peak_after_full:.1} MiB (ratio {:.3})",
-            peak_after_full / full
-        ),
-        None => println!("the replay never filled in {episodes} episodes"),
+    println!("soak finished in {:.0} s", start.elapsed().as_secs_f64());
+    if failed {
+        std::process::exit(1);
     }
+    println!("soak passed");
 }

@@ -21,7 +21,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent::copilot::Copilot;
-use crate::pilots::Pilot;
+use crate::pilots::{Pilot, PilotCalls};
 use crate::sim::{Env, Outcome, Step};
 
 /// The seed of episode `ep` of the run seeded `seed`: distinct runs never share episodes.
@@ -106,6 +106,10 @@ pub struct Assist<'a> {
     pub copilot: &'a mut Copilot,
     pub alpha: f32,
     pub learn: bool,
+    /// The pilot action embedded in the copilot's input, when the pilot was asked for it
+    /// apart from the action handed to control sharing (the authors' harness asks twice, see
+    /// [`PilotCalls`]); `None`: the same action.
+    pub shown: Option<usize>,
 }
 
 /// What one tick did.
@@ -175,12 +179,14 @@ impl Episode {
                 copilot,
                 alpha,
                 learn,
+                shown,
             }) => {
+                let shown = shown.unwrap_or(pilot);
                 if let Some(p) = self.pending.take() {
-                    let next = copilot.input(&p.next_obs, pilot, &goal);
+                    let next = copilot.input(&p.next_obs, shown, &goal);
                     copilot.record(p.input, p.action, p.reward, next, false);
                 }
-                let input = copilot.input(&self.obs, pilot, &goal);
+                let input = copilot.input(&self.obs, shown, &goal);
                 let action = if learn {
                     copilot.act(&input, pilot, alpha)
                 } else {
@@ -248,27 +254,67 @@ impl Episode {
     }
 }
 
+/// How [`run_episode_as`] plays: the alpha to share at, whether the copilot learns, and how
+/// often each assisted step asks the pilot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Play {
+    pub alpha: f32,
+    pub train: bool,
+    pub calls: PilotCalls,
+}
+
 /// Plays one episode from `seed` with a simulated pilot: without a copilot the pilot's
 /// actions are executed; with one, shared at `alpha` (and with `train`, the copilot explores,
-/// stores the transitions and trains at the end, one update per step).
+/// stores the transitions and trains at the end, one update per step). The pilot is asked
+/// once per step; [`run_episode_as`] can ask it as the authors' harness did.
 pub fn run_episode(
     env: &mut dyn Env,
     pilot: &mut dyn Pilot,
-    mut copilot: Option<&mut Copilot>,
+    copilot: Option<&mut Copilot>,
     alpha: f32,
     episode: u32,
     seed: u64,
     train: bool,
 ) -> EpisodeRecord {
+    let play = Play {
+        alpha,
+        train,
+        calls: PilotCalls::Once,
+    };
+    run_episode_as(env, pilot, copilot, play, episode, seed)
+}
+
+/// [`run_episode`] with the pilot asked as `play.calls` says: with
+/// [`PilotCalls::TwicePerAssistedStep`] an assisted step asks first for the action the
+/// copilot's input embeds, then for the one handed to control sharing.
+pub fn run_episode_as(
+    env: &mut dyn Env,
+    pilot: &mut dyn Pilot,
+    mut copilot: Option<&mut Copilot>,
+    play: Play,
+    episode: u32,
+    seed: u64,
+) -> EpisodeRecord {
+    let Play {
+        alpha,
+        train,
+        calls,
+    } = play;
     let space = env.action_space();
     let mut ep = Episode::begin(env, episode, seed);
     pilot.reset(seed);
     while ep.outcome().is_none() {
-        let p = pilot.act(ep.obs(), &env.goal(), space);
+        let goal = env.goal();
+        let shown = match (calls, copilot.is_some()) {
+            (PilotCalls::TwicePerAssistedStep, true) => Some(pilot.act(ep.obs(), &goal, space)),
+            _ => None,
+        };
+        let p = pilot.act(ep.obs(), &goal, space);
         let assist = copilot.as_deref_mut().map(|copilot| Assist {
             copilot,
             alpha,
             learn: train,
+            shown,
         });
         ep.step(env, p, assist);
     }
@@ -300,4 +346,122 @@ pub fn replay(
         on_step(env);
     }
     Ok(ep.outcome())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::dqn::DqnConfig;
+    use crate::agent::sharing::{SharingRule, authors_cascade};
+    use crate::sim::{ActionSpace, SceneKind, make_env};
+
+    /// Counts its calls and answers with a fresh action each time.
+    struct Counting(u32);
+    impl Pilot for Counting {
+        fn reset(&mut self, _seed: u64) {}
+        fn act(&mut self, _o: &[f32], _g: &[f32], space: &ActionSpace) -> usize {
+            self.0 += 1;
+            self.0 as usize % space.len()
+        }
+        fn name(&self) -> String {
+            "counting".into()
+        }
+    }
+
+    fn copilot() -> Copilot {
+        let s = SceneKind::Lander.spec();
+        Copilot::new(
+            s.obs_dim,
+            s.actions,
+            crate::agent::copilot::PilotInput::OneHot,
+            DqnConfig {
+                hidden: vec![8],
+                learning_starts: 10_000,
+                ..DqnConfig::default()
+            },
+            1,
+        )
+    }
+
+    #[test]
+    fn the_authors_harness_asks_the_pilot_twice_per_assisted_step_and_once_alone() {
+        let mut env = make_env(SceneKind::Lander);
+        let mut c = copilot();
+        for (calls, assisted, per_step) in [
+            (PilotCalls::TwicePerAssistedStep, true, 2),
+            (PilotCalls::TwicePerAssistedStep, false, 1),
+            (PilotCalls::Once, true, 1),
+        ] {
+            let mut p = Counting(0);
+            let play = Play {
+                alpha: 0.5,
+                train: false,
+                calls,
+            };
+            let r = run_episode_as(
+                env.as_mut(),
+                &mut p,
+                assisted.then_some(&mut c),
+                play,
+                0,
+                4,
+            );
+            assert_eq!(p.0, per_step * r.steps, "{calls:?} assisted {assisted}");
+        }
+    }
+
+    #[test]
+    fn with_two_calls_the_copilot_sees_the_first_answer_and_shares_the_second() {
+        // The counting pilot answers 1, 2 at the first step: the stored input's one-hot is
+        // the first answer's; at alpha 1 the executed action is the second.
+        let mut env = make_env(SceneKind::Lander);
+        let mut c = copilot();
+        let mut ep = Episode::begin(env.as_mut(), 0, 2);
+        let tick = ep.step(
+            env.as_mut(),
+            2,
+            Some(Assist {
+                copilot: &mut c,
+                alpha: 1.0,
+                learn: true,
+                shown: Some(1),
+            }),
+        );
+        assert_eq!(tick.action, 2);
+        ep.step(
+            env.as_mut(),
+            4,
+            Some(Assist {
+                copilot: &mut c,
+                alpha: 1.0,
+                learn: true,
+                shown: Some(3),
+            }),
+        );
+        // The first transition is stored once the second step brings its next input.
+        assert_eq!(c.dqn.replay_len(), 1);
+        let obs = c.obs_dim();
+        let stored = c.dqn.replay_transition(0);
+        assert_eq!(stored.input[obs + 1], 1.0, "one-hot of the shown action");
+        assert_eq!(stored.action, 2, "the shared action was executed");
+        assert_eq!(stored.next_input[obs + 3], 1.0, "next input: the next shown action");
+    }
+
+    #[test]
+    fn a_cascade_copilot_shares_control_by_the_authors_rule() {
+        let mut c = copilot().with_sharing(SharingRule::AuthorsCascade);
+        let space = c.space;
+        let mut rng = crate::sim::rng::SimRng::new(5);
+        for _ in 0..200 {
+            let input: Vec<f32> = (0..c.dqn.input_dim())
+                .map(|_| rng.uniform(-1.0, 1.0))
+                .collect();
+            let pilot = rng.int_inclusive(0, 5) as usize;
+            let q = c.dqn.q_values(&input);
+            assert_eq!(
+                c.act_greedy(&input, pilot, 0.5),
+                authors_cascade(&q, pilot, 0.5, space, 1)
+            );
+        }
+    }
 }

@@ -52,7 +52,7 @@ pub fn learner() -> u64 {
         6,
         DqnConfig {
             learning_starts: 100,
-            ..DqnConfig::default()
+            ..DqnConfig::paper_hyperparameters()
         },
         3,
     );

@@ -47,6 +47,24 @@ pub fn moving_average(xs: &[f64], window: usize) -> Vec<f64> {
     out
 }
 
+/// The full `window`-long stretch of `xs` with the highest mean: `(start, mean)`, the first
+/// such on ties; `None` when `xs` is shorter than the window (or it is 0). Partial windows at
+/// the start never count (the authors' moving average leaves them empty).
+pub fn best_window(xs: &[f64], window: usize) -> Option<(usize, f64)> {
+    if window == 0 || xs.len() < window {
+        return None;
+    }
+    let mut sum: f64 = xs[..window].iter().sum();
+    let mut best = (0, sum);
+    for i in window..xs.len() {
+        sum += xs[i] - xs[i - window];
+        if sum > best.1 {
+            best = (i + 1 - window, sum);
+        }
+    }
+    Some((best.0, best.1 / window as f64))
+}
+
 /// Per-index mean and standard error across equally long series (one per seed); series
 /// are cut to the shortest.
 pub fn band(series: &[Vec<f64>]) -> Vec<(f64, f64)> {
@@ -226,6 +244,17 @@ pub fn rm_anova(y: &[Vec<f64>]) -> Option<Anova> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn best_window_finds_the_highest_full_window_and_ignores_partial_ones() {
+        // A partial window at the start would have the highest mean (4 alone).
+        let xs = [4.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0];
+        assert_eq!(best_window(&xs, 3), Some((4, 2.0)));
+        // The first of two equal windows.
+        assert_eq!(best_window(&[1.0, 1.0, 0.0, 1.0, 1.0], 2), Some((0, 1.0)));
+        assert_eq!(best_window(&xs, 8), None);
+        assert_eq!(best_window(&xs, 0), None);
+    }
 
     fn close(a: f64, b: f64, rel: f64) {
         assert!(

@@ -290,3 +290,69 @@ fn forgiving_legs_only_change_episodes_that_touched_the_hull() {
         "strict {strict_crashes} crashes, forgiving {forgiving_crashes}"
     );
 }
+
+/// The authors' preset on the paper's task, from a still start over the centre pad.
+fn still_over_the_centre_pad(preset: shared_autonomy::sim::Preset, max_steps: u32) -> Lander {
+    let mut l = Lander::new(LanderConfig {
+        dispersion: false,
+        max_steps,
+        ..LanderConfig::for_preset(preset)
+    });
+    l.reset_with(
+        3,
+        ResetOptions {
+            push: Some([0.0, 0.0]),
+            pad_chunk: Some(5),
+        },
+    );
+    l
+}
+
+#[test]
+fn authors_engines_fire_at_throttle_three_quarters() {
+    use shared_autonomy::sim::Preset;
+    // How much one main-engine tick adds to the vertical speed beyond a no-op tick.
+    let kick = |preset| {
+        let dv = |action| {
+            let mut l = still_over_the_centre_pad(preset, 1000);
+            let before = l.observe()[3];
+            l.step(action).obs[3] - before
+        };
+        dv(4) - dv(1)
+    };
+    let ratio = kick(Preset::Authors) / kick(Preset::Paper);
+    assert!((ratio - 0.875).abs() < 0.01, "main engine ratio {ratio}");
+    let mut l = still_over_the_centre_pad(Preset::Authors, 1000);
+    l.step(4);
+    match l.view() {
+        SceneView::Lander(v) => assert_eq!(v.main_power, 0.875),
+        _ => unreachable!(),
+    }
+}
+
+#[test]
+fn authors_rules_count_hovering_between_the_flags_until_the_limit_as_success() {
+    use shared_autonomy::sim::Preset;
+    let run = |preset| {
+        let mut l = still_over_the_centre_pad(preset, 5);
+        let mut last = None;
+        while l.outcome().is_none() {
+            last = Some(l.step(1));
+        }
+        let s = last.unwrap();
+        (s.outcome.unwrap(), s.reward.feedback, s.reward.general)
+    };
+    assert_eq!(run(Preset::Paper).0, Outcome::Timeout);
+    // The terminal value replaces the step's reward.
+    assert_eq!(run(Preset::Authors), (Outcome::Success, 100.0, 0.0));
+}
+
+#[test]
+fn authors_rules_divide_height_by_half_the_width() {
+    use shared_autonomy::sim::Preset;
+    let paper = still_over_the_centre_pad(Preset::Paper, 1000).observe();
+    let authors = still_over_the_centre_pad(Preset::Authors, 1000).observe();
+    let h = shared_autonomy::sim::lander::H;
+    assert!((authors[1] - paper[1] * h / W).abs() < 1e-5);
+    assert_eq!(authors[0], paper[0]);
+}

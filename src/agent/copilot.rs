@@ -9,7 +9,7 @@
 
 use super::dqn::{Dqn, DqnConfig};
 use super::replay::Transition;
-use super::sharing::shared_action;
+use super::sharing::SharingRule;
 use crate::sim::ActionSpace;
 
 /// What the copilot sees of the pilot.
@@ -53,6 +53,8 @@ pub struct Copilot {
     pub dqn: Dqn,
     pub space: &'static ActionSpace,
     pub input_mode: PilotInput,
+    /// How control is shared (equation 3 unless a preset says otherwise).
+    pub sharing: SharingRule,
     obs_dim: usize,
 }
 
@@ -69,8 +71,15 @@ impl Copilot {
             dqn: Dqn::new(input_dim, space.len(), cfg, seed),
             space,
             input_mode,
+            sharing: SharingRule::Equation3,
             obs_dim,
         }
+    }
+
+    /// The same copilot sharing control by another rule.
+    pub fn with_sharing(mut self, rule: SharingRule) -> Self {
+        self.sharing = rule;
+        self
     }
 
     /// The network's input for this observation, pilot action and goal (the goal is read
@@ -101,14 +110,14 @@ impl Copilot {
             self.dqn.act_epsilon_greedy(input)
         } else {
             let q = self.dqn.q_values(input);
-            shared_action(&q, pilot, alpha, self.space)
+            self.sharing.choose(&q, pilot, alpha, self.space)
         }
     }
 
     /// The action without exploration, for evaluation.
     pub fn act_greedy(&mut self, input: &[f32], pilot: usize, alpha: f32) -> usize {
         let q = self.dqn.q_values(input);
-        shared_action(&q, pilot, alpha, self.space)
+        self.sharing.choose(&q, pilot, alpha, self.space)
     }
 
     pub fn record(

@@ -10,9 +10,11 @@ use super::adam::{Adam, clip_grad_norm};
 use super::argmax;
 use super::mlp::{Mlp, Workspace};
 use super::replay::{Ring, Transition, sample_indices};
+use crate::sim::Preset;
 use crate::sim::rng::SimRng;
 
-/// Hyperparameters; the defaults are the authors' (reference section 3).
+/// Hyperparameters: [`DqnConfig::paper_hyperparameters`] are the authors' (reference
+/// section 3); the defaults differ in two, for stability.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DqnConfig {
     pub hidden: Vec<usize>,
@@ -22,8 +24,14 @@ pub struct DqnConfig {
     pub batch_size: usize,
     /// No update before the replay holds this many transitions.
     pub learning_starts: usize,
-    /// Copy the online network into the target network every this many updates.
+    /// Copy the online network into the target network every this many updates, or
+    /// environment steps (see `target_period`).
     pub target_update: u64,
+    /// What `target_update` counts.
+    pub target_period: TargetPeriod,
+    /// Learning rate at the end of `total_steps`, reached linearly from `lr` (`None`: `lr`
+    /// throughout).
+    pub lr_end: Option<f32>,
     pub grad_clip: f32,
     pub huber_delta: f32,
     /// Epsilon-greedy exploration: from `eps_start` to `eps_end` linearly over the first
@@ -35,7 +43,26 @@ pub struct DqnConfig {
 }
 
 impl Default for DqnConfig {
+    /// The authors' hyperparameters except two, which keep long runs from collapsing
+    /// (measured in `docs/results.md`, "A copilot that does not diverge"): Adam's learning
+    /// rate is 1e-4, not 1e-3 (at 1e-3 a noisy-pilot copilot collapses after a few hundred
+    /// episodes and its Q values overshoot any possible return), and the Huber threshold is
+    /// 100, not 1 (with +-100 terminal rewards a threshold of 1 makes the loss an absolute
+    /// error, which fits the median return rather than the mean: a crash that happens less
+    /// than half the time from a state does not lower its value, and with the laggy pilot the
+    /// TD error grows all run long). [`DqnConfig::paper_hyperparameters`] has the paper's.
     fn default() -> Self {
+        DqnConfig {
+            lr: 1e-4,
+            huber_delta: 100.0,
+            ..DqnConfig::paper_hyperparameters()
+        }
+    }
+}
+
+impl DqnConfig {
+    /// The authors' hyperparameters exactly (reference section 3).
+    pub fn paper_hyperparameters() -> Self {
         DqnConfig {
             hidden: vec![64, 64],
             lr: 1e-3,
@@ -44,6 +71,8 @@ impl Default for DqnConfig {
             batch_size: 32,
             learning_starts: 1000,
             target_update: 1500,
+            target_period: TargetPeriod::Updates,
+            lr_end: None,
             grad_clip: 10.0,
             huber_delta: 1.0,
             eps_start: 1.0,
@@ -52,6 +81,79 @@ impl Default for DqnConfig {
             total_steps: 500_000,
         }
     }
+
+    /// The learner of a preset: the paper's preset uses the stable defaults (see
+    /// [`Default`]), the authors' preset their hyperparameters exactly, the target period
+    /// counted in environment steps as their loop counts it.
+    pub fn for_preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => DqnConfig::default(),
+            Preset::Authors => DqnConfig {
+                target_period: TargetPeriod::EnvSteps,
+                ..DqnConfig::paper_hyperparameters()
+            },
+        }
+    }
+}
+
+/// What the target network's period counts. With NFQI (updates only at the end of an
+/// episode, as many as it had steps) the two are close once learning starts; the authors'
+/// loop counts environment steps and copies mid-episode, so the copy holds the network as of
+/// the last episode's end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum TargetPeriod {
+    #[default]
+    Updates,
+    EnvSteps,
+}
+
+/// What the updates since the last [`Dqn::take_stats`] looked like: the figures to watch
+/// for divergence (Q growing past any possible return, TD errors and gradients growing with
+/// it). Collecting them draws no random number, so training is the same with or without a
+/// reader.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LearnStats {
+    pub updates: u64,
+    /// Largest and smallest Q(s, a) of a sampled transition's taken action.
+    pub max_q: f32,
+    pub min_q: f32,
+    /// Mean over sampled transitions of |Q(s, a)|.
+    pub mean_abs_q: f32,
+    /// Largest |target| (reward + discounted bootstrap).
+    pub max_abs_target: f32,
+    pub mean_abs_td: f32,
+    /// Mean and largest gradient norm before clipping, and the share of updates clipped.
+    pub mean_grad_norm: f32,
+    pub max_grad_norm: f32,
+    pub clipped: f32,
+    /// Share of sampled transitions that were terminal.
+    pub terminal: f32,
+}
+
+/// See [`Dqn::replay_summary`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ReplaySummary {
+    pub len: usize,
+    pub terminal_negative: f32,
+    pub terminal_zero: f32,
+    pub terminal_positive: f32,
+    pub mean_reward: f32,
+}
+
+/// Running sums behind [`LearnStats`].
+#[derive(Clone, Copy, Debug, Default)]
+struct StatSums {
+    updates: u64,
+    samples: u64,
+    max_q: f32,
+    min_q: f32,
+    sum_abs_q: f64,
+    max_abs_target: f32,
+    sum_abs_td: f64,
+    sum_grad: f64,
+    max_grad: f32,
+    clipped: u64,
+    terminal: u64,
 }
 
 /// Buffers reused by every update so training allocates nothing per step.
@@ -80,6 +182,7 @@ pub struct Dqn {
     pub updates: u64,
     scratch: Scratch,
     single: Workspace,
+    sums: StatSums,
 }
 
 impl Dqn {
@@ -101,6 +204,7 @@ impl Dqn {
             cfg,
             scratch: Scratch::default(),
             single: Workspace::default(),
+            sums: StatSums::default(),
         }
     }
 
@@ -110,6 +214,11 @@ impl Dqn {
 
     pub fn n_actions(&self) -> usize {
         self.q.output_size()
+    }
+
+    /// The transition in replay slot `i` (0..replay_len, in no particular age order).
+    pub fn replay_transition(&self, i: usize) -> &Transition {
+        self.replay.get(i)
     }
 
     pub fn replay_len(&self) -> usize {
@@ -137,10 +246,71 @@ impl Dqn {
         }
     }
 
+    /// What the replay holds now: terminal transitions with a negative, zero and positive
+    /// reward as shares of all, and the mean reward.
+    pub fn replay_summary(&self) -> ReplaySummary {
+        let n = self.replay.len().max(1) as f64;
+        let mut r = ReplaySummary::default();
+        let mut sum = 0.0f64;
+        for i in 0..self.replay.len() {
+            let t = self.replay.get(i);
+            sum += f64::from(t.reward);
+            if t.done {
+                match t.reward.partial_cmp(&0.0) {
+                    Some(core::cmp::Ordering::Less) => r.terminal_negative += 1.0,
+                    Some(core::cmp::Ordering::Greater) => r.terminal_positive += 1.0,
+                    _ => r.terminal_zero += 1.0,
+                }
+            }
+        }
+        r.terminal_negative /= n as f32;
+        r.terminal_zero /= n as f32;
+        r.terminal_positive /= n as f32;
+        r.mean_reward = (sum / n) as f32;
+        r.len = self.replay.len();
+        r
+    }
+
+    /// The figures of the updates since the last call, and a fresh start.
+    pub fn take_stats(&mut self) -> LearnStats {
+        let s = std::mem::take(&mut self.sums);
+        let n = s.samples.max(1) as f64;
+        let u = s.updates.max(1) as f64;
+        LearnStats {
+            updates: s.updates,
+            max_q: if s.samples > 0 { s.max_q } else { 0.0 },
+            min_q: if s.samples > 0 { s.min_q } else { 0.0 },
+            mean_abs_q: (s.sum_abs_q / n) as f32,
+            max_abs_target: s.max_abs_target,
+            mean_abs_td: (s.sum_abs_td / n) as f32,
+            mean_grad_norm: (s.sum_grad / u) as f32,
+            max_grad_norm: s.max_grad,
+            clipped: (s.clipped as f64 / u) as f32,
+            terminal: (s.terminal as f64 / n) as f32,
+        }
+    }
+
     pub fn observe(&mut self, t: Transition) {
         debug_assert_eq!(t.input.len(), self.input_dim());
         self.replay.push(t);
         self.env_steps += 1;
+        if self.cfg.target_period == TargetPeriod::EnvSteps
+            && self.env_steps > self.cfg.learning_starts as u64
+            && self.env_steps.is_multiple_of(self.cfg.target_update.max(1))
+        {
+            self.target.params_mut().copy_from_slice(self.q.params());
+        }
+    }
+
+    /// The learning rate for the current step (see `DqnConfig::lr_end`).
+    pub fn learning_rate(&self) -> f32 {
+        match self.cfg.lr_end {
+            None => self.cfg.lr,
+            Some(end) => {
+                let frac = (self.env_steps as f32 / self.cfg.total_steps.max(1) as f32).min(1.0);
+                self.cfg.lr + frac * (end - self.cfg.lr)
+            }
+        }
     }
 
     /// Runs up to `k` minibatch updates; returns the mean loss, or `None` if learning has not
@@ -157,6 +327,9 @@ impl Dqn {
     }
 
     fn update(&mut self) -> f32 {
+        if self.cfg.lr_end.is_some() {
+            self.adam.lr = self.learning_rate();
+        }
         let b = self.cfg.batch_size;
         let n_act = self.n_actions();
         let s = &mut self.scratch;
@@ -188,7 +361,19 @@ impl Dqn {
                 self.cfg.gamma * next_target[r * n_act + a_next]
             };
             let y = t.reward + bootstrap;
-            let err = q[r * n_act + t.action as usize] - y;
+            let q_sa = q[r * n_act + t.action as usize];
+            let err = q_sa - y;
+            let st = &mut self.sums;
+            if st.samples == 0 {
+                (st.max_q, st.min_q) = (q_sa, q_sa);
+            }
+            st.max_q = st.max_q.max(q_sa);
+            st.min_q = st.min_q.min(q_sa);
+            st.sum_abs_q += f64::from(q_sa.abs());
+            st.max_abs_target = st.max_abs_target.max(y.abs());
+            st.sum_abs_td += f64::from(err.abs());
+            st.terminal += u64::from(t.done);
+            st.samples += 1;
             let (l, g) = if err.abs() <= delta {
                 (0.5 * err * err, err)
             } else {
@@ -200,10 +385,17 @@ impl Dqn {
         s.grad.clear();
         s.grad.resize(self.q.params().len(), 0.0);
         self.q.backward(&s.d_out, &mut s.ws, &mut s.grad);
-        clip_grad_norm(&mut s.grad, self.cfg.grad_clip);
+        let norm = clip_grad_norm(&mut s.grad, self.cfg.grad_clip);
+        let st = &mut self.sums;
+        st.updates += 1;
+        st.sum_grad += f64::from(norm);
+        st.max_grad = st.max_grad.max(norm);
+        st.clipped += u64::from(norm > self.cfg.grad_clip);
         self.adam.step(self.q.params_mut(), &s.grad);
         self.updates += 1;
-        if self.updates.is_multiple_of(self.cfg.target_update.max(1)) {
+        if self.cfg.target_period == TargetPeriod::Updates
+            && self.updates.is_multiple_of(self.cfg.target_update.max(1))
+        {
             self.target.params_mut().copy_from_slice(self.q.params());
         }
         loss / b as f32
@@ -281,6 +473,78 @@ mod tests {
             dqn.q.params().to_vec()
         };
         assert_eq!(run(&[120]), run(&[1, 19, 50, 50]));
+    }
+
+    #[test]
+    fn reading_the_stats_changes_nothing_and_they_describe_the_updates() {
+        let run = |read: bool| {
+            let mut dqn = Dqn::new(2, 2, small_cfg(), 7);
+            let mut rng = SimRng::new(3);
+            for _ in 0..200 {
+                dqn.observe(chain_transitions(&mut rng));
+            }
+            let mut stats = Vec::new();
+            for _ in 0..5 {
+                dqn.train(40);
+                if read {
+                    stats.push(dqn.take_stats());
+                }
+            }
+            (dqn.q.params().to_vec(), stats)
+        };
+        let (quiet, _) = run(false);
+        let (read, stats) = run(true);
+        assert_eq!(quiet, read);
+        let last = stats.last().unwrap();
+        assert_eq!(last.updates, 40);
+        // Rewards are at most 1 and gamma 0.9: learned values stay near [0, 1].
+        assert!(last.max_q > 0.0 && last.max_q < 2.0, "{last:?}");
+        assert!(last.min_q > -1.0 && last.min_q <= last.max_q, "{last:?}");
+        assert!(last.terminal > 0.5 && last.terminal <= 1.0, "{last:?}");
+        assert!(last.mean_grad_norm > 0.0 && last.max_grad_norm >= last.mean_grad_norm);
+    }
+
+    #[test]
+    fn a_target_period_in_environment_steps_copies_on_their_multiples() {
+        let cfg = DqnConfig {
+            target_update: 100,
+            target_period: TargetPeriod::EnvSteps,
+            ..small_cfg()
+        };
+        let mut dqn = Dqn::new(2, 2, cfg, 1);
+        let mut rng = SimRng::new(2);
+        for _ in 0..150 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        dqn.train(30);
+        assert_ne!(dqn.target.params(), dqn.q.params(), "no copy at update counts");
+        for _ in 0..50 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        assert_eq!(dqn.target.params(), dqn.q.params(), "copied at step 200");
+    }
+
+    #[test]
+    fn the_learning_rate_decays_linearly_to_its_end_then_holds() {
+        let cfg = DqnConfig {
+            lr: 1e-3,
+            lr_end: Some(1e-4),
+            total_steps: 1000,
+            ..small_cfg()
+        };
+        let mut dqn = Dqn::new(2, 2, cfg, 1);
+        let mut rng = SimRng::new(2);
+        assert_eq!(dqn.learning_rate(), 1e-3);
+        for _ in 0..500 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        assert!((dqn.learning_rate() - 5.5e-4).abs() < 1e-7);
+        dqn.train(1);
+        assert!((dqn.adam.lr - 5.5e-4).abs() < 1e-7);
+        for _ in 0..1000 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        assert!((dqn.learning_rate() - 1e-4).abs() < 1e-9);
     }
 
     #[test]

@@ -7,7 +7,45 @@
 //! greedy action, alpha = 1 the pilot's. Works for any action factorization.
 
 use super::argmax;
-use crate::sim::ActionSpace;
+use crate::sim::{ActionSpace, Preset};
+
+/// Which realisation of the control-sharing rule a copilot uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SharingRule {
+    /// Equation 3 as the paper states it ([`shared_action`]).
+    #[default]
+    Equation3,
+    /// The authors' code ([`authors_cascade`], the last action dimension tried first: the
+    /// lander's main engine).
+    AuthorsCascade,
+}
+
+impl SharingRule {
+    pub fn of(preset: Preset) -> SharingRule {
+        match preset {
+            Preset::Paper => SharingRule::Equation3,
+            Preset::Authors => SharingRule::AuthorsCascade,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SharingRule::Equation3 => "equation3",
+            SharingRule::AuthorsCascade => "authors_cascade",
+        }
+    }
+
+    /// The executed action for Q values, the pilot's action and alpha. The cascade is
+    /// defined for two action dimensions; other spaces use equation 3.
+    pub fn choose(self, q: &[f32], pilot: usize, alpha: f32, space: &ActionSpace) -> usize {
+        match self {
+            SharingRule::AuthorsCascade if space.dims.len() == 2 => {
+                authors_cascade(q, pilot, alpha, space, 1)
+            }
+            _ => shared_action(q, pilot, alpha, space),
+        }
+    }
+}
 
 fn feasible(q: &[f32], alpha: f32) -> impl Fn(usize) -> bool + '_ {
     let min = q.iter().copied().fold(f32::INFINITY, f32::min);

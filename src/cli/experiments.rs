@@ -18,9 +18,11 @@ use serde::Serialize;
 use serde_json::json;
 
 use shared_autonomy::episode::EpisodeRecord;
-use shared_autonomy::experiments::{CopilotSpec, Rates, RunResult, RunSpec, run};
+use shared_autonomy::experiments::{
+    BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec, run,
+};
 use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::sim::SceneKind;
+use shared_autonomy::sim::{Preset, SceneKind};
 use shared_autonomy::stats::{band, mean, moving_average, std_err};
 
 use super::plot::{Series, line_chart};
@@ -35,6 +37,9 @@ pub enum ExperimentKind {
     Curves,
     /// Success of the assisted pilots against alpha.
     AlphaSweep,
+    /// Table 1 and Table 2 from the same training runs (each assisted run of Table 1 is
+    /// then evaluated with every pilot).
+    Tables,
 }
 
 #[derive(clap::Args)]
@@ -43,12 +48,21 @@ pub struct ExperimentArgs {
     which: ExperimentKind,
     #[arg(long, default_value = "lander")]
     scene: SceneKind,
+    /// paper or authors (see `src/sim/preset.rs`); the authors' runs are 500,000
+    /// environment steps unless --steps says otherwise.
+    #[arg(long, default_value = "paper")]
+    preset: Preset,
+    /// Environment steps per training run (ends with the episode that reaches them;
+    /// --episodes still caps the run). Default: the preset's (authors: 500,000).
+    #[arg(long)]
+    steps: Option<u64>,
     /// Seeds per configuration (the paper: 10).
     #[arg(long, default_value_t = 10)]
     seeds: u64,
-    /// Training episodes per run (the paper: 500).
-    #[arg(long, default_value_t = 500)]
-    episodes: u32,
+    /// Training episodes per run (default: the paper's 500; a cap of 100,000 when runs are
+    /// counted in steps).
+    #[arg(long)]
+    episodes: Option<u32>,
     /// Episodes for each solo pilot and each evaluation (and the training tail that
     /// Table 1's assisted rates are read from).
     #[arg(long, default_value_t = 100)]
@@ -72,19 +86,29 @@ pub struct ExperimentArgs {
 pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
     if a.quick {
         a.seeds = 2;
-        a.episodes = 12;
+        a.episodes = Some(12);
         a.eval_episodes = 6;
+        a.steps = None;
+    } else {
+        a.steps = a.steps.or(a.preset.run_steps());
     }
-    if a.seeds == 0 || a.episodes == 0 || a.eval_episodes == 0 {
-        bail!("--seeds, --episodes and --eval-episodes must be positive");
+    if a.episodes.is_none() {
+        a.episodes = Some(if a.steps.is_some() { 100_000 } else { 500 });
+    }
+    if a.seeds == 0 || a.episodes == Some(0) || a.eval_episodes == 0 || a.steps == Some(0) {
+        bail!("--seeds, --episodes, --steps and --eval-episodes must be positive");
     }
     let alphas = parse_alphas(&a.alphas)?;
     let pilots = PilotKind::table(a.scene);
     let seeds: Vec<u64> = (0..a.seeds).map(|k| a.seed + k).collect();
     let specs = plan(&a, &pilots, &seeds, &alphas);
+    let preset = match a.preset {
+        Preset::Paper => String::new(),
+        p => format!("-{p}"),
+    };
     let dir = a
         .out
-        .join(format!("{}-{}", a.scene.name(), which_name(a.which)));
+        .join(format!("{}{preset}-{}", a.scene.name(), which_name(a.which)));
     std::fs::create_dir_all(dir.join("runs"))
         .with_context(|| format!("creating {}", dir.display()))?;
     let threads = a.threads.unwrap_or_else(|| {
@@ -93,12 +117,13 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
             .unwrap_or(1)
     });
     eprintln!(
-        "{} on {}: {} runs ({} seeds, {} episodes), {} threads -> {}",
+        "{} on {} ({} preset): {} runs ({} seeds, {}), {} threads -> {}",
         which_name(a.which),
         a.scene.name(),
+        a.preset,
         specs.len(),
         a.seeds,
-        a.episodes,
+        budget_text(&a),
         threads,
         dir.display()
     );
@@ -111,8 +136,19 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         ExperimentKind::Table2 => table2(&results, &pilots),
         ExperimentKind::Curves => (json!(null), String::new()),
         ExperimentKind::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
+        ExperimentKind::Tables => {
+            let (r1, m1) = table1(&results, &pilots, tail);
+            let (r2, m2) = table2(&results, &pilots);
+            (
+                json!({"table1": r1, "table2": r2}),
+                format!("### Table 1\n\n{m1}\n### Table 2\n\n{m2}"),
+            )
+        }
     };
-    if matches!(a.which, ExperimentKind::Table1 | ExperimentKind::Curves) {
+    if matches!(
+        a.which,
+        ExperimentKind::Table1 | ExperimentKind::Curves | ExperimentKind::Tables
+    ) {
         curves(&results, &pilots, &dir)?;
     }
     let md_path = dir.join(format!("{}.md", which_name(a.which)));
@@ -124,8 +160,10 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
     let summary = json!({
         "experiment": which_name(a.which),
         "scene": a.scene.name(),
+        "preset": a.preset,
         "seeds": seeds,
         "episodes": a.episodes,
+        "steps": a.steps,
         "eval_episodes": a.eval_episodes,
         "threads": threads,
         "wall_seconds": wall,
@@ -149,6 +187,15 @@ fn which_name(w: ExperimentKind) -> &'static str {
         ExperimentKind::Table2 => "table2",
         ExperimentKind::Curves => "curves",
         ExperimentKind::AlphaSweep => "alpha-sweep",
+        ExperimentKind::Tables => "tables",
+    }
+}
+
+fn budget_text(a: &ExperimentArgs) -> String {
+    match (a.steps, a.episodes) {
+        (Some(n), _) => format!("{n} steps per training run"),
+        (None, Some(e)) => format!("{e} episodes per training run"),
+        (None, None) => unreachable!("resolved in experiment()"),
     }
 }
 
@@ -176,12 +223,14 @@ fn assisted(
 ) -> RunSpec {
     RunSpec {
         scene,
+        preset: a.preset,
         pilot,
         copilot: Some(CopilotSpec {
             alpha,
             pilot_input: true,
         }),
-        episodes: a.episodes,
+        episodes: a.episodes.expect("resolved in experiment()"),
+        steps: a.steps,
         seed,
         eval: Vec::new(),
         eval_episodes: 0,
@@ -197,7 +246,7 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
                 ExperimentKind::Table1 | ExperimentKind::Curves => {
                     specs.push(assisted(a.scene, p, p.paper_alpha(), a, seed))
                 }
-                ExperimentKind::Table2 => specs.push(RunSpec {
+                ExperimentKind::Table2 | ExperimentKind::Tables => specs.push(RunSpec {
                     eval: pilots.to_vec(),
                     eval_episodes: a.eval_episodes,
                     ..assisted(a.scene, p, p.paper_alpha(), a, seed)
@@ -209,13 +258,15 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
                 }
             }
         }
-        if matches!(a.which, ExperimentKind::Table1) {
+        if matches!(a.which, ExperimentKind::Table1 | ExperimentKind::Tables) {
             for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
                 specs.push(RunSpec {
                     scene: a.scene,
+                    preset: a.preset,
                     pilot: p,
                     copilot: None,
                     episodes: a.eval_episodes,
+                    steps: None,
                     seed,
                     eval: Vec::new(),
                     eval_episodes: 0,
@@ -230,9 +281,17 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
 
 /// Runs the specs on `threads` workers, writing each run's records as it finishes.
 fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResult>> {
+    // Runs counted in steps have an unknown number of episodes; the ETA guesses 500 steps
+    // an episode for them.
     let total: usize = specs
         .iter()
-        .map(|s| s.episodes as usize + s.eval.len() * s.eval_episodes as usize)
+        .map(|s| {
+            let train = match s.steps {
+                Some(n) => (n / 500).min(u64::from(s.episodes)) as usize,
+                None => s.episodes as usize,
+            };
+            train + s.eval.len() * s.eval_episodes as usize
+        })
         .sum();
     let done = AtomicUsize::new(0);
     let next = AtomicUsize::new(0);
@@ -254,7 +313,7 @@ fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResul
                     let r = match read_records(&specs[i], dir) {
                         // A run finished by an earlier, interrupted invocation.
                         Some(r) => {
-                            let n = specs[i].episodes as usize
+                            let n = r.records.len()
                                 + specs[i].eval.len() * specs[i].eval_episodes as usize;
                             done.fetch_add(n, Ordering::Relaxed);
                             Ok(r)
@@ -286,7 +345,11 @@ fn progress(done: &AtomicUsize, total: usize, finished: &AtomicUsize, runs: usiz
     loop {
         let d = done.load(Ordering::Relaxed);
         let f = finished.load(Ordering::Relaxed);
-        let frac = d as f64 / total.max(1) as f64;
+        let frac = if f == runs {
+            1.0
+        } else {
+            (d as f64 / total.max(1) as f64).min(0.99)
+        };
         let elapsed = start.elapsed().as_secs_f64();
         let eta = if d > 0 {
             elapsed * (1.0 - frac) / frac
@@ -334,7 +397,25 @@ fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
             .ok()?;
         (recs.len() == n as usize).then_some(recs)
     };
-    let records = read(spec.name(), spec.episodes)?;
+    let records = match spec.steps {
+        None => read(spec.name(), spec.episodes)?,
+        // Complete when the steps reach the budget (or the episode cap is met).
+        Some(budget) => {
+            let text =
+                std::fs::read_to_string(dir.join("runs").join(format!("{}.jsonl", spec.name())))
+                    .ok()?;
+            let recs: Vec<EpisodeRecord> = text
+                .lines()
+                .map(serde_json::from_str)
+                .collect::<Result<_, _>>()
+                .ok()?;
+            let steps: u64 = recs.iter().map(|r| u64::from(r.steps)).sum();
+            let before_last = steps - recs.last().map_or(0, |r| u64::from(r.steps));
+            let complete = (steps >= budget && before_last < budget)
+                || recs.len() == spec.episodes as usize;
+            complete.then_some(recs)?
+        }
+    };
     let evals = spec
         .eval
         .iter()
@@ -412,12 +493,18 @@ fn paper_table1(p: PilotKind) -> Option<(&'static str, &'static str)> {
 fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_json::Value, String) {
     let scene = results[0].spec.scene;
     let mut md = String::from(
-        "| pilot | alpha | solo success | solo crash | +copilot success | +copilot crash | +copilot reward | paper solo (s / c) | paper +copilot (s / c) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| pilot | alpha | solo success | solo crash | +copilot, last 100: success | crash | +copilot, best window: success | crash | episode | paper solo (s / c) | paper +copilot (s / c) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
         let solo = rates_where(results, usize::MAX, |s| s.pilot == p && s.copilot.is_none());
         let with = rates_where(results, tail, |s| s.pilot == p && s.copilot.is_some());
+        let runs: Vec<&[EpisodeRecord]> = results
+            .iter()
+            .filter(|r| r.spec.pilot == p && r.spec.copilot.is_some())
+            .map(|r| r.records.as_slice())
+            .collect();
+        let best = BestWindow::of(&runs, BEST_WINDOW.min(tail.max(1)), BEST_WINDOW_HORIZON);
         let alpha = p.paper_alpha();
         let (ps, pc) = match scene {
             SceneKind::Lander => paper_table1(p).unwrap_or(("-", "-")),
@@ -430,8 +517,22 @@ fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_js
                 fmt_cell(cell(v, g))
             }
         };
+        let (bs, bc, be) = match best {
+            Some(b) => (
+                fmt_cell(Cell {
+                    mean: b.success,
+                    se: b.success_se,
+                }),
+                fmt_cell(Cell {
+                    mean: b.crash,
+                    se: b.crash_se,
+                }),
+                b.end.to_string(),
+            ),
+            None => ("-".into(), "-".into(), "-".into()),
+        };
         md.push_str(&format!(
-            "| {p} | {} | {} | {} | {} | {} | {} | {ps} | {pc} |\n",
+            "| {p} | {} | {} | {} | {} | {} | {bs} | {bc} | {be} | {ps} | {pc} |\n",
             if with.is_empty() {
                 "-".into()
             } else {
@@ -441,15 +542,15 @@ fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_js
             f(&solo, |r| r.crash),
             f(&with, |r| r.success),
             f(&with, |r| r.crash),
-            f(&with, |r| r.reward),
         ));
         rows.push(json!({
             "pilot": p, "alpha": alpha,
-            "solo": solo, "copilot": with,
+            "solo": solo, "copilot": with, "best_window": best,
         }));
     }
     md.push_str(&format!(
-        "\nMean ± standard error over seeds; assisted rates over each run's last {tail} training episodes; solo rates over {tail} episodes per seed. The none row with the copilot is the copilot flying alone (alpha 0).\n"
+        "\nMean ± standard error over seeds. Last 100: each assisted run's last {tail} training episodes. Best window (the authors' statistic): the seeds' returns averaged episode by episode over the first {BEST_WINDOW_HORIZON} episodes, the {}-episode window with the highest mean return, and the rates there; \"episode\" is where it ends. Solo rates over {tail} episodes per seed. The none row with the copilot is the copilot flying alone (alpha 0).\n",
+        BEST_WINDOW.min(tail.max(1))
     ));
     (json!(rows), md)
 }
@@ -493,32 +594,67 @@ fn alpha_sweep(
     for a in alphas {
         md.push_str(&format!(" alpha {a:.1} |"));
     }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(alphas.len()));
+    md.push_str(" best alpha (best window) | best alpha (last 100) |\n|---|");
+    md.push_str(&"---|".repeat(alphas.len() + 2));
     md.push('\n');
     let mut rows = Vec::new();
     let mut series = Vec::new();
     for &p in pilots {
         md.push_str(&format!("| {p} |"));
         let mut points = Vec::new();
+        // (alpha, best-window reward, last-100 reward)
+        let mut by_alpha: Vec<(f32, f64, f64)> = Vec::new();
         for &alpha in alphas {
-            let per_seed = rates_where(results, tail, |s| {
-                s.pilot == p && s.copilot.is_some_and(|c| c.alpha == alpha)
-            });
+            let keep = |s: &RunSpec| s.pilot == p && s.copilot.is_some_and(|c| c.alpha == alpha);
+            let per_seed = rates_where(results, tail, keep);
+            let runs: Vec<&[EpisodeRecord]> = results
+                .iter()
+                .filter(|r| keep(&r.spec))
+                .map(|r| r.records.as_slice())
+                .collect();
+            let best = BestWindow::of(&runs, BEST_WINDOW.min(tail.max(1)), BEST_WINDOW_HORIZON);
             let c = cell(&per_seed, |r| r.success);
-            md.push_str(&format!(" {:.3} |", c.mean));
+            let cr = cell(&per_seed, |r| r.crash);
+            match best {
+                Some(b) => md.push_str(&format!(
+                    " {:.3} / {:.3} (best window {:.3} / {:.3}) |",
+                    c.mean, cr.mean, b.success, b.crash
+                )),
+                None => md.push_str(&format!(" {:.3} / {:.3} |", c.mean, cr.mean)),
+            }
             points.push((alpha as f64, c.mean, c.se));
+            let last_reward = cell(&per_seed, |r| r.reward).mean;
+            by_alpha.push((
+                alpha,
+                best.map_or(f64::NEG_INFINITY, |b| b.reward),
+                last_reward,
+            ));
             rows.push(json!({"pilot": p, "alpha": alpha, "success": c,
-                "crash": cell(&per_seed, |r| r.crash)}));
+                "crash": cr, "reward": last_reward, "best_window": best}));
         }
-        md.push('\n');
+        let pick = |f: fn(&(f32, f64, f64)) -> f64| {
+            by_alpha
+                .iter()
+                .copied()
+                .filter(|x| f(x).is_finite())
+                .fold(None::<(f32, f64, f64)>, |best, x| match best {
+                    Some(b) if f(&b) >= f(&x) => Some(b),
+                    _ => Some(x),
+                })
+                .map_or("-".to_string(), |b| format!("{:.1}", b.0))
+        };
+        md.push_str(&format!(
+            " {} | {} |\n",
+            pick(|x| x.1),
+            pick(|x| x.2)
+        ));
         series.push(Series {
             name: p.name().into(),
             points,
         });
     }
     md.push_str(&format!(
-        "\nSuccess over each run's last {tail} training episodes, mean over seeds.\n"
+        "\nSuccess / crash over each run's last {tail} training episodes, mean over seeds, and in brackets at the authors' best window. The best alpha is the one with the highest mean return, read at the best window (the authors' rule) or over the last {tail} episodes.\n"
     ));
     line_chart(
         &dir.join("alpha-sweep.svg"),

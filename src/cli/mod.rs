@@ -13,7 +13,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use shared_autonomy::sim::SceneKind;
+use shared_autonomy::sim::{Preset, SceneKind};
 
 use play::Policy;
 use train::TrainArgs;
@@ -61,6 +61,10 @@ enum Command {
     TrainPilot {
         #[arg(long, default_value = "lander")]
         scene: SceneKind,
+        /// paper or authors: the scene's engines and rules the pilot learns under (shipped:
+        /// assets/pilots/SCENE-optimal and, for the lander, lander-optimal-authors).
+        #[arg(long, default_value = "paper")]
+        preset: Preset,
         #[arg(long, default_value_t = 3000)]
         episodes: u32,
         /// Environment steps at most (the authors' budget is 500k).
@@ -175,11 +179,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::TrainCopilot(args) => train::train_copilot(args),
         Command::TrainPilot {
             scene,
+            preset,
             episodes,
             steps,
             seed,
             save,
-        } => train::train_pilot(scene, episodes, steps, seed, &save),
+        } => train::train_pilot(scene, preset, episodes, steps, seed, &save),
         Command::Experiment(args) => experiments::experiment(args),
         Command::Render(args) => render::render(args),
         Command::Hash {

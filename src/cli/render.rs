@@ -65,6 +65,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
             copilot,
             alpha,
             learn: false,
+            shown: None,
         });
         let step = episode.step(env.as_mut(), p, assist).step;
         let view = env.view();

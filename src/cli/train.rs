@@ -6,25 +6,35 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
-use shared_autonomy::agent::dqn::DqnConfig;
+use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
 use shared_autonomy::agent::weights;
-use shared_autonomy::episode::{EpisodeRecord, episode_seed, run_episode};
+use shared_autonomy::agent::sharing::SharingRule;
+use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
 use shared_autonomy::experiments::{Selection, train_optimal_pilot};
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::sim::{SceneKind, make_env};
+use shared_autonomy::pilots::{PilotCalls, PilotKind};
+use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
     #[arg(long, default_value = "lander")]
     pub scene: SceneKind,
+    /// paper (the paper's text) or authors (what their notebooks ran): the scene's engines
+    /// and rules, the pilots, control sharing and the learner (see `src/sim/preset.rs`).
+    #[arg(long, default_value = "paper")]
+    pub preset: Preset,
     /// none, sensor, goal-signal, laggy, noisy, optimal or heuristic.
     #[arg(long, default_value = "laggy")]
     pilot: PilotKind,
     /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
     #[arg(long, default_value_t = 0.8)]
     alpha: f32,
-    #[arg(long, default_value_t = 500)]
-    episodes: u32,
+    /// Episodes at most (default: 500 under the paper's preset, no limit under the authors').
+    #[arg(long)]
+    episodes: Option<u32>,
+    /// Environment steps at most, the run ending with the episode that reaches them
+    /// (default: none under the paper's preset, 500,000 under the authors').
+    #[arg(long)]
+    steps: Option<u64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// The copilot does not see the pilot's action (the solo copilot).
@@ -36,25 +46,109 @@ pub struct TrainArgs {
     /// Save the trained copilot as PATH.safetensors and PATH.json.
     #[arg(long)]
     save: Option<std::path::PathBuf>,
+    /// Every 50 episodes, write one JSON line of the learner's figures (Q magnitude, TD
+    /// error, gradient norms, replay content) to PATH: what to read when training diverges.
+    #[arg(long)]
+    diagnostics: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    learner: LearnerArgs,
+}
+
+/// Overrides of the learner's hyperparameters, for studying its stability; unset ones keep
+/// the preset's.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct LearnerArgs {
+    /// Adam's learning rate.
+    #[arg(long)]
+    pub lr: Option<f32>,
+    /// Decay the learning rate linearly to this by the step budget's end.
+    #[arg(long)]
+    pub lr_end: Option<f32>,
+    /// Target-network period.
+    #[arg(long)]
+    pub target_update: Option<u64>,
+    /// Count the target period in environment steps instead of updates.
+    #[arg(long)]
+    pub target_in_env_steps: bool,
+    /// Huber loss threshold.
+    #[arg(long)]
+    pub huber: Option<f32>,
+    /// Global gradient-norm clip.
+    #[arg(long)]
+    pub grad_clip: Option<f32>,
+    /// Replay capacity.
+    #[arg(long)]
+    pub buffer: Option<usize>,
+}
+
+impl LearnerArgs {
+    pub fn apply(&self, mut cfg: DqnConfig) -> Result<DqnConfig> {
+        let positive = |name: &str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                bail!("--{name} must be a positive number, got {v}")
+            }
+        };
+        if let Some(v) = self.lr {
+            cfg.lr = positive("lr", v)?;
+        }
+        if let Some(v) = self.lr_end {
+            cfg.lr_end = Some(positive("lr-end", v)?);
+        }
+        if let Some(v) = self.target_update {
+            if v == 0 {
+                bail!("--target-update must be positive");
+            }
+            cfg.target_update = v;
+        }
+        if self.target_in_env_steps {
+            cfg.target_period = TargetPeriod::EnvSteps;
+        }
+        if let Some(v) = self.huber {
+            cfg.huber_delta = positive("huber", v)?;
+        }
+        if let Some(v) = self.grad_clip {
+            cfg.grad_clip = positive("grad-clip", v)?;
+        }
+        if let Some(v) = self.buffer {
+            if !(cfg.batch_size..=10_000_000).contains(&v) {
+                bail!("--buffer must be in {}..=10000000, got {v}", cfg.batch_size);
+            }
+            cfg.buffer_size = v;
+        }
+        Ok(cfg)
+    }
 }
 
 pub fn train_copilot(args: TrainArgs) -> Result<()> {
     let TrainArgs {
         scene,
+        preset,
         pilot: pilot_kind,
         alpha,
         episodes,
+        steps,
         seed,
         no_pilot_input,
         json,
         save,
+        diagnostics,
+        learner,
     } = args;
     if !(0.0..=1.0).contains(&alpha) {
         bail!("--alpha must be in [0, 1], got {alpha}");
     }
-    let mut env = make_env(scene);
+    let steps = steps.or(preset.run_steps());
+    let episodes = episodes.unwrap_or(if steps.is_some() { u32::MAX } else { 500 });
+    let mut env = make_env_for(scene, preset);
     let spec = scene.spec();
-    let mut pilot = pilot_kind.make(scene)?;
+    let mut pilot = pilot_kind.make_for(scene, preset)?;
+    let play = Play {
+        alpha,
+        train: true,
+        calls: PilotCalls::of(preset),
+    };
     let input = if no_pilot_input {
         PilotInput::None
     } else {
@@ -64,26 +158,53 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         spec.obs_dim,
         spec.actions,
         input,
-        DqnConfig::default(),
+        learner.apply(DqnConfig::for_preset(preset))?,
         seed,
-    );
+    )
+    .with_sharing(SharingRule::of(preset));
+    let mut diag = match &diagnostics {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => None,
+    };
     let start = std::time::Instant::now();
-    let mut records = Vec::with_capacity(episodes as usize);
+    let mut records = Vec::with_capacity(episodes.min(10_000) as usize);
+    let mut env_steps = 0u64;
     for ep in 0..episodes {
+        if steps.is_some_and(|n| env_steps >= n) {
+            break;
+        }
         let ep_seed = episode_seed(seed, ep);
-        let r = run_episode(
+        let r = run_episode_as(
             env.as_mut(),
             pilot.as_mut(),
             Some(&mut copilot),
-            alpha,
+            play,
             ep,
             ep_seed,
-            true,
         );
+        env_steps += u64::from(r.steps);
         if json {
             println!("{}", serde_json::to_string(&r)?);
         }
         records.push(r);
+        if let Some(out) = diag.as_mut()
+            && (ep + 1) % 50 == 0
+        {
+            use std::io::Write;
+            let last = &records[records.len() - 50..];
+            let line = serde_json::json!({
+                "episode": ep + 1,
+                "success": rate(last, |r| r.success),
+                "crash": rate(last, |r| r.crash),
+                "return": last.iter().map(|r| r.return_general + r.return_feedback).sum::<f64>() / 50.0,
+                "learner": copilot.dqn.take_stats(),
+                "replay": copilot.dqn.replay_summary(),
+            });
+            writeln!(out, "{line}")?;
+            out.flush()?;
+        }
         if !json && (ep + 1) % 50 == 0 {
             let last = &records[records.len() - 50..];
             eprintln!(
@@ -102,14 +223,17 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
     let tail = &records[records.len().saturating_sub(100)..];
     if !json {
         println!(
-            "pilot {} + copilot (alpha {alpha}, seed {seed}): last {} episodes success {:.3}, crash {:.3}; {} episodes in {:.1} s",
+            "pilot {} + copilot ({preset} preset, alpha {alpha}, seed {seed}): last {} episodes success {:.3}, crash {:.3}; {} episodes, {env_steps} steps in {:.1} s",
             pilot.name(),
             tail.len(),
             rate(tail, |r| r.success),
             rate(tail, |r| r.crash),
-            episodes,
+            records.len(),
             start.elapsed().as_secs_f64()
         );
+    }
+    if records.is_empty() {
+        bail!("no episode ran: --episodes or --steps is 0");
     }
     if let Some(path) = save {
         save_copilot(&copilot, scene, seed, alpha, &path)?;
@@ -141,14 +265,17 @@ fn save_copilot(
 
 pub fn train_pilot(
     scene: SceneKind,
+    preset: Preset,
     episodes: u32,
     steps: u64,
     seed: u64,
     path: &std::path::Path,
 ) -> Result<()> {
+    // The shipped pilots were trained with the paper's hyperparameters under either preset.
     let cfg = DqnConfig {
         total_steps: steps,
-        ..DqnConfig::default()
+        target_period: DqnConfig::for_preset(preset).target_period,
+        ..DqnConfig::paper_hyperparameters()
     };
     let start = std::time::Instant::now();
     let mut window: Vec<EpisodeRecord> = Vec::new();
@@ -159,6 +286,7 @@ pub fn train_pilot(
     };
     let net = train_optimal_pilot(
         scene,
+        preset,
         episodes,
         seed,
         cfg,
@@ -189,7 +317,7 @@ pub fn train_pilot(
         },
     );
     println!(
-        "trained the {} optimal pilot: {done} episodes, {} steps, {:.0} s",
+        "trained the {} optimal pilot ({preset} preset): {done} episodes, {} steps, {:.0} s",
         scene.name(),
         net.dqn.env_steps,
         start.elapsed().as_secs_f64()

@@ -10,9 +10,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::dqn::DqnConfig;
-use crate::episode::{EpisodeRecord, episode_seed, run_episode};
-use crate::pilots::{NonePilot, PilotError, PilotKind};
-use crate::sim::{Env, SceneKind, make_env};
+use crate::agent::sharing::SharingRule;
+use crate::episode::{EpisodeRecord, Play, episode_seed, run_episode, run_episode_as};
+use crate::pilots::{NonePilot, PilotCalls, PilotError, PilotKind};
+use crate::sim::{Env, Preset, SceneKind, make_env_for};
 
 /// Trains the optimal pilot: a DQN on `[observation; goal]` with the goal's distance shaping,
 /// exploring epsilon-greedily (alpha 0, the no-op pilot's input is ignored), until
@@ -21,8 +22,10 @@ use crate::sim::{Env, SceneKind, make_env};
 /// A DQN's greedy policy swings from one checkpoint to the next, so every `select.every`
 /// episodes the greedy policy is scored on `select.episodes` held-out seeds (success minus
 /// crash) and the best network seen is the one returned.
+#[allow(clippy::too_many_arguments)]
 pub fn train_optimal_pilot(
     scene: SceneKind,
+    preset: Preset,
     episodes: u32,
     seed: u64,
     cfg: DqnConfig,
@@ -30,7 +33,7 @@ pub fn train_optimal_pilot(
     mut on_episode: impl FnMut(&EpisodeRecord),
     mut on_check: impl FnMut(u32, Rates),
 ) -> Copilot {
-    let mut env = make_env(scene);
+    let mut env = make_env_for(scene, preset);
     let budget = cfg.total_steps;
     let mut net = Copilot::new(
         env.obs_dim(),
@@ -105,10 +108,17 @@ pub struct Selection {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunSpec {
     pub scene: SceneKind,
+    /// The scene's rules, the pilots' and the learner's (see [`Preset`]).
+    #[serde(default)]
+    pub preset: Preset,
     pub pilot: PilotKind,
     /// `None`: the pilot alone.
     pub copilot: Option<CopilotSpec>,
+    /// Episodes at most; with `steps`, the run also ends at the first episode end at or past
+    /// that many environment steps (the authors' 500,000).
     pub episodes: u32,
+    #[serde(default)]
+    pub steps: Option<u64>,
     pub seed: u64,
     /// After training, this many episodes with each of these pilots at their own alpha.
     pub eval: Vec<PilotKind>,
@@ -137,7 +147,15 @@ impl RunSpec {
             Some(c) if !c.pilot_input => format!("solo-copilot-a{:.2}", c.alpha),
             Some(c) => format!("copilot-a{:.2}", c.alpha),
         };
-        format!("{}-{mode}-seed{}", self.pilot, self.seed)
+        let budget = match self.steps {
+            Some(n) => format!("-{}ksteps", n / 1000),
+            None => String::new(),
+        };
+        let preset = match self.preset {
+            Preset::Paper => String::new(),
+            p => format!("{p}-"),
+        };
+        format!("{preset}{}-{mode}{budget}-seed{}", self.pilot, self.seed)
     }
 }
 
@@ -154,9 +172,10 @@ pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, PilotE
             } else {
                 PilotInput::None
             },
-            DqnConfig::default(),
+            DqnConfig::for_preset(spec.preset),
             spec.seed,
         )
+        .with_sharing(SharingRule::of(spec.preset))
     });
     run_with(spec, copilot.as_mut(), tick)
 }
@@ -167,38 +186,51 @@ pub fn run_with(
     mut copilot: Option<&mut Copilot>,
     tick: &(dyn Fn() + Sync),
 ) -> Result<RunResult, PilotError> {
-    let mut env = make_env(spec.scene);
-    let mut pilot = spec.pilot.make(spec.scene)?;
-    let train = copilot.is_some();
-    let alpha = spec.copilot.map_or(0.0, |c| c.alpha);
-    let mut records = Vec::with_capacity(spec.episodes as usize);
+    let mut env = make_env_for(spec.scene, spec.preset);
+    let mut pilot = spec.pilot.make_for(spec.scene, spec.preset)?;
+    let calls = PilotCalls::of(spec.preset);
+    let train = Play {
+        alpha: spec.copilot.map_or(0.0, |c| c.alpha),
+        train: copilot.is_some(),
+        calls,
+    };
+    let mut records = Vec::with_capacity(spec.episodes.min(100_000) as usize);
+    let mut steps = 0u64;
     for ep in 0..spec.episodes {
-        records.push(run_episode(
+        if spec.steps.is_some_and(|n| steps >= n) {
+            break;
+        }
+        let r = run_episode_as(
             env.as_mut(),
             pilot.as_mut(),
             copilot.as_deref_mut(),
-            alpha,
+            train,
             ep,
             episode_seed(spec.seed, ep),
-            train,
-        ));
+        );
+        steps += u64::from(r.steps);
+        records.push(r);
         tick();
     }
     let mut evals = Vec::new();
     for &kind in &spec.eval {
-        let mut p = kind.make(spec.scene)?;
+        let mut p = kind.make_for(spec.scene, spec.preset)?;
         // Evaluation episodes use seeds no training episode used.
         let base = spec.seed ^ 0x5eed_e7a1;
         let rs = (0..spec.eval_episodes)
             .map(|ep| {
-                let r = run_episode(
+                let play = Play {
+                    alpha: kind.paper_alpha(),
+                    train: false,
+                    calls,
+                };
+                let r = run_episode_as(
                     env.as_mut(),
                     p.as_mut(),
                     copilot.as_deref_mut(),
-                    kind.paper_alpha(),
+                    play,
                     ep,
                     episode_seed(base, ep),
-                    false,
                 );
                 tick();
                 r
@@ -237,3 +269,56 @@ impl Rates {
         }
     }
 }
+
+/// The authors' statistic (reference section 7): the runs' per-episode returns averaged
+/// over seeds episode by episode (first `horizon` episodes, cut to the shortest run), the
+/// full `window`-episode stretch with the highest mean return, and the rates there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestWindow {
+    /// The window's last episode, counted from 1 (the paper's "training episodes").
+    pub end: usize,
+    pub window: usize,
+    /// Mean over seeds, and standard error over seeds, of the rates in that window.
+    pub success: f64,
+    pub success_se: f64,
+    pub crash: f64,
+    pub crash_se: f64,
+    pub reward: f64,
+}
+
+impl BestWindow {
+    /// `None` when there is no run or the shortest one is shorter than the window.
+    pub fn of(runs: &[&[EpisodeRecord]], window: usize, horizon: usize) -> Option<BestWindow> {
+        let n = runs.iter().map(|r| r.len()).min()?.min(horizon);
+        let per_episode: Vec<f64> = (0..n)
+            .map(|i| {
+                runs.iter()
+                    .map(|r| r[i].return_general + r[i].return_feedback)
+                    .sum::<f64>()
+                    / runs.len() as f64
+            })
+            .collect();
+        let (start, reward) = crate::stats::best_window(&per_episode, window)?;
+        let per_seed = |f: fn(&EpisodeRecord) -> bool| -> Vec<f64> {
+            runs.iter()
+                .map(|r| {
+                    r[start..start + window].iter().filter(|e| f(e)).count() as f64 / window as f64
+                })
+                .collect()
+        };
+        let (s, c) = (per_seed(|e| e.success), per_seed(|e| e.crash));
+        Some(BestWindow {
+            end: start + window,
+            window,
+            success: crate::stats::mean(&s),
+            success_se: crate::stats::std_err(&s),
+            crash: crate::stats::mean(&c),
+            crash_se: crate::stats::std_err(&c),
+            reward,
+        })
+    }
+}
+
+/// The authors' window and horizon.
+pub const BEST_WINDOW: usize = 100;
+pub const BEST_WINDOW_HORIZON: usize = 800;

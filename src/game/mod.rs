@@ -18,7 +18,8 @@ use crate::agent::copilot::Copilot;
 use crate::agent::weights::{self, WeightsError};
 use crate::episode::{Assist, Episode, EpisodeRecord, Trajectory, episode_seed};
 use crate::pilots::Pilot;
-use crate::sim::{Env, Outcome, SceneKind, make_env};
+use crate::agent::sharing::SharingRule;
+use crate::sim::{Env, Outcome, Preset, SceneKind, make_env_for};
 
 pub use input::{Keys, human_action};
 pub use mode::Mode;
@@ -111,7 +112,26 @@ impl Game {
         copilot: Copilot,
         seed: u64,
     ) -> Result<Self, String> {
-        Game::with_env(make_env(scene), mode, alpha, copilot, seed)
+        Game::new_for(scene, Preset::Paper, mode, alpha, copilot, seed)
+    }
+
+    /// A game under a preset (free play's `preset=authors`): the scene's rules, the
+    /// simulated pilots and the copilot's control-sharing rule follow it.
+    pub fn new_for(
+        scene: SceneKind,
+        preset: Preset,
+        mode: Mode,
+        alpha: f32,
+        copilot: Copilot,
+        seed: u64,
+    ) -> Result<Self, String> {
+        let copilot = copilot.with_sharing(SharingRule::of(preset));
+        let mut g = Game::with_env(make_env_for(scene, preset), mode, alpha, copilot, seed)?;
+        if let Mode::Simulated(k) | Mode::SimulatedCopilot(k) = g.mode {
+            g.pilot = Some(k.make_for(scene, preset).map_err(|e| e.to_string())?);
+            g.start_episode(0);
+        }
+        Ok(g)
     }
 
     /// A game on a scene built by the caller (a study's episode time limit, for one).
@@ -270,6 +290,7 @@ impl Game {
             copilot: &mut self.copilot,
             alpha,
             learn: self.learning,
+            shown: None,
         });
         let t = self.ep.step(self.env.as_mut(), pilot_action, assist);
         if self.record_steps {
@@ -467,12 +488,14 @@ mod tests {
         // Through the experiments' runner.
         let spec = RunSpec {
             scene,
+            preset: Preset::Paper,
             pilot,
             copilot: Some(CopilotSpec {
                 alpha: 0.5,
                 pilot_input: true,
             }),
             episodes,
+            steps: None,
             seed,
             eval: vec![],
             eval_episodes: 0,

@@ -17,7 +17,8 @@ pub use heuristic::{GoalSignalQuadrotor, HeuristicLander, HeuristicQuadrotor};
 pub use optimal::OptimalPilot;
 pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, SensorPilot};
 
-use crate::sim::{ActionSpace, SceneKind};
+
+use crate::sim::{ActionSpace, Preset, SceneKind};
 
 /// Whatever picks the pilot's action each tick: a simulated pilot, in experiments, tests
 /// and the page's simulated modes.
@@ -50,9 +51,11 @@ pub enum PilotKind {
     Sensor,
     /// Quadrotor only: hovers and yaws toward the target.
     GoalSignal,
-    /// The optimal pilot repeating its previous action with probability 0.85.
+    /// The optimal pilot repeating its previous action with probability 0.85 (the authors'
+    /// preset: 0.8).
     Laggy,
-    /// The optimal pilot replaced by a uniformly random action with probability 0.3.
+    /// The optimal pilot replaced by a uniformly random action with probability 0.3 (the
+    /// authors' preset: each action dimension changed with probability 0.15).
     Noisy,
     /// The shipped DQN that sees the goal.
     Optimal,
@@ -60,9 +63,33 @@ pub enum PilotKind {
     Heuristic,
 }
 
-/// The probabilities of reference section 4.
+/// The probabilities of reference section 4: the paper's text, and the authors' code.
 pub const LAG_REPEAT: f32 = 0.85;
 pub const NOISE_EPSILON: f32 = 0.3;
+pub const AUTHORS_LAG_REPEAT: f32 = 0.8;
+pub const AUTHORS_NOISE_PER_DIMENSION: f32 = 0.15;
+
+/// How often an assisted step asks its pilot for an action. The authors' harness asks twice:
+/// once inside the wrapped environment's step for the one-hot the copilot sees, once in the
+/// learning loop for the action handed to control sharing; a stateful or random pilot can
+/// answer differently (the laggy pilot then keeps its action with probability 0.8 x 0.8 per
+/// step). A solo step always asks once.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PilotCalls {
+    #[default]
+    Once,
+    TwicePerAssistedStep,
+}
+
+impl PilotCalls {
+    pub fn of(preset: Preset) -> PilotCalls {
+        match preset {
+            Preset::Paper => PilotCalls::Once,
+            Preset::Authors => PilotCalls::TwicePerAssistedStep,
+        }
+    }
+}
 
 impl PilotKind {
     pub const ALL: [PilotKind; 7] = [
@@ -118,9 +145,27 @@ impl PilotKind {
         }
     }
 
-    /// Builds the pilot for a scene; refuses a pilot the scene has no definition for.
+    /// Builds the pilot for a scene under the paper's preset.
     pub fn make(self, scene: SceneKind) -> Result<Box<dyn Pilot + Send>, PilotError> {
+        self.make_for(scene, Preset::Paper)
+    }
+
+    /// Builds the pilot for a scene under a preset (its lag, its noise and its optimal
+    /// pilot); refuses a pilot the scene has no definition for.
+    pub fn make_for(
+        self,
+        scene: SceneKind,
+        preset: Preset,
+    ) -> Result<Box<dyn Pilot + Send>, PilotError> {
         let noop = scene.spec().noop;
+        let (lag, noise) = match preset {
+            Preset::Paper => (LAG_REPEAT, Noise::EpsilonGreedy(NOISE_EPSILON)),
+            Preset::Authors => (
+                AUTHORS_LAG_REPEAT,
+                Noise::PerDimension(AUTHORS_NOISE_PER_DIMENSION),
+            ),
+        };
+        let optimal = || OptimalPilot::shipped_for(scene, preset);
         Ok(match (self, scene) {
             (PilotKind::None, _) => Box::new(NonePilot { noop }),
             (PilotKind::Sensor, SceneKind::Lander) => Box::new(SensorPilot),
@@ -131,14 +176,9 @@ impl PilotKind {
                     scene: scene.name(),
                 });
             }
-            (PilotKind::Laggy, _) => {
-                Box::new(LaggyPilot::new(OptimalPilot::shipped(scene), LAG_REPEAT))
-            }
-            (PilotKind::Noisy, _) => Box::new(NoisyPilot::new(
-                OptimalPilot::shipped(scene),
-                Noise::EpsilonGreedy(NOISE_EPSILON),
-            )),
-            (PilotKind::Optimal, _) => Box::new(OptimalPilot::shipped(scene)),
+            (PilotKind::Laggy, _) => Box::new(LaggyPilot::new(optimal(), lag)),
+            (PilotKind::Noisy, _) => Box::new(NoisyPilot::new(optimal(), noise)),
+            (PilotKind::Optimal, _) => Box::new(optimal()),
             (PilotKind::Heuristic, SceneKind::Lander) => Box::new(HeuristicLander),
             (PilotKind::Heuristic, SceneKind::Quadrotor) => Box::new(HeuristicQuadrotor),
         })

@@ -9,13 +9,15 @@
 use crate::agent::argmax;
 use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::weights::{self, WeightsError};
-use crate::sim::{ActionSpace, SceneKind};
+use crate::sim::{ActionSpace, Preset, SceneKind};
 
 pub struct OptimalPilot {
     net: Copilot,
 }
 
 const LANDER: &[u8] = include_bytes!("../../assets/pilots/lander-optimal.safetensors");
+const LANDER_AUTHORS: &[u8] =
+    include_bytes!("../../assets/pilots/lander-optimal-authors.safetensors");
 const QUADROTOR: &[u8] = include_bytes!("../../assets/pilots/quadrotor-optimal.safetensors");
 
 impl OptimalPilot {
@@ -35,11 +37,18 @@ impl OptimalPilot {
         Self::new(weights::load_for(scene.spec(), body, None)?)
     }
 
-    /// The pilot shipped for this scene.
+    /// The pilot shipped for this scene (the paper's preset).
     pub fn shipped(scene: SceneKind) -> Self {
-        let body = match scene {
-            SceneKind::Lander => LANDER,
-            SceneKind::Quadrotor => QUADROTOR,
+        Self::shipped_for(scene, Preset::Paper)
+    }
+
+    /// The pilot shipped for this scene under a preset: the authors' lander pilot was
+    /// trained under their engines and rules; the quadrotor's scene is the same under both.
+    pub fn shipped_for(scene: SceneKind, preset: Preset) -> Self {
+        let body = match (scene, preset) {
+            (SceneKind::Lander, Preset::Paper) => LANDER,
+            (SceneKind::Lander, Preset::Authors) => LANDER_AUTHORS,
+            (SceneKind::Quadrotor, _) => QUADROTOR,
         };
         // The assets are checked by this module's tests; a failure here is a build defect.
         Self::from_body(scene, body).expect("shipped optimal pilot loads")

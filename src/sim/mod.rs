@@ -17,11 +17,13 @@ pub mod action;
 pub mod hash;
 pub mod jsonl_driver;
 pub mod lander;
+pub mod preset;
 pub mod quadrotor;
 pub mod rng;
 
 pub use action::{ActionDim, ActionSpace};
 pub use lander::{Lander, LanderConfig, LanderTask, LanderView, Wind};
+pub use preset::Preset;
 pub use quadrotor::{Quadrotor, QuadrotorConfig, QuadrotorView};
 
 use serde::{Deserialize, Serialize};
@@ -210,8 +212,13 @@ pub fn wrap_angle(a: f32) -> f32 {
 
 /// Builds a scene of the given kind with its default configuration.
 pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
+    make_env_for(kind, Preset::Paper)
+}
+
+/// Builds a scene under a preset (see [`Preset`]; only the lander's scene differs).
+pub fn make_env_for(kind: SceneKind, preset: Preset) -> Box<dyn Env> {
     match kind {
-        SceneKind::Lander => Box::new(Lander::new(LanderConfig::default())),
+        SceneKind::Lander => Box::new(Lander::new(LanderConfig::for_preset(preset))),
         SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
     }
 }
@@ -219,9 +226,18 @@ pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
 /// Builds a scene with its default configuration and, if given, another episode time limit
 /// (a study's `max_episode_steps`).
 pub fn make_env_limited(kind: SceneKind, max_steps: Option<u32>) -> Box<dyn Env> {
+    make_env_limited_for(kind, Preset::Paper, max_steps)
+}
+
+/// [`make_env_limited`] under a preset.
+pub fn make_env_limited_for(
+    kind: SceneKind,
+    preset: Preset,
+    max_steps: Option<u32>,
+) -> Box<dyn Env> {
     match kind {
         SceneKind::Lander => {
-            let mut cfg = LanderConfig::default();
+            let mut cfg = LanderConfig::for_preset(preset);
             if let Some(m) = max_steps {
                 cfg.max_steps = m;
             }

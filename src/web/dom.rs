@@ -6,7 +6,7 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::sim::SceneKind;
+use crate::sim::{Preset, SceneKind};
 
 fn document() -> Option<web_sys::Document> {
     web_sys::window()?.document()
@@ -136,7 +136,13 @@ pub fn download(name: &str, bytes: &[u8], mime: &str) {
 
 /// Fills the settings form from the current settings; changing it reloads the page with the
 /// new URL parameters (the one place settings come from).
-pub fn init_controls(scene: SceneKind, mode: &str, alpha: f32, seed: u64) -> Result<(), String> {
+pub fn init_controls(
+    scene: SceneKind,
+    preset: Preset,
+    mode: &str,
+    alpha: f32,
+    seed: u64,
+) -> Result<(), String> {
     let select = |id: &str| -> Result<web_sys::HtmlSelectElement, String> {
         by_id(id)?
             .dyn_into()
@@ -149,6 +155,7 @@ pub fn init_controls(scene: SceneKind, mode: &str, alpha: f32, seed: u64) -> Res
     };
     select("scene")?.set_value(scene.name());
     select("mode")?.set_value(mode);
+    select("preset")?.set_value(preset.name());
     input("alpha")?.set_value(&format!("{alpha}"));
     input("seed")?.set_value(&seed.to_string());
     set_text("bindings", &crate::game::input::help_text(scene));
@@ -168,7 +175,7 @@ pub fn init_controls(scene: SceneKind, mode: &str, alpha: f32, seed: u64) -> Res
         let Ok(params) = web_sys::UrlSearchParams::new() else {
             return;
         };
-        for id in ["scene", "mode", "alpha", "seed"] {
+        for id in ["scene", "preset", "mode", "alpha", "seed"] {
             params.set(id, &get(id));
         }
         if let Some(w) = web_sys::window() {

@@ -22,7 +22,7 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 
 use crate::game::{Game, Mode};
-use crate::sim::SceneKind;
+use crate::sim::{Preset, SceneKind};
 
 use app::{App, Driver};
 use dom::{by_id, set_text, show_fatal};
@@ -51,9 +51,11 @@ fn now() -> f64 {
         .unwrap_or(0.0)
 }
 
-/// Free play's settings, from the URL (`?scene=lander&mode=human-copilot&alpha=0.6&seed=0`).
+/// Free play's settings, from the URL
+/// (`?scene=lander&preset=paper&mode=human-copilot&alpha=0.6&seed=0`).
 struct Settings {
     scene: SceneKind,
+    preset: Preset,
     mode: Mode,
     alpha: f32,
     seed: u64,
@@ -66,6 +68,12 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
             .parse::<SceneKind>()
             .map_err(|e| format!("URL parameter scene: {e}"))?,
         None => SceneKind::Lander,
+    };
+    let preset = match get("preset") {
+        Some(p) => p
+            .parse::<Preset>()
+            .map_err(|e| format!("URL parameter preset: {e}"))?,
+        None => Preset::Paper,
     };
     let mode = match get("mode") {
         Some(m) => Mode::parse(m).map_err(|e| format!("URL parameter mode: {e}"))?,
@@ -91,6 +99,7 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
     };
     Ok(Settings {
         scene,
+        preset,
         mode,
         alpha,
         seed,
@@ -119,6 +128,7 @@ async fn run() -> Result<(), String> {
             let def = &p.run.session.study;
             Settings {
                 scene: def.scene,
+                preset: Preset::Paper,
                 mode: Mode::Human,
                 alpha: def.alpha,
                 seed: def.seed,
@@ -141,8 +151,8 @@ async fn run() -> Result<(), String> {
             (c, source, Box::new(fp))
         }
     };
-    let game = Game::new(s.scene, s.mode, s.alpha, copilot, s.seed)?;
-    dom::init_controls(s.scene, &s.mode.name(), s.alpha, s.seed)?;
+    let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)?;
+    dom::init_controls(s.scene, s.preset, &s.mode.name(), s.alpha, s.seed)?;
     set_text("hud-copilot", source);
     let app = Rc::new(RefCell::new(App::new(game, gpu, canvas, s.seed, driver)));
     input::install(&app)?;

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::sim::Preset;
+
 /// Which task runs on the shared physics.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -34,6 +36,9 @@ impl Default for Wind {
 #[serde(default, deny_unknown_fields)]
 pub struct LanderConfig {
     pub task: LanderTask,
+    /// Engine powers and, on the paper's task, the reward, landing rule and observation
+    /// scaling (see [`Preset`]).
+    pub preset: Preset,
     /// Human play: a hull touch is forgiven when both legs are already down and the hull is
     /// slower than 1.5 m/s, because the paper made the legs more resistant to crashing for
     /// its participants.
@@ -52,6 +57,7 @@ impl Default for LanderConfig {
     fn default() -> Self {
         LanderConfig {
             task: LanderTask::Paper,
+            preset: Preset::Paper,
             forgiving_legs: false,
             wind: None,
             dispersion: true,
@@ -84,6 +90,20 @@ impl LanderConfig {
             }
         }
         Ok(())
+    }
+
+    /// The paper's task under a preset.
+    pub fn for_preset(preset: Preset) -> Self {
+        LanderConfig {
+            preset,
+            ..Default::default()
+        }
+    }
+
+    /// Whether the authors' task rules apply (their preset on the paper's task; Gymnasium's
+    /// task keeps Gymnasium's rules).
+    pub fn authors_rules(&self) -> bool {
+        self.preset == Preset::Authors && self.task == LanderTask::Paper
     }
 
     pub fn gym() -> Self {

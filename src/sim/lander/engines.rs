@@ -16,7 +16,7 @@ pub(super) struct Push {
     n: usize,
     pub wind_force: Vector,
     pub wind_torque: f32,
-    /// Engine powers fired (0 or 1), for the fuel cost.
+    /// Engine powers fired (0 when off; the preset's power when on), for the fuel cost.
     pub main_power: f32,
     pub side_power: f32,
 }
@@ -73,9 +73,10 @@ impl Lander {
         let side = [-tip[1], tip[0]];
         let pos = self.hull_origin();
 
+        let (main_power, side_power) = self.cfg.preset.engine_powers();
         let mut m_power = 0.0;
         if main_on {
-            m_power = 1.0;
+            m_power = main_power;
             let k = 4.0 / SCALE + 2.0 * d0;
             let ox = tip[0] * k + side[0] * d1;
             let oy = -tip[1] * k - side[1] * d1;
@@ -88,7 +89,7 @@ impl Lander {
         }
         let mut s_power = 0.0;
         if side_dir != 0 {
-            s_power = 1.0;
+            s_power = side_power;
             let k = 3.0 * d1 + side_dir as f32 * SIDE_ENGINE_AWAY / SCALE;
             let ox = tip[0] * d0 + side[0] * k;
             let oy = -tip[1] * d0 - side[1] * k;

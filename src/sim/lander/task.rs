@@ -1,6 +1,12 @@
 //! The task on the lander's physics: the observation (Gymnasium's normalisation), the
 //! reward split into general shaping, fuel and terminal feedback (with the goal's distance
-//! shaping apart), and the outcome (the paper's landing rule or Gymnasium's).
+//! shaping apart), and the outcome (the paper's landing rule, the authors' or Gymnasium's).
+//!
+//! Under the authors' rules (their preset on the paper's task): height divided by W/2; no
+//! leg-contact term in the general shaping (it moves to the shaping only the optimal pilot
+//! trains on, beside the pad's distance); the episode ends asleep or at the time limit and
+//! succeeds with the hull between the flags; every terminal tick's reward is replaced by
+//! the terminal value (+100, -100 or 0).
 
 use super::engines::Push;
 use super::physics::Contacts;
@@ -26,9 +32,11 @@ impl Lander {
         let still = speed < 0.01 && omega.abs() < 2.0f32.to_radians();
         self.rest_ticks = if still { self.rest_ticks + 1 } else { 0 };
         let asleep = self.rest_ticks >= FPS / 2;
+        let authors = self.cfg.authors_rules();
+        let height_scale = if authors { W / 2.0 } else { H / 2.0 };
         self.obs = [
             (pos.x - W / 2.0) / (W / 2.0),
-            (pos.y - (HELIPAD_Y + LEG_DOWN / SCALE)) / (H / 2.0),
+            (pos.y - (HELIPAD_Y + LEG_DOWN / SCALE)) / height_scale,
             vel.x * (W / 2.0) / FPS as f32,
             vel.y * (H / 2.0) / FPS as f32,
             self.angle,
@@ -37,15 +45,24 @@ impl Lander {
             if leg_contact[1] { 1.0 } else { 0.0 },
         ];
         let s = &self.obs;
-        let shaping = -100.0 * libm::sqrtf(s[2] * s[2] + s[3] * s[3]) - 100.0 * s[4].abs()
-            + 10.0 * s[6]
-            + 10.0 * s[7];
+        // Summed in this order so the paper's trajectories stay bit for bit what they were.
+        let motion = -100.0 * libm::sqrtf(s[2] * s[2] + s[3] * s[3]) - 100.0 * s[4].abs();
+        let shaping = if authors {
+            motion
+        } else {
+            motion + 10.0 * s[6] + 10.0 * s[7]
+        };
         let pad_dx = match self.cfg.task {
             LanderTask::Gym => s[0],
             // The paper's pad moves; distance shaping is measured to it.
             LanderTask::Paper => s[0] - self.pad_center_norm,
         };
-        let goal_shaping = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
+        let distance = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
+        let goal_shaping = if authors {
+            distance + 10.0 * s[6] + 10.0 * s[7]
+        } else {
+            distance
+        };
         let mut reward = Reward {
             general: self.prev_shaping.map_or(0.0, |prev| shaping - prev)
                 - 0.30 * m_power
@@ -66,19 +83,23 @@ impl Lander {
         let between_flags = pos.x >= self.pad_x[0] && pos.x <= self.pad_x[1];
         let forgiven = self.cfg.forgiving_legs && leg_contact[0] && leg_contact[1] && speed < 1.5;
         let landed = asleep
-            || (self.cfg.task == LanderTask::Paper && self.legs_down_streak >= LEGS_DOWN_TICKS);
+            || (self.cfg.task == LanderTask::Paper
+                && !authors
+                && self.legs_down_streak >= LEGS_DOWN_TICKS);
+        let out_of_time = self.steps >= self.cfg.max_steps;
 
         let outcome = if hull_contact && !forgiven {
             Some(Outcome::Crash)
         } else if s[0].abs() >= 1.0 {
             Some(Outcome::OutOfBounds)
-        } else if landed {
+        } else if landed || (authors && out_of_time && between_flags) {
+            // The authors' bots succeed by ending between the flags, asleep or not.
             Some(if between_flags {
                 Outcome::Success
             } else {
                 Outcome::LandedOffTarget
             })
-        } else if self.steps >= self.cfg.max_steps {
+        } else if out_of_time {
             Some(Outcome::Timeout)
         } else {
             None
@@ -90,6 +111,7 @@ impl Lander {
             // Gymnasium rewards coming to rest anywhere; the paper only at the site.
             (Some(Outcome::LandedOffTarget), LanderTask::Gym) => Some(100.0),
             (Some(Outcome::LandedOffTarget), LanderTask::Paper) => Some(0.0),
+            (Some(Outcome::Timeout), _) if authors => Some(0.0),
             _ => None,
         };
         if let Some(v) = terminal {
