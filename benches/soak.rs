@@ -184,7 +184,11 @@ fn main() {
     let seeds: Vec<u64> = std::env::var("SOAK_SEEDS")
         .unwrap_or_else(|_| "0,7".into())
         .split(',')
-        .map(|s| s.trim().parse().expect("SOAK_SEEDS: comma-separated integers"))
+        .map(|s| {
+            s.trim()
+                .parse()
+                .expect("SOAK_SEEDS: comma-separated integers")
+        })
         .collect();
     let preset: Preset = std::env::var("SOAK_PRESET")
         .unwrap_or_else(|_| "paper".into())

@@ -306,7 +306,9 @@ pub fn run_episode_as(
     while ep.outcome().is_none() {
         let goal = env.goal();
         let shown = match (calls, copilot.is_some()) {
-            (PilotCalls::TwicePerAssistedStep, true) => Some(pilot.act(ep.obs(), &goal, space)),
+            (PilotCalls::TwicePerAssistedStep, true) | (PilotCalls::TwicePerStep, _) => {
+                Some(pilot.act(ep.obs(), &goal, space))
+            }
             _ => None,
         };
         let p = pilot.act(ep.obs(), &goal, space);
@@ -390,6 +392,7 @@ mod tests {
         for (calls, assisted, per_step) in [
             (PilotCalls::TwicePerAssistedStep, true, 2),
             (PilotCalls::TwicePerAssistedStep, false, 1),
+            (PilotCalls::TwicePerStep, false, 2),
             (PilotCalls::Once, true, 1),
         ] {
             let mut p = Counting(0);
@@ -398,14 +401,7 @@ mod tests {
                 train: false,
                 calls,
             };
-            let r = run_episode_as(
-                env.as_mut(),
-                &mut p,
-                assisted.then_some(&mut c),
-                play,
-                0,
-                4,
-            );
+            let r = run_episode_as(env.as_mut(), &mut p, assisted.then_some(&mut c), play, 0, 4);
             assert_eq!(p.0, per_step * r.steps, "{calls:?} assisted {assisted}");
         }
     }
@@ -444,7 +440,11 @@ mod tests {
         let stored = c.dqn.replay_transition(0);
         assert_eq!(stored.input[obs + 1], 1.0, "one-hot of the shown action");
         assert_eq!(stored.action, 2, "the shared action was executed");
-        assert_eq!(stored.next_input[obs + 3], 1.0, "next input: the next shown action");
+        assert_eq!(
+            stored.next_input[obs + 3],
+            1.0,
+            "next input: the next shown action"
+        );
     }
 
     #[test]

@@ -161,3 +161,34 @@ fn saved_copilot_loads_back_and_a_corrupt_one_is_refused_by_name() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn train_copilot_runs_under_the_authors_preset_until_its_step_budget() {
+    let o = sa(&[
+        "train-copilot",
+        "--preset",
+        "authors",
+        "--pilot",
+        "laggy",
+        "--alpha",
+        "0.8",
+        "--steps",
+        "1500",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let steps: u64 = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["steps"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect::<Vec<_>>()
+        .iter()
+        .sum();
+    assert!(steps >= 1500, "{steps}");
+    let bad = sa(&["train-copilot", "--preset", "theirs"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown preset"));
+}

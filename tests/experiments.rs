@@ -77,12 +77,46 @@ fn alpha_sweep_quick_draws_its_figure() {
 }
 
 #[test]
+fn tables_under_the_authors_preset_give_both_tables_and_both_statistics() {
+    let out = tempdir("authors");
+    let stdout = experiment("tables", "lander", &out, &["--preset", "authors"]);
+    let dir = out.join("lander-authors-tables");
+    assert!(
+        stdout.contains("### Table 1") && stdout.contains("### Table 2"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("best window"), "{stdout}");
+    // Quick runs are counted in episodes even under the authors' preset.
+    assert_eq!(
+        lines(&dir.join("runs/authors-laggy-copilot-a0.80-seed1.jsonl")),
+        12
+    );
+    assert_eq!(
+        lines(&dir.join("runs/authors-laggy-copilot-a0.80-seed1-eval-noisy.jsonl")),
+        6
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["preset"], "authors");
+    let rows = summary["rows"]["table1"].as_array().unwrap();
+    // A window of 6 (the quick tail) within the 12 training episodes.
+    for r in rows.iter().filter(|r| !r["best_window"].is_null()) {
+        let end = r["best_window"]["end"].as_u64().unwrap();
+        assert!((6..=12).contains(&end), "{r}");
+        assert_eq!(r["best_window"]["window"], 6);
+    }
+    assert!(rows.iter().any(|r| !r["best_window"].is_null()));
+}
+
+#[test]
 fn bad_experiment_arguments_are_refused_before_anything_runs() {
     let out = tempdir("bad");
     for args in [
         vec!["experiment", "table1", "--alphas", "0,2"],
         vec!["experiment", "table1", "--seeds", "0"],
         vec!["experiment", "nonsense"],
+        vec!["experiment", "table1", "--preset", "theirs"],
+        vec!["experiment", "table1", "--steps", "0"],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args(&args)

@@ -108,6 +108,8 @@ impl Copilot {
     pub fn act(&mut self, input: &[f32], pilot: usize, alpha: f32) -> usize {
         if alpha <= 0.0 {
             self.dqn.act_epsilon_greedy(input)
+        } else if let Some(a) = self.dqn.sharing_exploration() {
+            a
         } else {
             let q = self.dqn.q_values(input);
             self.sharing.choose(&q, pilot, alpha, self.space)

@@ -40,6 +40,10 @@ pub struct DqnConfig {
     pub eps_end: f32,
     pub eps_fraction: f32,
     pub total_steps: u64,
+    /// With alpha > 0 (control sharing explores), the share of steps on which a uniformly
+    /// random action is executed anyway, so that no action's value is left untested in the
+    /// states the pilot flies through (0: the paper's).
+    pub sharing_epsilon: f32,
 }
 
 impl Default for DqnConfig {
@@ -79,6 +83,7 @@ impl DqnConfig {
             eps_end: 0.02,
             eps_fraction: 0.1,
             total_steps: 500_000,
+            sharing_epsilon: 0.0,
         }
     }
 
@@ -235,6 +240,14 @@ impl Dqn {
         let horizon = (self.cfg.eps_fraction * self.cfg.total_steps as f32).max(1.0);
         let frac = (self.env_steps as f32 / horizon).min(1.0);
         self.cfg.eps_start + frac * (self.cfg.eps_end - self.cfg.eps_start)
+    }
+
+    /// A uniformly random action with probability `sharing_epsilon` (drawn only when it is
+    /// above 0, so the paper's runs draw nothing extra).
+    pub fn sharing_exploration(&mut self) -> Option<usize> {
+        let eps = self.cfg.sharing_epsilon;
+        (eps > 0.0 && self.rng.unit() < eps)
+            .then(|| self.rng.int_inclusive(0, self.n_actions() as i64 - 1) as usize)
     }
 
     /// Epsilon-greedy action (used when alpha = 0, where control sharing does not explore).
@@ -517,7 +530,11 @@ mod tests {
             dqn.observe(chain_transitions(&mut rng));
         }
         dqn.train(30);
-        assert_ne!(dqn.target.params(), dqn.q.params(), "no copy at update counts");
+        assert_ne!(
+            dqn.target.params(),
+            dqn.q.params(),
+            "no copy at update counts"
+        );
         for _ in 0..50 {
             dqn.observe(chain_transitions(&mut rng));
         }

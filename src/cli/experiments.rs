@@ -21,7 +21,7 @@ use shared_autonomy::episode::EpisodeRecord;
 use shared_autonomy::experiments::{
     BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec, run,
 };
-use shared_autonomy::pilots::PilotKind;
+use shared_autonomy::pilots::{PilotCalls, PilotKind};
 use shared_autonomy::sim::{Preset, SceneKind};
 use shared_autonomy::stats::{band, mean, moving_average, std_err};
 
@@ -106,9 +106,11 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         Preset::Paper => String::new(),
         p => format!("-{p}"),
     };
-    let dir = a
-        .out
-        .join(format!("{}{preset}-{}", a.scene.name(), which_name(a.which)));
+    let dir = a.out.join(format!(
+        "{}{preset}-{}",
+        a.scene.name(),
+        which_name(a.which)
+    ));
     std::fs::create_dir_all(dir.join("runs"))
         .with_context(|| format!("creating {}", dir.display()))?;
     let threads = a.threads.unwrap_or_else(|| {
@@ -232,6 +234,7 @@ fn assisted(
         episodes: a.episodes.expect("resolved in experiment()"),
         steps: a.steps,
         seed,
+        solo_asked_twice: false,
         eval: Vec::new(),
         eval_episodes: 0,
     }
@@ -260,7 +263,7 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
         }
         if matches!(a.which, ExperimentKind::Table1 | ExperimentKind::Tables) {
             for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
-                specs.push(RunSpec {
+                let solo = RunSpec {
                     scene: a.scene,
                     preset: a.preset,
                     pilot: p,
@@ -268,9 +271,20 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
                     episodes: a.eval_episodes,
                     steps: None,
                     seed,
+                    solo_asked_twice: false,
                     eval: Vec::new(),
                     eval_episodes: 0,
-                });
+                };
+                // The pilots the authors' assisted runs flew with, asked twice per step.
+                if PilotCalls::of(a.preset) != PilotCalls::Once
+                    && matches!(p, PilotKind::Laggy | PilotKind::Noisy)
+                {
+                    specs.push(RunSpec {
+                        solo_asked_twice: true,
+                        ..solo.clone()
+                    });
+                }
+                specs.push(solo);
             }
         }
     }
@@ -411,8 +425,8 @@ fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
                 .ok()?;
             let steps: u64 = recs.iter().map(|r| u64::from(r.steps)).sum();
             let before_last = steps - recs.last().map_or(0, |r| u64::from(r.steps));
-            let complete = (steps >= budget && before_last < budget)
-                || recs.len() == spec.episodes as usize;
+            let complete =
+                (steps >= budget && before_last < budget) || recs.len() == spec.episodes as usize;
             complete.then_some(recs)?
         }
     };
@@ -497,7 +511,9 @@ fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_js
     );
     let mut rows = Vec::new();
     for p in pilots.iter().copied().chain([PilotKind::Optimal]) {
-        let solo = rates_where(results, usize::MAX, |s| s.pilot == p && s.copilot.is_none());
+        let solo = rates_where(results, usize::MAX, |s| {
+            s.pilot == p && s.copilot.is_none() && !s.solo_asked_twice
+        });
         let with = rates_where(results, tail, |s| s.pilot == p && s.copilot.is_some());
         let runs: Vec<&[EpisodeRecord]> = results
             .iter()
@@ -547,6 +563,17 @@ fn table1(results: &[RunResult], pilots: &[PilotKind], tail: usize) -> (serde_js
             "pilot": p, "alpha": alpha,
             "solo": solo, "copilot": with, "best_window": best,
         }));
+        let twice = rates_where(results, usize::MAX, |s| {
+            s.pilot == p && s.copilot.is_none() && s.solo_asked_twice
+        });
+        if !twice.is_empty() {
+            md.push_str(&format!(
+                "| {p}, asked twice a step (as assisted) | - | {} | {} | - | - | - | - | - | - | - |\n",
+                f(&twice, |r| r.success),
+                f(&twice, |r| r.crash),
+            ));
+            rows.push(json!({"pilot": p, "asked_twice": true, "solo": twice}));
+        }
     }
     md.push_str(&format!(
         "\nMean ± standard error over seeds. Last 100: each assisted run's last {tail} training episodes. Best window (the authors' statistic): the seeds' returns averaged episode by episode over the first {BEST_WINDOW_HORIZON} episodes, the {}-episode window with the highest mean return, and the rates there; \"episode\" is where it ends. Solo rates over {tail} episodes per seed. The none row with the copilot is the copilot flying alone (alpha 0).\n",
@@ -643,11 +670,7 @@ fn alpha_sweep(
                 })
                 .map_or("-".to_string(), |b| format!("{:.1}", b.0))
         };
-        md.push_str(&format!(
-            " {} | {} |\n",
-            pick(|x| x.1),
-            pick(|x| x.2)
-        ));
+        md.push_str(&format!(" {} | {} |\n", pick(|x| x.1), pick(|x| x.2)));
         series.push(Series {
             name: p.name().into(),
             points,

@@ -35,6 +35,9 @@ enum Command {
     Play {
         #[arg(long, default_value = "lander")]
         scene: SceneKind,
+        /// paper or authors: the lander's engines and rules (see `src/sim/preset.rs`).
+        #[arg(long, default_value = "paper")]
+        preset: Preset,
         #[arg(long, value_enum, default_value = "heuristic")]
         policy: Policy,
         /// Comma-separated action indices for --policy script.
@@ -167,13 +170,14 @@ fn run(cli: Cli) -> Result<()> {
         Command::Receive(a) => study::receive(a),
         Command::Play {
             scene,
+            preset,
             policy,
             script,
             episodes,
             seed,
             gym,
             json,
-        } => play::play(scene, policy, script, episodes, seed, gym, json),
+        } => play::play(scene, preset, policy, script, episodes, seed, gym, json),
         Command::Drive => play::drive(),
         Command::Golden => play::golden(),
         Command::TrainCopilot(args) => train::train_copilot(args),

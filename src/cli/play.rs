@@ -11,7 +11,7 @@ use shared_autonomy::pilots::{HeuristicLander, HeuristicQuadrotor};
 use shared_autonomy::sim::jsonl_driver::Driver;
 use shared_autonomy::sim::rng::SimRng;
 use shared_autonomy::sim::{
-    Env, Lander, LanderConfig, Outcome, Quadrotor, QuadrotorConfig, SceneKind,
+    Env, Lander, LanderConfig, Outcome, Preset, Quadrotor, QuadrotorConfig, SceneKind,
 };
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -44,8 +44,10 @@ fn parse_script(script: Option<&str>, n_actions: usize) -> Result<Vec<usize>> {
     Ok(out)
 }
 
+#[allow(clippy::too_many_arguments)]
 pub fn play(
     scene: SceneKind,
+    preset: Preset,
     policy: Policy,
     script: Option<String>,
     episodes: u32,
@@ -57,10 +59,13 @@ pub fn play(
         bail!("--gym applies to the lander only");
     }
     let mut env: Box<dyn Env> = match scene {
-        SceneKind::Lander => Box::new(Lander::new(if gym {
-            LanderConfig::gym()
-        } else {
-            LanderConfig::default()
+        SceneKind::Lander => Box::new(Lander::new(LanderConfig {
+            preset,
+            ..if gym {
+                LanderConfig::gym()
+            } else {
+                LanderConfig::default()
+            }
         })),
         SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
     };

@@ -7,8 +7,8 @@ use anyhow::{Context, Result, bail};
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
-use shared_autonomy::agent::weights;
 use shared_autonomy::agent::sharing::SharingRule;
+use shared_autonomy::agent::weights;
 use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
 use shared_autonomy::experiments::{Selection, train_optimal_pilot};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
@@ -79,6 +79,9 @@ pub struct LearnerArgs {
     /// Replay capacity.
     #[arg(long)]
     pub buffer: Option<usize>,
+    /// Share of assisted steps (alpha > 0) with a uniformly random action.
+    #[arg(long)]
+    pub sharing_epsilon: Option<f32>,
 }
 
 impl LearnerArgs {
@@ -110,6 +113,12 @@ impl LearnerArgs {
         }
         if let Some(v) = self.grad_clip {
             cfg.grad_clip = positive("grad-clip", v)?;
+        }
+        if let Some(v) = self.sharing_epsilon {
+            if !(0.0..=1.0).contains(&v) {
+                bail!("--sharing-epsilon must be in [0, 1], got {v}");
+            }
+            cfg.sharing_epsilon = v;
         }
         if let Some(v) = self.buffer {
             if !(cfg.batch_size..=10_000_000).contains(&v) {

@@ -120,6 +120,10 @@ pub struct RunSpec {
     #[serde(default)]
     pub steps: Option<u64>,
     pub seed: u64,
+    /// A solo run whose pilot is asked twice per step, as the assisted runs of the authors'
+    /// harness ask it (see [`PilotCalls::TwicePerStep`]).
+    #[serde(default)]
+    pub solo_asked_twice: bool,
     /// After training, this many episodes with each of these pilots at their own alpha.
     pub eval: Vec<PilotKind>,
     pub eval_episodes: u32,
@@ -155,6 +159,11 @@ impl RunSpec {
             Preset::Paper => String::new(),
             p => format!("{p}-"),
         };
+        let mode = if self.solo_asked_twice {
+            format!("{mode}-asked-twice")
+        } else {
+            mode
+        };
         format!("{preset}{}-{mode}{budget}-seed{}", self.pilot, self.seed)
     }
 }
@@ -188,7 +197,11 @@ pub fn run_with(
 ) -> Result<RunResult, PilotError> {
     let mut env = make_env_for(spec.scene, spec.preset);
     let mut pilot = spec.pilot.make_for(spec.scene, spec.preset)?;
-    let calls = PilotCalls::of(spec.preset);
+    let calls = if spec.solo_asked_twice {
+        PilotCalls::TwicePerStep
+    } else {
+        PilotCalls::of(spec.preset)
+    };
     let train = Play {
         alpha: spec.copilot.map_or(0.0, |c| c.alpha),
         train: copilot.is_some(),

@@ -15,10 +15,10 @@ pub mod mode;
 use serde::Serialize;
 
 use crate::agent::copilot::Copilot;
+use crate::agent::sharing::SharingRule;
 use crate::agent::weights::{self, WeightsError};
 use crate::episode::{Assist, Episode, EpisodeRecord, Trajectory, episode_seed};
 use crate::pilots::Pilot;
-use crate::agent::sharing::SharingRule;
 use crate::sim::{Env, Outcome, Preset, SceneKind, make_env_for};
 
 pub use input::{Keys, human_action};
@@ -497,6 +497,7 @@ mod tests {
             episodes,
             steps: None,
             seed,
+            solo_asked_twice: false,
             eval: vec![],
             eval_episodes: 0,
         };

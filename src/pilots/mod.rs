@@ -17,7 +17,6 @@ pub use heuristic::{GoalSignalQuadrotor, HeuristicLander, HeuristicQuadrotor};
 pub use optimal::OptimalPilot;
 pub use simulated::{LaggyPilot, Noise, NoisyPilot, NonePilot, SensorPilot};
 
-
 use crate::sim::{ActionSpace, Preset, SceneKind};
 
 /// Whatever picks the pilot's action each tick: a simulated pilot, in experiments, tests
@@ -80,6 +79,9 @@ pub enum PilotCalls {
     #[default]
     Once,
     TwicePerAssistedStep,
+    /// Twice on every step, solo ones too: the solo pilot the assisted runs of the authors'
+    /// harness actually flew with (for the laggy pilot, a lag of 0.8 x 0.8).
+    TwicePerStep,
 }
 
 impl PilotCalls {

@@ -59,7 +59,7 @@ impl Lander {
         };
         let distance = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
         let goal_shaping = if authors {
-            distance + 10.0 * s[6] + 10.0 * s[7]
+            distance + (10.0 * s[6] + 10.0 * s[7])
         } else {
             distance
         };
