@@ -9,8 +9,9 @@
 //!   leg down (the paper preset; no leg term under the authors'), so over any episode its
 //!   discounted sum is at most max(phi) - phi(s) = 20 - phi(s), and the terminal feedback at
 //!   most +100; fuel only subtracts. Checked on every state the copilot acts in, for every
-//!   action. Below, a Q value under -1,000 (no episode can lose that much: -100 at the end,
-//!   at most 0.33 of fuel a tick over 1,000 ticks, and the potential's fall);
+//!   action. Below there is no such bound (a tumbling lander's potential falls without
+//!   limit: table runs have episodes returning -5,900), so a Q value fails when it is more
+//!   than a margin below the lowest return-to-go any state of the run has actually had;
 //! - the crash rate of the last 500 episodes more than 0.15 above the best 500-episode
 //!   window of the run;
 //! - resident memory growing more than 10% after every run's replay is full.
@@ -32,7 +33,9 @@ use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
 const WINDOW: usize = 500;
 const CRASH_RISE: f64 = 0.15;
 const Q_MARGIN: f32 = 50.0;
-const Q_FLOOR: f32 = -1000.0;
+/// How far below the lowest return-to-go seen a value may go (discounting makes a state's
+/// true value at least its undiscounted losses; the margin absorbs the states not visited).
+const Q_FLOOR_MARGIN: f32 = 100.0;
 const RSS_GROWTH: f64 = 1.10;
 
 fn rss_mib() -> Option<f64> {
@@ -87,12 +90,15 @@ fn soak(
     let mut lines = Vec::new();
     let mut crashes: Vec<bool> = Vec::with_capacity(episodes as usize);
     let (mut worst_excess, mut lowest_q) = (f32::NEG_INFINITY, f32::INFINITY);
+    let mut lowest_to_go = f32::INFINITY;
+    let mut rewards: Vec<f32> = Vec::with_capacity(1000);
     let mut reported_full = false;
     let start = Instant::now();
     for ep in 0..episodes {
         let s = episode_seed(seed, ep);
         let mut e = Episode::begin(env.as_mut(), ep, s);
         pilot.reset(s);
+        rewards.clear();
         while e.outcome().is_none() {
             let goal = env.goal();
             let shown = twice.then(|| pilot.act(e.obs(), &goal, spec.actions));
@@ -107,7 +113,7 @@ fn soak(
                 worst_excess = worst_excess.max(v - ceiling);
                 lowest_q = lowest_q.min(v);
             }
-            e.step(
+            let tick = e.step(
                 env.as_mut(),
                 p,
                 Some(Assist {
@@ -117,9 +123,15 @@ fn soak(
                     shown,
                 }),
             );
+            rewards.push(tick.step.reward.general + tick.step.reward.feedback);
             if failures.len() > 3 {
                 break;
             }
+        }
+        let mut to_go = 0.0f32;
+        for r in rewards.iter().rev() {
+            to_go += r;
+            lowest_to_go = lowest_to_go.min(to_go);
         }
         copilot.train_after_episode(env.steps() as usize);
         crashes.push(e.outcome().is_some_and(|o| o.is_crash()));
@@ -136,7 +148,7 @@ fn soak(
         if (ep + 1) % (episodes / 6).max(1) == 0 {
             let tail = &crashes[crashes.len().saturating_sub(WINDOW)..];
             lines.push(format!(
-                "{name}: episode {:>5}, crash over the last {} {:.3}, Q above its ceiling by at most {worst_excess:.1}, lowest Q {lowest_q:.1}, {:.0} s",
+                "{name}: episode {:>5}, crash over the last {} {:.3}, Q above its ceiling by at most {worst_excess:.1}, lowest Q {lowest_q:.1} (lowest return-to-go {lowest_to_go:.1}), {:.0} s",
                 ep + 1,
                 tail.len(),
                 rate(tail),
@@ -149,8 +161,10 @@ fn soak(
             "a Q value exceeded the largest return its state allows by {worst_excess:.1} (margin {Q_MARGIN})"
         ));
     }
-    if lowest_q < Q_FLOOR {
-        failures.push(format!("a Q value fell to {lowest_q:.1} (floor {Q_FLOOR})"));
+    if lowest_q < lowest_to_go - Q_FLOOR_MARGIN {
+        failures.push(format!(
+            "a Q value fell to {lowest_q:.1}, more than {Q_FLOOR_MARGIN} below the lowest return-to-go the run had ({lowest_to_go:.1})"
+        ));
     }
     if crashes.len() >= 2 * WINDOW {
         let windows: Vec<f64> = crashes.windows(WINDOW).map(rate).collect();

@@ -50,7 +50,7 @@ impl Default for DqnConfig {
     /// The authors' hyperparameters except two, which keep long runs from collapsing
     /// (measured in `docs/results.md`, "A copilot that does not diverge"): Adam's learning
     /// rate is 1e-4, not 1e-3 (at 1e-3 a noisy-pilot copilot collapses after a few hundred
-    /// episodes and its Q values overshoot any possible return), and the Huber threshold is
+    /// episodes, its Q magnitudes jumping eightfold), and the Huber threshold is
     /// 100, not 1 (with +-100 terminal rewards a threshold of 1 makes the loss an absolute
     /// error, which fits the median return rather than the mean: a crash that happens less
     /// than half the time from a state does not lower its value, and with the laggy pilot the
