@@ -109,6 +109,54 @@ fn tables_under_the_authors_preset_give_both_tables_and_both_statistics() {
 }
 
 #[test]
+fn a_run_counted_in_steps_resumes_and_a_truncated_one_is_rerun() {
+    let out = tempdir("steps");
+    let args = [
+        "experiment",
+        "table1",
+        "--preset",
+        "authors",
+        "--seeds",
+        "1",
+        "--steps",
+        "400",
+        "--eval-episodes",
+        "2",
+    ];
+    let run = || {
+        let o = Command::new(env!("CARGO_BIN_EXE_sa"))
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run();
+    let file =
+        out.join("lander-authors-table1/runs/authors-laggy-copilot-a0.80-400steps-seed0.jsonl");
+    let full = std::fs::read_to_string(&file).unwrap();
+    let steps: u64 = full
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["steps"]
+                .as_u64()
+                .unwrap()
+        })
+        .sum();
+    assert!(steps >= 400, "{steps}");
+    // Drop the last episode: the run no longer reaches its budget and is played again.
+    let cut: String = full
+        .lines()
+        .take(full.lines().count() - 1)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&file, cut).unwrap();
+    run();
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), full);
+}
+
+#[test]
 fn bad_experiment_arguments_are_refused_before_anything_runs() {
     let out = tempdir("bad");
     for args in [

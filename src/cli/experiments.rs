@@ -402,33 +402,22 @@ fn progress(done: &AtomicUsize, total: usize, finished: &AtomicUsize, runs: usiz
 /// The records of a run already on disk, if complete: runs are deterministic for their
 /// spec, so an interrupted experiment resumes where it stopped.
 fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
-    let read = |name: String, n: u32| -> Option<Vec<EpisodeRecord>> {
+    let read_all = |name: &str| -> Option<Vec<EpisodeRecord>> {
         let text = std::fs::read_to_string(dir.join("runs").join(format!("{name}.jsonl"))).ok()?;
-        let recs: Vec<EpisodeRecord> = text
-            .lines()
+        text.lines()
             .map(serde_json::from_str)
             .collect::<Result<_, _>>()
-            .ok()?;
-        (recs.len() == n as usize).then_some(recs)
+            .ok()
     };
+    let read = |name: String, n: u32| read_all(&name).filter(|recs| recs.len() == n as usize);
     let records = match spec.steps {
         None => read(spec.name(), spec.episodes)?,
-        // Complete when the steps reach the budget (or the episode cap is met).
-        Some(budget) => {
-            let text =
-                std::fs::read_to_string(dir.join("runs").join(format!("{}.jsonl", spec.name())))
-                    .ok()?;
-            let recs: Vec<EpisodeRecord> = text
-                .lines()
-                .map(serde_json::from_str)
-                .collect::<Result<_, _>>()
-                .ok()?;
+        // Complete when its last episode crossed the step budget (or the episode cap is met).
+        Some(budget) => read_all(&spec.name()).filter(|recs| {
             let steps: u64 = recs.iter().map(|r| u64::from(r.steps)).sum();
             let before_last = steps - recs.last().map_or(0, |r| u64::from(r.steps));
-            let complete =
-                (steps >= budget && before_last < budget) || recs.len() == spec.episodes as usize;
-            complete.then_some(recs)?
-        }
+            (steps >= budget && before_last < budget) || recs.len() == spec.episodes as usize
+        })?,
     };
     let evals = spec
         .eval

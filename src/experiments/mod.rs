@@ -152,7 +152,8 @@ impl RunSpec {
             Some(c) => format!("copilot-a{:.2}", c.alpha),
         };
         let budget = match self.steps {
-            Some(n) => format!("-{}ksteps", n / 1000),
+            Some(n) if n % 1000 == 0 => format!("-{}ksteps", n / 1000),
+            Some(n) => format!("-{n}steps"),
             None => String::new(),
         };
         let preset = match self.preset {
