@@ -11,7 +11,8 @@
 //!   call brings that action, and a terminal transition, which never bootstraps, is stored at
 //!   once with this tick's action;
 //! - the learned reward is general + feedback, plus the goal shaping only when the copilot's
-//!   input holds the goal (the optimal pilot's training);
+//!   input holds the goal (the optimal pilot's training), or the shaping of the goal a
+//!   decoder believes in when the copilot asks for it ([`Copilot::shaping_goal`]);
 //! - transitions are stored in the order they happen, before the next action is chosen, so
 //!   epsilon (which counts stored steps) is the same whatever the caller.
 //!
@@ -141,6 +142,7 @@ pub struct Episode {
     feedback: f64,
     shaping: f64,
     overrides: u32,
+    ticks: u32,
     outcome: Option<Outcome>,
     pending: Option<Pending>,
 }
@@ -156,6 +158,7 @@ impl Episode {
             feedback: 0.0,
             shaping: 0.0,
             overrides: 0,
+            ticks: 0,
             outcome: None,
             pending: None,
         }
@@ -182,6 +185,12 @@ impl Episode {
                 shown,
             }) => {
                 let shown = shown.unwrap_or(pilot);
+                // A goal decoder sees each tick once, before this state's input is built
+                // (both the pending transition's next input and this tick's are that state).
+                if self.ticks == 0 {
+                    copilot.begin_episode();
+                }
+                copilot.observe_pilot(&self.obs, shown);
                 if let Some(p) = self.pending.take() {
                     let next = copilot.input(&p.next_obs, shown, &goal);
                     copilot.record(p.input, p.action, p.reward, next, false);
@@ -197,18 +206,27 @@ impl Episode {
             None => (pilot, 0.0, None),
         };
         let step = env.step(action);
+        self.ticks += 1;
         self.general += f64::from(step.reward.general);
         self.feedback += f64::from(step.reward.feedback);
         self.shaping += f64::from(step.reward.goal_shaping);
         let overrode = action != pilot;
         self.overrides += u32::from(overrode);
         if let Some((copilot, input)) = copilot {
+            let believed = match copilot.shaping_goal() {
+                // The decoder's estimate is still the one this tick's input was built on.
+                Some(g) if step.outcome.is_none() => env
+                    .goal_potential(&step.obs, g)
+                    .zip(env.goal_potential(&self.obs, g))
+                    .map_or(0.0, |(next, now)| next - now),
+                _ => 0.0,
+            };
             let reward = step.reward.general
                 + step.reward.feedback
                 + if copilot.input_mode.sees_goal() {
                     step.reward.goal_shaping
                 } else {
-                    0.0
+                    believed
                 };
             if step.outcome.is_some() {
                 // Terminal transitions do not bootstrap; any embedding will do.
@@ -445,6 +463,136 @@ mod tests {
             1.0,
             "next input: the next shown action"
         );
+    }
+
+    /// A decoder that records what it was shown and always believes in goal 0.5.
+    struct Recording(
+        std::sync::Arc<std::sync::Mutex<Vec<(usize, usize)>>>,
+        [f32; 1],
+    );
+    impl crate::agent::decoder::GoalDecoder for Recording {
+        fn reset(&mut self) {
+            self.0.lock().unwrap().push((usize::MAX, usize::MAX));
+        }
+        fn observe(&mut self, obs: &[f32], pilot: usize) {
+            self.0.lock().unwrap().push((obs.len(), pilot));
+        }
+        fn estimate(&self) -> &[f32] {
+            &self.1
+        }
+        fn name(&self) -> &'static str {
+            "recording"
+        }
+    }
+
+    #[test]
+    fn a_decoder_sees_each_tick_once_and_forgets_each_episode() {
+        let mut env = make_env(SceneKind::Lander);
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let s = SceneKind::Lander.spec();
+        let mut c = Copilot::new(
+            s.obs_dim,
+            s.actions,
+            crate::agent::copilot::PilotInput::Decoded { dim: 1 },
+            DqnConfig {
+                hidden: vec![8],
+                learning_starts: 10_000,
+                ..DqnConfig::default()
+            },
+            1,
+        )
+        .with_decoder(Box::new(Recording(seen.clone(), [0.5])));
+        let mut lens = Vec::new();
+        for ep in 0..2 {
+            let mut p = Counting(0);
+            let play = Play {
+                alpha: 0.5,
+                train: false,
+                calls: PilotCalls::Once,
+            };
+            lens.push(
+                run_episode_as(
+                    env.as_mut(),
+                    &mut p,
+                    Some(&mut c),
+                    play,
+                    ep,
+                    9 + u64::from(ep),
+                )
+                .steps,
+            );
+        }
+        let seen = seen.lock().unwrap();
+        let resets: Vec<usize> = (0..seen.len())
+            .filter(|&i| seen[i].0 == usize::MAX)
+            .collect();
+        assert_eq!(
+            resets,
+            [0, lens[0] as usize + 1],
+            "a reset before each episode"
+        );
+        assert_eq!(
+            seen.len(),
+            2 + (lens[0] + lens[1]) as usize,
+            "one observation per tick"
+        );
+        // The counting pilot's answers, in order, within each episode.
+        assert_eq!(seen[1], (s.obs_dim, 1));
+        assert_eq!(seen[2], (s.obs_dim, 2));
+        let input = c.input(&vec![0.0; s.obs_dim], 3, &[-0.8]);
+        assert_eq!(
+            input[s.obs_dim], 0.5,
+            "the input holds the estimate, not the true goal"
+        );
+    }
+
+    #[test]
+    fn a_decoded_copilot_learns_the_shaping_of_the_goal_it_believes_in() {
+        let s = SceneKind::Lander.spec();
+        let build = |shape: bool| {
+            let mut c = Copilot::new(
+                s.obs_dim,
+                s.actions,
+                crate::agent::copilot::PilotInput::Decoded { dim: 1 },
+                DqnConfig {
+                    hidden: vec![8],
+                    learning_starts: 10_000,
+                    ..DqnConfig::default()
+                },
+                1,
+            )
+            .with_decoder(Box::new(Recording(Default::default(), [0.4])));
+            c.shape_decoded = shape;
+            c
+        };
+        let (mut shaped, mut plain) = (build(true), build(false));
+        let mut env = make_env(SceneKind::Lander);
+        fn assist(copilot: &mut Copilot) -> Assist<'_> {
+            Assist {
+                copilot,
+                alpha: 1.0,
+                learn: true,
+                shown: None,
+            }
+        }
+        let mut ep = Episode::begin(env.as_mut(), 0, 3);
+        let before = ep.obs().to_vec();
+        let t = ep.step(env.as_mut(), 2, Some(assist(&mut shaped)));
+        ep.step(env.as_mut(), 2, Some(assist(&mut shaped)));
+        let mut ep = Episode::begin(env.as_mut(), 0, 3);
+        ep.step(env.as_mut(), 2, Some(assist(&mut plain)));
+        ep.step(env.as_mut(), 2, Some(assist(&mut plain)));
+        let phi = |o: &[f32]| env.goal_potential(o, &[0.4]).unwrap();
+        let believed = phi(&t.step.obs) - phi(&before);
+        assert!(believed.abs() > 1e-4, "the first tick moves: {believed}");
+        let (a, b) = (
+            shaped.dqn.replay_transition(0),
+            plain.dqn.replay_transition(0),
+        );
+        assert_eq!(b.reward, t.step.reward.general + t.step.reward.feedback);
+        assert_eq!(a.reward, b.reward + believed);
+        // The true goal's shaping is not what was added.
+        assert_ne!(t.step.reward.goal_shaping, believed);
     }
 
     #[test]

@@ -192,3 +192,66 @@ fn train_copilot_runs_under_the_authors_preset_until_its_step_budget() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown preset"));
 }
+
+#[test]
+fn train_copilot_takes_a_bayes_decoder_and_a_warm_start_and_refuses_what_cannot_be_decoded() {
+    let dir = std::env::temp_dir().join(format!("sa-cli-bayes-{}", std::process::id()));
+    let path = dir.join("warm");
+    let o = sa(&[
+        "train-copilot",
+        "--decoder",
+        "bayes",
+        "--warm-start",
+        "--pilot",
+        "laggy",
+        "--alpha",
+        "0.3",
+        "--episodes",
+        "3",
+        "--json",
+        "--save",
+        path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 3);
+    let meta = std::fs::read_to_string(path.with_extension("json")).unwrap();
+    assert!(meta.contains("\"decoded\""), "{meta}");
+    for (args, says) in [
+        (
+            &[
+                "train-copilot",
+                "--scene",
+                "quadrotor",
+                "--pilot",
+                "laggy",
+                "--decoder",
+                "bayes",
+            ][..],
+            "needs a fixed set",
+        ),
+        (
+            &["train-copilot", "--warm-start", "--episodes", "1"][..],
+            "warm start needs a decoded goal",
+        ),
+        (
+            &["train-copilot", "--decoder", "lstm"][..],
+            "unknown decoder",
+        ),
+        (
+            &[
+                "train-copilot",
+                "--decoder",
+                "bayes",
+                "--beta=-1",
+                "--episodes",
+                "1",
+            ][..],
+            "beta must be",
+        ),
+    ] {
+        let bad = sa(args);
+        assert!(!bad.status.success(), "{args:?}");
+        assert!(stderr(&bad).contains(says), "{args:?}: {}", stderr(&bad));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

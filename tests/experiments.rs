@@ -165,6 +165,9 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
         vec!["experiment", "nonsense"],
         vec!["experiment", "table1", "--preset", "theirs"],
         vec!["experiment", "table1", "--steps", "0"],
+        vec!["experiment", "decoders", "--scene", "quadrotor"],
+        vec!["experiment", "decoders", "--pilots", "laggy,nobody"],
+        vec!["experiment", "decoders", "--beta=-3"],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args(&args)
@@ -174,7 +177,45 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
             .unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         assert!(!out.join("lander-table1").exists(), "{args:?} wrote output");
+        assert!(
+            !out.join("quadrotor-decoders").exists(),
+            "{args:?} wrote output"
+        );
+        assert!(
+            !out.join("lander-decoders").exists(),
+            "{args:?} wrote output"
+        );
     }
+}
+
+#[test]
+fn decoders_quick_compares_the_four_copilots_against_alpha() {
+    let out = tempdir("decoders");
+    let stdout = experiment(
+        "decoders",
+        "lander",
+        &out,
+        &["--alphas", "0.3,0.8", "--pilots", "laggy"],
+    );
+    let dir = out.join("lander-decoders");
+    for row in [
+        "laggy: raw action, from scratch",
+        "laggy: Bayesian goal, from scratch",
+        "laggy: Bayesian goal, warm start, fine-tuned",
+        "laggy: Bayesian goal, warm start, not trained",
+    ] {
+        assert!(stdout.contains(&format!("| {row} |")), "{stdout}");
+    }
+    for run in [
+        "laggy-copilot-a0.30-seed0",
+        "laggy-copilot-a0.80-bayes3-seed1",
+        "laggy-copilot-a0.30-bayes3-warm-seed0",
+        "laggy-copilot-a0.80-bayes3-warm-frozen-seed1",
+    ] {
+        assert_eq!(lines(&dir.join(format!("runs/{run}.jsonl"))), 12, "{run}");
+    }
+    let svg = std::fs::read_to_string(dir.join("decoders.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("warm start"));
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {

@@ -7,6 +7,7 @@
 //! does not explore there), with alpha > 0 the sharing rule itself is the exploration. `record` stores the step in
 //! replay; `train_after_episode` runs the NFQI updates (as many as the episode had steps).
 
+use super::decoder::GoalDecoder;
 use super::dqn::{Dqn, DqnConfig};
 use super::replay::Transition;
 use super::sharing::SharingRule;
@@ -20,8 +21,13 @@ pub enum PilotInput {
     /// Nothing: the solo copilot.
     None,
     /// The private goal itself instead of the pilot's action: what the optimal pilot is
-    /// trained on, and the slot a decoded goal fills.
+    /// trained on.
     Goal { dim: usize },
+    /// A goal decoder's estimate instead of the pilot's action (paper section 4): the same
+    /// slot as `Goal`, so a pilot's network can warm-start this copilot, but filled by the
+    /// copilot's [`GoalDecoder`], never by the true goal, and trained without the goal's
+    /// shaping.
+    Decoded { dim: usize },
 }
 
 impl PilotInput {
@@ -31,6 +37,7 @@ impl PilotInput {
             PilotInput::OneHot => "one_hot",
             PilotInput::None => "none",
             PilotInput::Goal { .. } => "goal",
+            PilotInput::Decoded { .. } => "decoded",
         }
     }
 
@@ -39,7 +46,7 @@ impl PilotInput {
         match self {
             PilotInput::OneHot => n_actions,
             PilotInput::None => 0,
-            PilotInput::Goal { dim } => dim,
+            PilotInput::Goal { dim } | PilotInput::Decoded { dim } => dim,
         }
     }
 
@@ -55,6 +62,12 @@ pub struct Copilot {
     pub input_mode: PilotInput,
     /// How control is shared (equation 3 unless a preset says otherwise).
     pub sharing: SharingRule,
+    /// What fills a [`PilotInput::Decoded`] input; a decoded copilot without one sees the
+    /// zero goal (attach one with [`Copilot::with_decoder`]).
+    pub decoder: Option<Box<dyn GoalDecoder>>,
+    /// Whether a decoded copilot adds the shaping of the goal it believes in to its reward
+    /// (see [`Copilot::shaping_goal`]).
+    pub shape_decoded: bool,
     obs_dim: usize,
 }
 
@@ -72,7 +85,65 @@ impl Copilot {
             space,
             input_mode,
             sharing: SharingRule::Equation3,
+            decoder: None,
+            shape_decoded: false,
             obs_dim,
+        }
+    }
+
+    /// The goal whose shaping this copilot learns with, beside the general and feedback
+    /// rewards: its decoder's current estimate, when it has one and `shape_decoded` is set.
+    /// The optimal pilot's network was trained with the true goal's shaping; a copilot
+    /// warm-started from it keeps the same targets where its estimate is right, instead of
+    /// relearning every value without the shaping (which, measured, decays its help to
+    /// hovering within 100 episodes). It never sees the true goal.
+    pub fn shaping_goal(&self) -> Option<&[f32]> {
+        match (self.input_mode, &self.decoder) {
+            (PilotInput::Decoded { .. }, Some(d)) if self.shape_decoded => Some(d.estimate()),
+            _ => None,
+        }
+    }
+
+    /// The same copilot reading its goal slot from `decoder`.
+    pub fn with_decoder(mut self, decoder: Box<dyn GoalDecoder>) -> Self {
+        self.decoder = Some(decoder);
+        self
+    }
+
+    /// Starts from another network's weights (both Q and target; the optimizer starts
+    /// afresh): a decoded copilot from the optimal pilot's goal-conditioned network, whose
+    /// input has the same layout. Refused when the layer sizes differ.
+    pub fn warm_start_from(&mut self, other: &Copilot) -> Result<(), String> {
+        if other.dqn.q.sizes() != self.dqn.q.sizes() {
+            return Err(format!(
+                "cannot start from a network of sizes {:?}: this copilot's are {:?}",
+                other.dqn.q.sizes(),
+                self.dqn.q.sizes()
+            ));
+        }
+        self.dqn
+            .q
+            .params_mut()
+            .copy_from_slice(other.dqn.q.params());
+        self.dqn
+            .target
+            .params_mut()
+            .copy_from_slice(other.dqn.q.params());
+        Ok(())
+    }
+
+    /// A new episode: the decoder forgets the last one.
+    pub fn begin_episode(&mut self) {
+        if let Some(d) = self.decoder.as_mut() {
+            d.reset();
+        }
+    }
+
+    /// Shows the decoder the pilot's action on this observation (once per tick, before the
+    /// copilot's input for it is built).
+    pub fn observe_pilot(&mut self, obs: &[f32], pilot: usize) {
+        if let Some(d) = self.decoder.as_mut() {
+            d.observe(obs, pilot);
         }
     }
 
@@ -83,7 +154,8 @@ impl Copilot {
     }
 
     /// The network's input for this observation, pilot action and goal (the goal is read
-    /// only in [`PilotInput::Goal`] mode).
+    /// only in [`PilotInput::Goal`] mode; a decoded input holds the decoder's current
+    /// estimate).
     pub fn input(&self, obs: &[f32], pilot: usize, goal: &[f32]) -> Vec<f32> {
         debug_assert_eq!(obs.len(), self.obs_dim);
         let mut v = obs.to_vec();
@@ -96,6 +168,13 @@ impl Copilot {
                 debug_assert_eq!(goal.len(), dim);
                 v.extend_from_slice(goal)
             }
+            PilotInput::Decoded { dim } => match self.decoder.as_ref() {
+                Some(d) => {
+                    debug_assert_eq!(d.estimate().len(), dim);
+                    v.extend_from_slice(d.estimate())
+                }
+                None => v.extend(std::iter::repeat_n(0.0, dim)),
+            },
         }
         v
     }

@@ -87,6 +87,21 @@ impl DqnConfig {
         }
     }
 
+    /// The learner for fine-tuning a network trained elsewhere (a copilot warm-started from
+    /// the optimal pilot): that network's own loss (Huber 1, as it was trained), a learning
+    /// rate ten times below the default, and a target that never moves from the starting
+    /// weights. Measured (docs/results.md, "Goal decoding"): fine-tuned with the defaults, or
+    /// with the paper's hyperparameters, a warm start loses most of its help within a few
+    /// hundred episodes.
+    pub fn fine_tuning() -> Self {
+        DqnConfig {
+            lr: 1e-5,
+            huber_delta: 1.0,
+            target_period: TargetPeriod::Never,
+            ..DqnConfig::paper_hyperparameters()
+        }
+    }
+
     /// The learner of a preset: the paper's preset uses the stable defaults (see
     /// [`Default`]), the authors' preset their hyperparameters exactly, the target period
     /// counted in environment steps as their loop counts it.
@@ -110,6 +125,10 @@ pub enum TargetPeriod {
     #[default]
     Updates,
     EnvSteps,
+    /// Never copied: the target keeps the weights the learner started with. For fine-tuning
+    /// a warm start, whose targets then stay the starting network's own values (see
+    /// [`DqnConfig::fine_tuning`]).
+    Never,
 }
 
 /// What the updates since the last [`Dqn::take_stats`] looked like: the figures to watch
@@ -305,7 +324,19 @@ impl Dqn {
 
     pub fn observe(&mut self, t: Transition) {
         debug_assert_eq!(t.input.len(), self.input_dim());
-        self.replay.push(t);
+        // Once the ring is full, the oldest transition's buffers are refilled in place: a
+        // long run then frees and allocates no replay memory, so the heap cannot fragment
+        // (freshly allocated buffers replacing old ones grew the process by half its size
+        // over a few thousand episodes; the soak checks it).
+        if let Some(slot) = self.replay.recycle_oldest() {
+            slot.input.clone_from(&t.input);
+            slot.next_input.clone_from(&t.next_input);
+            slot.action = t.action;
+            slot.reward = t.reward;
+            slot.done = t.done;
+        } else {
+            self.replay.push(t);
+        }
         self.env_steps += 1;
         if self.cfg.target_period == TargetPeriod::EnvSteps
             && self.env_steps > self.cfg.learning_starts as u64
@@ -587,5 +618,30 @@ mod tests {
             dqn.observe(t.clone());
         }
         assert!((dqn.epsilon() - 0.02).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_never_period_keeps_the_starting_target() {
+        let cfg = DqnConfig {
+            hidden: vec![8],
+            learning_starts: 20,
+            target_update: 1,
+            ..DqnConfig::fine_tuning()
+        };
+        let mut dqn = Dqn::new(3, 2, cfg, 4);
+        let start = dqn.target.params().to_vec();
+        let mut rng = SimRng::new(1);
+        for _ in 0..200 {
+            dqn.observe(Transition {
+                input: vec![rng.unit(), rng.unit(), rng.unit()],
+                action: rng.int_inclusive(0, 1) as u32,
+                reward: rng.unit(),
+                next_input: vec![rng.unit(), rng.unit(), rng.unit()],
+                done: rng.unit() < 0.1,
+            });
+        }
+        dqn.train(200);
+        assert_ne!(dqn.q.params(), &start[..], "the online network learned");
+        assert_eq!(dqn.target.params(), &start[..], "the target never moved");
     }
 }

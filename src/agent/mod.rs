@@ -5,6 +5,7 @@
 
 pub mod adam;
 pub mod copilot;
+pub mod decoder;
 pub mod dqn;
 mod kernels;
 pub mod mlp;

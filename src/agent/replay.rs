@@ -1,6 +1,7 @@
 //! Replay memory: a fixed-capacity ring of transitions, sampled uniformly.
 //!
-//! Contract: `push` never allocates once the ring is full (the oldest entry is overwritten);
+//! Contract: once the ring is full the oldest entry is overwritten, or handed out by
+//! `recycle_oldest` to be refilled in place so its buffers are reused;
 //! sampling draws indices from the caller's seeded generator, so training is reproducible.
 
 use crate::sim::rng::SimRng;
@@ -30,6 +31,18 @@ impl<T> Ring<T> {
             self.items[self.next] = item;
         }
         self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Once the ring is full, the slot the next push would overwrite, handed out to be
+    /// refilled in place and counted as pushed (values that own buffers keep them); `None`
+    /// while there is still room, when the caller pushes instead.
+    pub fn recycle_oldest(&mut self) -> Option<&mut T> {
+        if self.items.len() < self.capacity {
+            return None;
+        }
+        let i = self.next;
+        self.next = (self.next + 1) % self.capacity;
+        Some(&mut self.items[i])
     }
 
     pub fn len(&self) -> usize {
@@ -99,6 +112,27 @@ mod tests {
         assert_eq!(
             r.iter_oldest_first().copied().collect::<Vec<_>>(),
             [3, 4, 5]
+        );
+    }
+
+    #[test]
+    fn a_recycled_slot_is_the_oldest_and_counts_as_a_push() {
+        let mut r = Ring::new(3);
+        assert!(r.recycle_oldest().is_none());
+        for i in 0..3 {
+            r.push(i);
+        }
+        let slot = r.recycle_oldest().expect("full");
+        assert_eq!(*slot, 0);
+        *slot = 9;
+        assert_eq!(
+            r.iter_oldest_first().copied().collect::<Vec<_>>(),
+            [1, 2, 9]
+        );
+        r.push(10);
+        assert_eq!(
+            r.iter_oldest_first().copied().collect::<Vec<_>>(),
+            [2, 9, 10]
         );
     }
 

@@ -24,7 +24,8 @@ pub const FORMAT_VERSION: u32 = 1;
 pub struct CopilotMeta {
     pub format_version: u32,
     pub scene: String,
-    /// `one_hot`, `none` or `goal`.
+    /// `one_hot`, `none`, `goal` or `decoded` (a goal decoder's estimate; the decoder itself
+    /// is the loader's to attach).
     pub input_mode: String,
     /// Layer sizes, input first.
     pub sizes: Vec<usize>,
@@ -316,7 +317,12 @@ pub fn load_new(
         "goal" if meta.sizes[0] > obs_dim => PilotInput::Goal {
             dim: meta.sizes[0] - obs_dim,
         },
-        "goal" => return Err(bad("a goal input needs more values than the observation")),
+        "decoded" if meta.sizes[0] > obs_dim => PilotInput::Decoded {
+            dim: meta.sizes[0] - obs_dim,
+        },
+        "goal" | "decoded" => {
+            return Err(bad("a goal input needs more values than the observation"));
+        }
         other => return Err(WeightsError::Meta(format!("unknown input mode '{other}'"))),
     };
     let cfg = DqnConfig {
@@ -385,6 +391,26 @@ mod tests {
             embedded_meta(b"junk"),
             Err(WeightsError::Format(_))
         ));
+    }
+
+    #[test]
+    fn a_decoded_copilot_comes_back_decoded_without_its_decoder() {
+        let mut a = Copilot::new(
+            8,
+            &PAPER_ACTIONS,
+            PilotInput::Decoded { dim: 1 },
+            DqnConfig::default(),
+            3,
+        );
+        let (body, json) = save(&a, "lander", 3, 0.3);
+        let mut b = load_new("lander", 8, &PAPER_ACTIONS, &body, &json).unwrap();
+        assert_eq!(b.input_mode, PilotInput::Decoded { dim: 1 });
+        assert!(b.decoder.is_none(), "the decoder is the loader's to attach");
+        let x = vec![0.2; 9];
+        assert_eq!(a.dqn.q_values(&x), b.dqn.q_values(&x));
+        // A decoded record cannot be loaded into a one-hot copilot.
+        let mut one_hot = copilot(1);
+        assert!(load_into(&mut one_hot, "lander", &body, &json).is_err());
     }
 
     #[test]

@@ -21,6 +21,7 @@ use shared_autonomy::episode::EpisodeRecord;
 use shared_autonomy::experiments::{
     BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec, run,
 };
+use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, goal_candidates};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
 use shared_autonomy::sim::{Preset, SceneKind};
 use shared_autonomy::stats::{band, mean, moving_average, std_err};
@@ -40,6 +41,67 @@ pub enum ExperimentKind {
     /// Table 1 and Table 2 from the same training runs (each assisted run of Table 1 is
     /// then evaluated with every pilot).
     Tables,
+    /// Success against alpha for each way of telling the copilot about the pilot (Figure 2,
+    /// third plot): the raw action embedding, the Bayesian decoder's goal learned from
+    /// scratch, warm-started from the optimal pilot and fine-tuned, and warm-started as it is.
+    Decoders,
+}
+
+/// The copilots the decoders experiment compares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Variant {
+    Raw,
+    BayesScratch,
+    BayesWarm,
+    BayesFrozen,
+}
+
+impl Variant {
+    const ALL: [Variant; 4] = [
+        Variant::Raw,
+        Variant::BayesScratch,
+        Variant::BayesWarm,
+        Variant::BayesFrozen,
+    ];
+
+    fn label(self) -> &'static str {
+        match self {
+            Variant::Raw => "raw action, from scratch",
+            Variant::BayesScratch => "Bayesian goal, from scratch",
+            Variant::BayesWarm => "Bayesian goal, warm start, fine-tuned",
+            Variant::BayesFrozen => "Bayesian goal, warm start, not trained",
+        }
+    }
+
+    fn copilot(self, alpha: f32, beta: f32) -> CopilotSpec {
+        let bayes = |warm_start| CopilotPlan {
+            decoder: DecoderKind::Bayes,
+            beta,
+            warm_start,
+            ..CopilotPlan::default()
+        };
+        let (plan, learn) = match self {
+            Variant::Raw => (CopilotPlan::default(), true),
+            Variant::BayesScratch => (bayes(false), true),
+            Variant::BayesWarm => (bayes(true), true),
+            Variant::BayesFrozen => (bayes(true), false),
+        };
+        CopilotSpec {
+            alpha,
+            pilot_input: true,
+            plan,
+            learn,
+        }
+    }
+
+    fn of(c: &CopilotSpec) -> Variant {
+        match (c.plan.decoder, c.plan.warm_start, c.learn) {
+            (DecoderKind::Raw, _, _) => Variant::Raw,
+            (DecoderKind::Bayes, false, _) => Variant::BayesScratch,
+            (DecoderKind::Bayes, true, true) => Variant::BayesWarm,
+            (DecoderKind::Bayes, true, false) => Variant::BayesFrozen,
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -81,6 +143,13 @@ pub struct ExperimentArgs {
     seed: u64,
     #[arg(long, default_value = "out/experiments")]
     out: PathBuf,
+    /// Pilots, comma-separated (default: the scene's table; the decoders experiment: laggy
+    /// and noisy).
+    #[arg(long)]
+    pilots: Option<String>,
+    /// The Bayesian decoder's rationality (decoders experiment).
+    #[arg(long, default_value_t = DEFAULT_BETA)]
+    beta: f32,
 }
 
 pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
@@ -99,7 +168,21 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         bail!("--seeds, --episodes, --steps and --eval-episodes must be positive");
     }
     let alphas = parse_alphas(&a.alphas)?;
-    let pilots = PilotKind::table(a.scene);
+    let pilots = match (&a.pilots, a.which) {
+        (Some(list), _) => list
+            .split(',')
+            .map(|p| p.trim().parse::<PilotKind>())
+            .collect::<Result<Vec<_>, _>>()?,
+        (None, ExperimentKind::Decoders) => vec![PilotKind::Laggy, PilotKind::Noisy],
+        (None, _) => PilotKind::table(a.scene).to_vec(),
+    };
+    if matches!(a.which, ExperimentKind::Decoders) {
+        // Refuse what cannot be decoded before any run starts.
+        goal_candidates(a.scene)?;
+        if !a.beta.is_finite() || a.beta < 0.0 {
+            bail!("--beta must be a finite number >= 0, got {}", a.beta);
+        }
+    }
     let seeds: Vec<u64> = (0..a.seeds).map(|k| a.seed + k).collect();
     let specs = plan(&a, &pilots, &seeds, &alphas);
     let preset = match a.preset {
@@ -138,6 +221,7 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         ExperimentKind::Table2 => table2(&results, &pilots),
         ExperimentKind::Curves => (json!(null), String::new()),
         ExperimentKind::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
+        ExperimentKind::Decoders => decoders(&results, &pilots, &alphas, tail, &dir)?,
         ExperimentKind::Tables => {
             let (r1, m1) = table1(&results, &pilots, tail);
             let (r2, m2) = table2(&results, &pilots);
@@ -190,6 +274,7 @@ fn which_name(w: ExperimentKind) -> &'static str {
         ExperimentKind::Curves => "curves",
         ExperimentKind::AlphaSweep => "alpha-sweep",
         ExperimentKind::Tables => "tables",
+        ExperimentKind::Decoders => "decoders",
     }
 }
 
@@ -227,10 +312,7 @@ fn assisted(
         scene,
         preset: a.preset,
         pilot,
-        copilot: Some(CopilotSpec {
-            alpha,
-            pilot_input: true,
-        }),
+        copilot: Some(CopilotSpec::raw(alpha)),
         episodes: a.episodes.expect("resolved in experiment()"),
         steps: a.steps,
         seed,
@@ -257,6 +339,16 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
                 ExperimentKind::AlphaSweep => {
                     for &alpha in alphas {
                         specs.push(assisted(a.scene, p, alpha, a, seed));
+                    }
+                }
+                ExperimentKind::Decoders => {
+                    for v in Variant::ALL {
+                        for &alpha in alphas {
+                            specs.push(RunSpec {
+                                copilot: Some(v.copilot(alpha, a.beta)),
+                                ..assisted(a.scene, p, alpha, a, seed)
+                            });
+                        }
                     }
                 }
             }
@@ -606,7 +698,64 @@ fn alpha_sweep(
     tail: usize,
     dir: &Path,
 ) -> Result<(serde_json::Value, String)> {
-    let mut md = String::from("| pilot |");
+    let groups: Vec<Group> = pilots
+        .iter()
+        .map(|&p| Group {
+            label: p.name().to_string(),
+            keep: Box::new(move |s: &RunSpec| s.pilot == p),
+        })
+        .collect();
+    sweep(results, "pilot", &groups, alphas, tail, dir, "alpha-sweep")
+}
+
+/// The decoders' sweep: one row per pilot and copilot variant.
+fn decoders(
+    results: &[RunResult],
+    pilots: &[PilotKind],
+    alphas: &[f32],
+    tail: usize,
+    dir: &Path,
+) -> Result<(serde_json::Value, String)> {
+    let mut groups = Vec::new();
+    for &p in pilots {
+        for v in Variant::ALL {
+            groups.push(Group {
+                label: format!("{p}: {}", v.label()),
+                keep: Box::new(move |s: &RunSpec| {
+                    s.pilot == p && s.copilot.is_some_and(|c| Variant::of(&c) == v)
+                }),
+            });
+        }
+    }
+    sweep(
+        results,
+        "pilot: copilot",
+        &groups,
+        alphas,
+        tail,
+        dir,
+        "decoders",
+    )
+}
+
+/// A row of a sweep: the runs it holds (before the alpha is matched).
+struct Group {
+    label: String,
+    keep: Box<dyn Fn(&RunSpec) -> bool>,
+}
+
+/// Success and crash against alpha, a row per group, with the best alpha by both
+/// statistics; the table, and the figure as `NAME.svg`.
+fn sweep(
+    results: &[RunResult],
+    what: &str,
+    groups: &[Group],
+    alphas: &[f32],
+    tail: usize,
+    dir: &Path,
+    name: &str,
+) -> Result<(serde_json::Value, String)> {
+    let mut md = format!("| {what} |");
     for a in alphas {
         md.push_str(&format!(" alpha {a:.1} |"));
     }
@@ -615,13 +764,13 @@ fn alpha_sweep(
     md.push('\n');
     let mut rows = Vec::new();
     let mut series = Vec::new();
-    for &p in pilots {
-        md.push_str(&format!("| {p} |"));
+    for g in groups {
+        md.push_str(&format!("| {} |", g.label));
         let mut points = Vec::new();
         // (alpha, best-window reward, last-100 reward)
         let mut by_alpha: Vec<(f32, f64, f64)> = Vec::new();
         for &alpha in alphas {
-            let keep = |s: &RunSpec| s.pilot == p && s.copilot.is_some_and(|c| c.alpha == alpha);
+            let keep = |s: &RunSpec| (g.keep)(s) && s.copilot.is_some_and(|c| c.alpha == alpha);
             let per_seed = rates_where(results, tail, keep);
             let runs: Vec<&[EpisodeRecord]> = results
                 .iter()
@@ -645,7 +794,7 @@ fn alpha_sweep(
                 best.map_or(f64::NEG_INFINITY, |b| b.reward),
                 last_reward,
             ));
-            rows.push(json!({"pilot": p, "alpha": alpha, "success": c,
+            rows.push(json!({"row": g.label, "alpha": alpha, "success": c,
                 "crash": cr, "reward": last_reward, "best_window": best}));
         }
         let pick = |f: fn(&(f32, f64, f64)) -> f64| {
@@ -661,7 +810,7 @@ fn alpha_sweep(
         };
         md.push_str(&format!(" {} | {} |\n", pick(|x| x.1), pick(|x| x.2)));
         series.push(Series {
-            name: p.name().into(),
+            name: g.label.clone(),
             points,
         });
     }
@@ -669,7 +818,7 @@ fn alpha_sweep(
         "\nSuccess / crash over each run's last {tail} training episodes, mean over seeds, and in brackets at the authors' best window. The best alpha is the one with the highest mean return, read at the best window (the authors' rule) or over the last {tail} episodes.\n"
     ));
     line_chart(
-        &dir.join("alpha-sweep.svg"),
+        &dir.join(format!("{name}.svg")),
         "Success rate against alpha",
         "alpha",
         "success rate",

@@ -11,6 +11,7 @@ use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
 use shared_autonomy::experiments::{Selection, train_optimal_pilot};
+use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
 use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
 
@@ -40,6 +41,25 @@ pub struct TrainArgs {
     /// The copilot does not see the pilot's action (the solo copilot).
     #[arg(long)]
     no_pilot_input: bool,
+    /// What the copilot sees of the pilot: raw (a one-hot of its action, the paper's main
+    /// setting) or bayes (the most probable pad under the optimal pilot as the user model).
+    #[arg(long, default_value = "raw")]
+    decoder: DecoderKind,
+    /// The Bayesian decoder's rationality (larger: the pilot is assumed closer to optimal).
+    #[arg(long, default_value_t = DEFAULT_BETA)]
+    beta: f32,
+    /// Start the copilot from the optimal pilot's goal-conditioned network (needs a decoder
+    /// other than raw), then fine-tune online (`DqnConfig::fine_tuning`: lr 1e-5, Huber 1,
+    /// the target fixed at the start; the learner flags still apply).
+    #[arg(long)]
+    warm_start: bool,
+    /// A decoded copilot learns without the shaping of the goal it believes in.
+    #[arg(long)]
+    no_decoded_shaping: bool,
+    /// Do not learn: the copilot acts greedily through control sharing and stores nothing
+    /// (to measure a warm start, or the copilot's untrained help).
+    #[arg(long)]
+    no_train: bool,
     /// Print one JSON record per episode.
     #[arg(long)]
     json: bool,
@@ -104,6 +124,9 @@ impl LearnerArgs {
                 bail!("--target-update must be positive");
             }
             cfg.target_update = v;
+            if cfg.target_period == TargetPeriod::Never {
+                cfg.target_period = TargetPeriod::Updates;
+            }
         }
         if self.target_in_env_steps {
             cfg.target_period = TargetPeriod::EnvSteps;
@@ -140,6 +163,11 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         steps,
         seed,
         no_pilot_input,
+        decoder,
+        beta,
+        warm_start,
+        no_decoded_shaping,
+        no_train,
         json,
         save,
         diagnostics,
@@ -155,22 +183,31 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
     let mut pilot = pilot_kind.make_for(scene, preset)?;
     let play = Play {
         alpha,
-        train: true,
+        train: !no_train,
         calls: PilotCalls::of(preset),
     };
-    let input = if no_pilot_input {
-        PilotInput::None
+    // A warm start is fine-tuned with its own network's loss and a fixed target.
+    let base = if warm_start {
+        DqnConfig::fine_tuning()
     } else {
-        PilotInput::OneHot
+        DqnConfig::for_preset(preset)
     };
-    let mut copilot = Copilot::new(
-        spec.obs_dim,
-        spec.actions,
-        input,
-        learner.apply(DqnConfig::for_preset(preset))?,
-        seed,
-    )
-    .with_sharing(SharingRule::of(preset));
+    let cfg = learner.apply(base)?;
+    let mut copilot = if no_pilot_input {
+        if decoder != DecoderKind::Raw || warm_start {
+            bail!("--no-pilot-input trains the solo copilot: it takes no decoder or warm start");
+        }
+        Copilot::new(spec.obs_dim, spec.actions, PilotInput::None, cfg, seed)
+            .with_sharing(SharingRule::of(preset))
+    } else {
+        let plan = CopilotPlan {
+            decoder,
+            beta,
+            warm_start,
+            decoded_shaping: !no_decoded_shaping,
+        };
+        assisted_copilot(scene, preset, plan, cfg, seed)?
+    };
     let mut diag = match &diagnostics {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,

@@ -12,6 +12,7 @@ use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::dqn::DqnConfig;
 use crate::agent::sharing::SharingRule;
 use crate::episode::{EpisodeRecord, Play, episode_seed, run_episode, run_episode_as};
+use crate::pilots::decoding::{CopilotPlan, DecoderKind, DecodingError, assisted_copilot};
 use crate::pilots::{NonePilot, PilotCalls, PilotError, PilotKind};
 use crate::sim::{Env, Preset, SceneKind, make_env_for};
 
@@ -134,6 +135,37 @@ pub struct CopilotSpec {
     pub alpha: f32,
     /// Whether the network sees the pilot's action (false: the solo copilot).
     pub pilot_input: bool,
+    /// What it sees of the pilot, when it does (the raw one-hot unless a decoder is named).
+    #[serde(default)]
+    pub plan: CopilotPlan,
+    /// Whether it learns during the run (false: a warm start measured as it is).
+    #[serde(default = "yes")]
+    pub learn: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl CopilotSpec {
+    /// The paper's copilot: the raw action embedding, trained from scratch.
+    pub fn raw(alpha: f32) -> Self {
+        CopilotSpec {
+            alpha,
+            pilot_input: true,
+            plan: CopilotPlan::default(),
+            learn: true,
+        }
+    }
+}
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Pilot(#[from] PilotError),
+    #[error(transparent)]
+    Decoding(#[from] DecodingError),
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -149,7 +181,19 @@ impl RunSpec {
         let mode = match self.copilot {
             None => "solo".to_string(),
             Some(c) if !c.pilot_input => format!("solo-copilot-a{:.2}", c.alpha),
-            Some(c) => format!("copilot-a{:.2}", c.alpha),
+            Some(c) => {
+                let decoder = match c.plan.decoder {
+                    DecoderKind::Raw => String::new(),
+                    d => format!("-{d}{}", c.plan.beta),
+                };
+                let warm = if c.plan.warm_start { "-warm" } else { "" };
+                let unshaped = match c.plan.decoder {
+                    DecoderKind::Bayes if !c.plan.decoded_shaping => "-unshaped",
+                    _ => "",
+                };
+                let frozen = if c.learn { "" } else { "-frozen" };
+                format!("copilot-a{:.2}{decoder}{warm}{unshaped}{frozen}", c.alpha)
+            }
         };
         let budget = match self.steps {
             Some(n) if n % 1000 == 0 => format!("-{}ksteps", n / 1000),
@@ -171,23 +215,27 @@ impl RunSpec {
 
 /// Plays a run; `tick` is called after every episode (training and evaluation alike), for
 /// progress display. Deterministic for a spec.
-pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, PilotError> {
+pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, RunError> {
     let s = spec.scene.spec();
-    let mut copilot = spec.copilot.map(|c| {
-        Copilot::new(
-            s.obs_dim,
-            s.actions,
-            if c.pilot_input {
-                PilotInput::OneHot
-            } else {
-                PilotInput::None
-            },
-            DqnConfig::for_preset(spec.preset),
+    let cfg = match spec.copilot {
+        Some(c) if c.plan.warm_start => DqnConfig::fine_tuning(),
+        _ => DqnConfig::for_preset(spec.preset),
+    };
+    let mut copilot = match spec.copilot {
+        None => None,
+        Some(c) if !c.pilot_input => Some(
+            Copilot::new(s.obs_dim, s.actions, PilotInput::None, cfg, spec.seed)
+                .with_sharing(SharingRule::of(spec.preset)),
+        ),
+        Some(c) => Some(assisted_copilot(
+            spec.scene,
+            spec.preset,
+            c.plan,
+            cfg,
             spec.seed,
-        )
-        .with_sharing(SharingRule::of(spec.preset))
-    });
-    run_with(spec, copilot.as_mut(), tick)
+        )?),
+    };
+    Ok(run_with(spec, copilot.as_mut(), tick)?)
 }
 
 /// [`run`] with a copilot built by the caller (other hyperparameters, a pretrained one).
@@ -205,7 +253,7 @@ pub fn run_with(
     };
     let train = Play {
         alpha: spec.copilot.map_or(0.0, |c| c.alpha),
-        train: copilot.is_some(),
+        train: copilot.is_some() && spec.copilot.is_none_or(|c| c.learn),
         calls,
     };
     let mut records = Vec::with_capacity(spec.episodes.min(100_000) as usize);

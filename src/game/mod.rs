@@ -490,10 +490,7 @@ mod tests {
             scene,
             preset: Preset::Paper,
             pilot,
-            copilot: Some(CopilotSpec {
-                alpha: 0.5,
-                pilot_input: true,
-            }),
+            copilot: Some(CopilotSpec::raw(0.5)),
             episodes,
             steps: None,
             seed,

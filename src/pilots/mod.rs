@@ -4,6 +4,7 @@
 //! Contract: a pilot sees the observation and the goal and returns an action index of the
 //! scene's action space. Any randomness comes from a generator it was given a seed for.
 
+pub mod decoding;
 pub mod heuristic;
 pub mod optimal;
 pub mod simulated;

@@ -198,6 +198,13 @@ pub trait Env {
     /// The private information pilots may use: lander `[pad centre x, normalised]`; quadrotor
     /// `[cos, sin]` of the bearing from the drone to the target object.
     fn goal(&self) -> Vec<f32>;
+    /// The goal's shaping potential at an observation for a goal of [`Env::goal`]'s layout,
+    /// whichever goal that is: a step's `goal_shaping` is its difference for the true goal.
+    /// A goal decoder's copilot shapes its reward with it for the goal it believes in.
+    /// `None` where the scene's goal has no such potential.
+    fn goal_potential(&self, _obs: &[f32], _goal: &[f32]) -> Option<f32> {
+        None
+    }
     /// Ticks since reset.
     fn steps(&self) -> u32;
     fn outcome(&self) -> Option<Outcome>;

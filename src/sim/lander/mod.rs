@@ -370,6 +370,13 @@ impl Env for Lander {
         vec![self.pad_center_norm]
     }
 
+    fn goal_potential(&self, obs: &[f32], goal: &[f32]) -> Option<f32> {
+        match (obs.len(), goal) {
+            (8, &[pad]) => Some(self.goal_potential_at(obs, pad)),
+            _ => None,
+        }
+    }
+
     fn steps(&self) -> u32 {
         self.steps
     }

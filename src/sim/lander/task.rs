@@ -13,6 +13,20 @@ use super::physics::Contacts;
 use super::*;
 
 impl Lander {
+    /// The goal's shaping potential at observation `s` for a pad centred at `pad` (the goal
+    /// slot's normalised x): minus 100 times the distance to the pad, plus, under the
+    /// authors' rules, the leg-contact term the general shaping leaves out.
+    pub(super) fn goal_potential_at(&self, s: &[f32], pad: f32) -> f32 {
+        // `s[0] - 0.0` is `s[0]` bit for bit, so Gymnasium's task keeps its figures.
+        let pad_dx = s[0] - pad;
+        let distance = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
+        if self.cfg.authors_rules() {
+            distance + (10.0 * s[6] + 10.0 * s[7])
+        } else {
+            distance
+        }
+    }
+
     pub(super) fn score(&mut self, contacts: Contacts, push: &Push) -> Reward {
         let (hull_contact, leg_contact) = (contacts.hull, contacts.legs);
         let (m_power, s_power) = (push.main_power, push.side_power);
@@ -52,17 +66,12 @@ impl Lander {
         } else {
             motion + 10.0 * s[6] + 10.0 * s[7]
         };
-        let pad_dx = match self.cfg.task {
-            LanderTask::Gym => s[0],
+        let pad = match self.cfg.task {
+            LanderTask::Gym => 0.0,
             // The paper's pad moves; distance shaping is measured to it.
-            LanderTask::Paper => s[0] - self.pad_center_norm,
+            LanderTask::Paper => self.pad_center_norm,
         };
-        let distance = -100.0 * libm::sqrtf(pad_dx * pad_dx + s[1] * s[1]);
-        let goal_shaping = if authors {
-            distance + (10.0 * s[6] + 10.0 * s[7])
-        } else {
-            distance
-        };
+        let goal_shaping = self.goal_potential_at(s, pad);
         let mut reward = Reward {
             general: self.prev_shaping.map_or(0.0, |prev| shaping - prev)
                 - 0.30 * m_power

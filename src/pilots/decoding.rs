@@ -1,0 +1,253 @@
+//! What a copilot is told of its pilot (the paper's section 4), and the copilots built for
+//! each choice: the raw action embedding (no pilot model), or a goal decoded by Bayesian
+//! inference with the optimal pilot as the known user model.
+//!
+//! Contract: [`assisted_copilot`] is the one constructor the CLI, the experiments and the
+//! page use for an assisted copilot, so a decoder is wired the same way everywhere. The
+//! Bayesian decoder's user model is the preset's shipped optimal pilot; its candidate goals
+//! are the scene's finite goal set (the lander's nine pad places). A warm start copies that
+//! pilot's goal-conditioned network into the copilot, whose decoded input has the same layout.
+
+use core::fmt;
+use core::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::OptimalPilot;
+use crate::agent::copilot::{Copilot, PilotInput};
+use crate::agent::decoder::BayesGoalDecoder;
+use crate::agent::dqn::DqnConfig;
+use crate::agent::sharing::SharingRule;
+use crate::sim::{Preset, SceneKind};
+
+/// How the copilot learns of the pilot's intent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecoderKind {
+    /// A one-hot of the pilot's action (the paper's main setting and its user study).
+    #[default]
+    Raw,
+    /// The most probable goal under a known pilot model (Bayesian goal inference).
+    Bayes,
+}
+
+impl DecoderKind {
+    pub const ALL: [DecoderKind; 2] = [DecoderKind::Raw, DecoderKind::Bayes];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DecoderKind::Raw => "raw",
+            DecoderKind::Bayes => "bayes",
+        }
+    }
+}
+
+impl fmt::Display for DecoderKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum DecodingError {
+    #[error("unknown decoder '{0}' (raw or bayes)")]
+    Unknown(String),
+    #[error(
+        "the Bayesian decoder needs a fixed set of candidate goals; the {0} scene's goal (a bearing from the drone) has none"
+    )]
+    NoGoalSet(&'static str),
+    #[error(
+        "a warm start needs a decoded goal: the raw copilot's input is not the pilot network's"
+    )]
+    WarmStartNeedsGoal,
+    #[error("beta must be a finite number >= 0, not {0}")]
+    Beta(f32),
+    #[error("{0}")]
+    Network(String),
+}
+
+impl FromStr for DecoderKind {
+    type Err = DecodingError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        DecoderKind::ALL
+            .into_iter()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| DecodingError::Unknown(s.to_string()))
+    }
+}
+
+/// The decoder's rationality: how sharply the pilot model prefers its best action. Chosen
+/// on held-out episodes (`sa choose-beta`, docs/results.md): the authors used 1000.
+pub const DEFAULT_BETA: f32 = 3.0;
+
+/// The goals a Bayesian decoder weighs: the lander's nine pad places, as the goal slot holds
+/// them (the pad centre, normalised to the half-width: chunk k of 1..=9 is k / 5 - 1).
+pub fn goal_candidates(scene: SceneKind) -> Result<Vec<Vec<f32>>, DecodingError> {
+    match scene {
+        SceneKind::Lander => Ok((1..=9).map(|k| vec![k as f32 / 5.0 - 1.0]).collect()),
+        SceneKind::Quadrotor => Err(DecodingError::NoGoalSet(scene.name())),
+    }
+}
+
+/// The Bayesian decoder for a scene under a preset: the preset's optimal pilot as the model.
+pub fn bayes_decoder(
+    scene: SceneKind,
+    preset: Preset,
+    beta: f32,
+) -> Result<BayesGoalDecoder, DecodingError> {
+    if !beta.is_finite() || beta < 0.0 {
+        return Err(DecodingError::Beta(beta));
+    }
+    let candidates = goal_candidates(scene)?;
+    let pilot = OptimalPilot::shipped_for(scene, preset);
+    BayesGoalDecoder::new(
+        pilot.network().dqn.q.clone(),
+        scene.spec().obs_dim,
+        candidates,
+        beta,
+    )
+    .ok_or_else(|| DecodingError::Network("the pilot network does not take [obs; goal]".into()))
+}
+
+/// What an assisted copilot is built from, beside its learner's settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CopilotPlan {
+    pub decoder: DecoderKind,
+    pub beta: f32,
+    /// Start from the optimal pilot's goal-conditioned weights (decoded goals only).
+    pub warm_start: bool,
+    /// Learn with the shaping of the decoded goal (see `Copilot::shaping_goal`).
+    #[serde(default = "yes")]
+    pub decoded_shaping: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for CopilotPlan {
+    fn default() -> Self {
+        CopilotPlan {
+            decoder: DecoderKind::Raw,
+            beta: DEFAULT_BETA,
+            warm_start: false,
+            decoded_shaping: true,
+        }
+    }
+}
+
+/// An assisted copilot for a scene under a preset (see the module contract); the sharing
+/// rule is the preset's.
+pub fn assisted_copilot(
+    scene: SceneKind,
+    preset: Preset,
+    plan: CopilotPlan,
+    cfg: DqnConfig,
+    seed: u64,
+) -> Result<Copilot, DecodingError> {
+    let spec = scene.spec();
+    let copilot = match plan.decoder {
+        DecoderKind::Raw if plan.warm_start => return Err(DecodingError::WarmStartNeedsGoal),
+        DecoderKind::Raw => Copilot::new(spec.obs_dim, spec.actions, PilotInput::OneHot, cfg, seed),
+        DecoderKind::Bayes => {
+            let decoder = bayes_decoder(scene, preset, plan.beta)?;
+            let mut c = Copilot::new(
+                spec.obs_dim,
+                spec.actions,
+                PilotInput::Decoded { dim: spec.goal_dim },
+                cfg,
+                seed,
+            )
+            .with_decoder(Box::new(decoder));
+            c.shape_decoded = plan.decoded_shaping;
+            if plan.warm_start {
+                c.warm_start_from(OptimalPilot::shipped_for(scene, preset).network())
+                    .map_err(DecodingError::Network)?;
+            }
+            c
+        }
+    };
+    Ok(copilot.with_sharing(SharingRule::of(preset)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::decoder::GoalDecoder;
+    use crate::pilots::{Pilot, PilotKind};
+    use crate::sim::make_env_for;
+
+    #[test]
+    fn the_candidates_are_the_pads_the_lander_draws() {
+        let c = goal_candidates(SceneKind::Lander).unwrap();
+        let mut env = make_env_for(SceneKind::Lander, Preset::Paper);
+        for seed in 0..40 {
+            env.reset(seed);
+            let g = env.goal();
+            assert!(
+                c.iter().any(|x| (x[0] - g[0]).abs() < 1e-6),
+                "pad {g:?} of seed {seed} is not a candidate"
+            );
+        }
+        assert!(goal_candidates(SceneKind::Quadrotor).is_err());
+    }
+
+    /// The decoder, shown the optimal pilot flying, ends most episodes on the true pad.
+    #[test]
+    fn the_bayes_decoder_finds_the_optimal_pilots_pad() {
+        let scene = SceneKind::Lander;
+        let mut env = make_env_for(scene, Preset::Paper);
+        let mut pilot = PilotKind::Optimal.make_for(scene, Preset::Paper).unwrap();
+        let mut d = bayes_decoder(scene, Preset::Paper, DEFAULT_BETA).unwrap();
+        let space = scene.spec().actions;
+        let mut right = 0;
+        for seed in 0..10 {
+            let mut obs = env.reset(500 + seed);
+            pilot.reset(seed);
+            d.reset();
+            let goal = env.goal();
+            for _ in 0..100 {
+                let a = pilot.act(&obs, &goal, space);
+                d.observe(&obs, a);
+                let s = env.step(a);
+                obs = s.obs;
+                if s.outcome.is_some() {
+                    break;
+                }
+            }
+            right += usize::from((d.estimate()[0] - goal[0]).abs() < 1e-6);
+        }
+        assert!(
+            right >= 7,
+            "the MAP pad was right in {right} of 10 episodes"
+        );
+    }
+
+    #[test]
+    fn a_warm_started_copilot_acts_as_the_pilot_on_the_true_goal() {
+        let scene = SceneKind::Lander;
+        let plan = CopilotPlan {
+            decoder: DecoderKind::Bayes,
+            warm_start: true,
+            ..CopilotPlan::default()
+        };
+        let c = assisted_copilot(scene, Preset::Paper, plan, DqnConfig::default(), 0).unwrap();
+        let p = OptimalPilot::shipped(scene);
+        assert_eq!(c.dqn.q.params(), p.network().dqn.q.params());
+        assert_eq!(c.input_mode, PilotInput::Decoded { dim: 1 });
+        let raw_warm = CopilotPlan {
+            warm_start: true,
+            ..CopilotPlan::default()
+        };
+        assert_eq!(
+            assisted_copilot(scene, Preset::Paper, raw_warm, DqnConfig::default(), 0).err(),
+            Some(DecodingError::WarmStartNeedsGoal)
+        );
+        assert!(bayes_decoder(scene, Preset::Paper, f32::NAN).is_err());
+        assert_eq!(
+            "lstm".parse::<DecoderKind>(),
+            Err(DecodingError::Unknown("lstm".into()))
+        );
+    }
+}
