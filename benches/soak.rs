@@ -116,6 +116,10 @@ fn soak(
     let mut worst_at = String::new();
     let mut lowest_to_go = f32::INFINITY;
     let mut rewards: Vec<f32> = Vec::with_capacity(1000);
+    let mut ceilings: Vec<f32> = Vec::with_capacity(1000);
+    // The ceiling checked against what happened: no discounted return-to-go the run has had
+    // may exceed its state's ceiling, or the bound itself is wrong.
+    let mut realised_excess = f32::NEG_INFINITY;
     let mut reported_full = false;
     let start = Instant::now();
     for ep in 0..episodes {
@@ -123,6 +127,7 @@ fn soak(
         let mut e = Episode::begin(env.as_mut(), ep, s);
         pilot.reset(s);
         rewards.clear();
+        ceilings.clear();
         while e.outcome().is_none() {
             let goal = env.goal();
             let shown = twice.then(|| pilot.act(e.obs(), &goal, spec.actions));
@@ -131,6 +136,7 @@ fn soak(
             let q = copilot.dqn.q_values(&input);
             let ceiling = q_ceiling(e.obs(), preset);
             highest_ceiling = highest_ceiling.max(ceiling);
+            ceilings.push(ceiling);
             states += 1;
             states_over += u64::from(q.iter().any(|&v| v - ceiling > Q_MARGIN));
             for &v in &q {
@@ -167,10 +173,13 @@ fn soak(
                 break;
             }
         }
-        let mut to_go = 0.0f32;
-        for r in rewards.iter().rev() {
+        let (mut to_go, mut discounted) = (0.0f32, 0.0f32);
+        let gamma = copilot.dqn.cfg.gamma;
+        for (r, c) in rewards.iter().zip(&ceilings).rev() {
             to_go += r;
+            discounted = r + gamma * discounted;
             lowest_to_go = lowest_to_go.min(to_go);
+            realised_excess = realised_excess.max(discounted - c);
         }
         copilot.train_after_episode(env.steps() as usize);
         crashes.push(e.outcome().is_some_and(|o| o.is_crash()));
@@ -199,6 +208,14 @@ fn soak(
     lines.push(format!(
         "{name}: Q at most {highest_q:.1}, the largest return a state of the run allows {highest_ceiling:.1}; largest excess over a state's own ceiling {worst_excess:.1}, at {worst_at}"
     ));
+    lines.push(format!(
+        "{name}: realised discounted returns-to-go are at most {realised_excess:.2} from their state's ceiling (must be <= 0)"
+    ));
+    if realised_excess > 1e-2 {
+        failures.push(format!(
+            "a realised return exceeded its state's ceiling by {realised_excess:.3}: the bound is wrong"
+        ));
+    }
     let over_share = states_over as f64 / states.max(1) as f64;
     lines.push(format!(
         "{name}: {states_over} of {states} states ({over_share:.5}) valued above their own ceiling by more than {Q_MARGIN} (allowed share {Q_OVER_SHARE})"

@@ -8,6 +8,7 @@
 //! no randomness, and the transcendental functions come from `libm`, so a posterior is the
 //! same bit for bit natively and in the browser.
 
+use super::lstm::{Lstm, LstmState};
 use super::mlp::{Mlp, Workspace};
 
 /// The copilot's source of a goal estimate (see the module contract).
@@ -150,6 +151,72 @@ impl GoalDecoder for BayesGoalDecoder {
     }
 }
 
+/// Supervised goal prediction with a known goal space: an LSTM over the sequence of
+/// (observation, one-hot of the pilot's action) whose read-out at every step is its estimate
+/// of the goal, trained beforehand on pilot rollouts (`sa train-goal-decoder`).
+#[derive(Clone, Debug)]
+pub struct LstmGoalDecoder {
+    net: Lstm,
+    obs_dim: usize,
+    n_actions: usize,
+    state: LstmState,
+    x: Vec<f32>,
+    estimate: Vec<f32>,
+}
+
+impl LstmGoalDecoder {
+    /// `None` unless the network's input is `obs_dim + n_actions` wide.
+    pub fn new(net: Lstm, obs_dim: usize, n_actions: usize) -> Option<Self> {
+        let (input, _, _) = net.sizes();
+        if input != obs_dim + n_actions {
+            return None;
+        }
+        let state = net.zero_state();
+        let mut estimate = Vec::new();
+        net.read_out(&state.h, &mut estimate);
+        Some(LstmGoalDecoder {
+            net,
+            obs_dim,
+            n_actions,
+            state,
+            x: Vec::with_capacity(input),
+            estimate,
+        })
+    }
+
+    /// The network's input at one step: the observation and the action's one-hot.
+    pub fn features(obs: &[f32], action: usize, n_actions: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(obs);
+        out.extend((0..n_actions).map(|a| if a == action { 1.0 } else { 0.0 }));
+    }
+
+    pub fn network(&self) -> &Lstm {
+        &self.net
+    }
+}
+
+impl GoalDecoder for LstmGoalDecoder {
+    fn reset(&mut self) {
+        self.state = self.net.zero_state();
+        self.net.read_out(&self.state.h, &mut self.estimate);
+    }
+
+    fn observe(&mut self, obs: &[f32], pilot_action: usize) {
+        debug_assert_eq!(obs.len(), self.obs_dim);
+        Self::features(obs, pilot_action, self.n_actions, &mut self.x);
+        self.net.step(&self.x, &mut self.state, &mut self.estimate);
+    }
+
+    fn estimate(&self) -> &[f32] {
+        &self.estimate
+    }
+
+    fn name(&self) -> &'static str {
+        "lstm"
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,6 +277,27 @@ mod tests {
             d.observe(&[5.0], a);
             assert!(d.posterior().iter().all(|p| p.is_finite()));
         }
+    }
+
+    #[test]
+    fn the_lstm_decoder_steps_its_network_and_forgets_on_reset() {
+        let mut rng = crate::sim::rng::SimRng::new(2);
+        let net = Lstm::new(3, 5, 1, || rng.unit());
+        let mut d = LstmGoalDecoder::new(net.clone(), 1, 2).unwrap();
+        let prior = d.estimate().to_vec();
+        let obs = [[0.5f32], [-0.2], [0.9]];
+        let actions = [1, 0, 1];
+        let mut xs = Vec::new();
+        let mut x = Vec::new();
+        for (o, &a) in obs.iter().zip(&actions) {
+            d.observe(o, a);
+            LstmGoalDecoder::features(o, a, 2, &mut x);
+            xs.extend_from_slice(&x);
+        }
+        assert_eq!(d.estimate(), &net.outputs(&xs)[2..3]);
+        d.reset();
+        assert_eq!(d.estimate(), &prior[..]);
+        assert!(LstmGoalDecoder::new(net, 2, 2).is_none());
     }
 
     #[test]

@@ -7,6 +7,7 @@ pub mod adam;
 pub mod copilot;
 pub mod decoder;
 pub mod dqn;
+pub mod lstm;
 mod kernels;
 pub mod mlp;
 pub mod replay;

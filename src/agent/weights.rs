@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use super::copilot::{Copilot, PilotInput};
 use super::dqn::DqnConfig;
+use super::lstm::{Lstm, tensor_shapes};
 use super::mlp::Mlp;
 use crate::sim::{ActionSpace, SceneSpec};
 
@@ -135,6 +136,105 @@ pub fn save(copilot: &Copilot, scene: &str, seed: u64, alpha: f32) -> (Vec<u8>, 
     info.insert("copilot".to_string(), json.clone());
     let body = safetensors::serialize(views, Some(info)).expect("tensors serialise");
     (body, json)
+}
+
+/// The record of a saved goal decoder (an LSTM, `sa train-goal-decoder`), embedded in its
+/// safetensors body under `goal_decoder`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalDecoderMeta {
+    pub format_version: u32,
+    pub scene: String,
+    pub preset: String,
+    /// The pilot whose rollouts it learned from.
+    pub pilot: String,
+    pub input: usize,
+    pub hidden: usize,
+    pub output: usize,
+    pub episodes: u32,
+    pub epochs: u32,
+    pub seed: u64,
+    /// Mean squared error of the goal estimate over every step of the held-out episodes.
+    pub validation_mse: f32,
+    /// Share of held-out steps whose estimate is nearest the true goal among the candidates.
+    pub validation_nearest: Option<f32>,
+    pub crate_version: String,
+}
+
+/// Serialises a goal decoder: tensors in `nn.LSTM` + `nn.Linear` layout (see
+/// [`super::lstm`]), the record embedded.
+pub fn save_goal_decoder(net: &Lstm, meta: &GoalDecoderMeta) -> Vec<u8> {
+    let (i, h, o) = net.sizes();
+    let json = serde_json::to_string_pretty(meta).expect("metadata serialises");
+    let mut data = Vec::new();
+    let mut at = 0;
+    for (name, shape) in tensor_shapes(i, h, o) {
+        let n: usize = shape.iter().product();
+        let bytes: Vec<u8> = net.params()[at..at + n]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        at += n;
+        data.push((name, shape, bytes));
+    }
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
+        .iter()
+        .map(|(n, shape, bytes)| {
+            (
+                n.to_string(),
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytes)
+                    .expect("shape matches data"),
+            )
+        })
+        .collect();
+    let mut info = hashbrown::HashMap::new();
+    info.insert("goal_decoder".to_string(), json);
+    safetensors::serialize(views, Some(info)).expect("tensors serialise")
+}
+
+/// Reads a goal decoder for `scene` whose input is `input` wide and whose output is the
+/// scene's goal (`output` values); everything is checked before the network is built.
+pub fn load_goal_decoder(
+    body: &[u8],
+    scene: &str,
+    input: usize,
+    output: usize,
+) -> Result<(Lstm, GoalDecoderMeta), WeightsError> {
+    let (_, header) = safetensors::SafeTensors::read_metadata(body)
+        .map_err(|e| WeightsError::Format(e.to_string()))?;
+    let json = header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("goal_decoder"))
+        .ok_or_else(|| WeightsError::Meta("the file holds no goal decoder record".into()))?;
+    let meta: GoalDecoderMeta =
+        serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
+    if meta.format_version != FORMAT_VERSION {
+        return Err(WeightsError::Version {
+            found: meta.format_version,
+        });
+    }
+    if meta.scene != scene {
+        return Err(WeightsError::Scene {
+            expected: scene.into(),
+            found: meta.scene,
+        });
+    }
+    if meta.input != input || meta.output != output || meta.hidden == 0 || meta.hidden > MAX_LAYER_WIDTH {
+        return Err(WeightsError::Architecture {
+            expected: vec![input, 0, output],
+            found: vec![meta.input, meta.hidden, meta.output],
+        });
+    }
+    let st = safetensors::SafeTensors::deserialize(body)
+        .map_err(|e| WeightsError::Format(e.to_string()))?;
+    let mut params = Vec::new();
+    for (name, shape) in tensor_shapes(input, meta.hidden, output) {
+        params.extend(tensor(&st, name, &shape)?);
+    }
+    let net = Lstm::from_params(input, meta.hidden, output, params)
+        .ok_or_else(|| WeightsError::Meta("parameter count".into()))?;
+    Ok((net, meta))
 }
 
 /// Reads one network back from PyTorch's layout into ours, checking shapes and values.
@@ -411,6 +511,46 @@ mod tests {
         // A decoded record cannot be loaded into a one-hot copilot.
         let mut one_hot = copilot(1);
         assert!(load_into(&mut one_hot, "lander", &body, &json).is_err());
+    }
+
+    #[test]
+    fn a_goal_decoder_round_trips_and_a_wrong_one_is_refused() {
+        let mut rng = crate::sim::rng::SimRng::new(4);
+        let net = Lstm::new(14, 8, 1, || rng.unit());
+        let meta = GoalDecoderMeta {
+            format_version: FORMAT_VERSION,
+            scene: "lander".into(),
+            preset: "paper".into(),
+            pilot: "laggy".into(),
+            input: 14,
+            hidden: 8,
+            output: 1,
+            episodes: 3,
+            epochs: 1,
+            seed: 4,
+            validation_mse: 0.5,
+            validation_nearest: Some(0.2),
+            crate_version: "test".into(),
+        };
+        let body = save_goal_decoder(&net, &meta);
+        let (back, m) = load_goal_decoder(&body, "lander", 14, 1).unwrap();
+        assert_eq!(back, net);
+        assert_eq!(m, meta);
+        assert!(matches!(
+            load_goal_decoder(&body, "quadrotor", 14, 1),
+            Err(WeightsError::Scene { .. })
+        ));
+        assert!(matches!(
+            load_goal_decoder(&body, "lander", 14, 2),
+            Err(WeightsError::Architecture { .. })
+        ));
+        assert!(load_goal_decoder(b"junk", "lander", 14, 1).is_err());
+        // A copilot file is not a goal decoder.
+        let (copilot_body, _) = save(&copilot(1), "lander", 1, 0.5);
+        assert!(matches!(
+            load_goal_decoder(&copilot_body, "lander", 14, 1),
+            Err(WeightsError::Meta(_))
+        ));
     }
 
     #[test]

@@ -51,40 +51,58 @@ pub enum ExperimentKind {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Variant {
     Raw,
-    BayesScratch,
-    BayesWarm,
-    BayesFrozen,
+    Scratch(DecoderKind),
+    Warm(DecoderKind),
+    Frozen(DecoderKind),
 }
 
 impl Variant {
-    const ALL: [Variant; 4] = [
+    const ALL: [Variant; 7] = [
         Variant::Raw,
-        Variant::BayesScratch,
-        Variant::BayesWarm,
-        Variant::BayesFrozen,
+        Variant::Scratch(DecoderKind::Bayes),
+        Variant::Warm(DecoderKind::Bayes),
+        Variant::Frozen(DecoderKind::Bayes),
+        Variant::Scratch(DecoderKind::Lstm),
+        Variant::Warm(DecoderKind::Lstm),
+        Variant::Frozen(DecoderKind::Lstm),
     ];
 
-    fn label(self) -> &'static str {
+    /// The name `--variants` takes.
+    fn name(self) -> String {
         match self {
-            Variant::Raw => "raw action, from scratch",
-            Variant::BayesScratch => "Bayesian goal, from scratch",
-            Variant::BayesWarm => "Bayesian goal, warm start, fine-tuned",
-            Variant::BayesFrozen => "Bayesian goal, warm start, not trained",
+            Variant::Raw => "raw".into(),
+            Variant::Scratch(d) => d.name().into(),
+            Variant::Warm(d) => format!("{d}-warm"),
+            Variant::Frozen(d) => format!("{d}-frozen"),
+        }
+    }
+
+    fn label(self) -> String {
+        let goal = |d: DecoderKind| match d {
+            DecoderKind::Bayes => "Bayesian goal",
+            DecoderKind::Lstm => "LSTM goal",
+            DecoderKind::Raw => "raw action",
+        };
+        match self {
+            Variant::Raw => "raw action, from scratch".into(),
+            Variant::Scratch(d) => format!("{}, from scratch", goal(d)),
+            Variant::Warm(d) => format!("{}, warm start, fine-tuned", goal(d)),
+            Variant::Frozen(d) => format!("{}, warm start, not trained", goal(d)),
         }
     }
 
     fn copilot(self, alpha: f32, beta: f32) -> CopilotSpec {
-        let bayes = |warm_start| CopilotPlan {
-            decoder: DecoderKind::Bayes,
+        let plan = |decoder, warm_start| CopilotPlan {
+            decoder,
             beta,
             warm_start,
             ..CopilotPlan::default()
         };
         let (plan, learn) = match self {
             Variant::Raw => (CopilotPlan::default(), true),
-            Variant::BayesScratch => (bayes(false), true),
-            Variant::BayesWarm => (bayes(true), true),
-            Variant::BayesFrozen => (bayes(true), false),
+            Variant::Scratch(d) => (plan(d, false), true),
+            Variant::Warm(d) => (plan(d, true), true),
+            Variant::Frozen(d) => (plan(d, true), false),
         };
         CopilotSpec {
             alpha,
@@ -97,11 +115,31 @@ impl Variant {
     fn of(c: &CopilotSpec) -> Variant {
         match (c.plan.decoder, c.plan.warm_start, c.learn) {
             (DecoderKind::Raw, _, _) => Variant::Raw,
-            (DecoderKind::Bayes, false, _) => Variant::BayesScratch,
-            (DecoderKind::Bayes, true, true) => Variant::BayesWarm,
-            (DecoderKind::Bayes, true, false) => Variant::BayesFrozen,
+            (d, false, _) => Variant::Scratch(d),
+            (d, true, true) => Variant::Warm(d),
+            (d, true, false) => Variant::Frozen(d),
         }
     }
+}
+
+fn parse_variants(s: Option<&str>) -> Result<Vec<Variant>> {
+    let Some(s) = s else {
+        return Ok(Variant::ALL.to_vec());
+    };
+    s.split(',')
+        .map(|n| {
+            let n = n.trim();
+            Variant::ALL
+                .into_iter()
+                .find(|v| v.name() == n)
+                .with_context(|| {
+                    format!(
+                        "unknown variant '{n}' ({})",
+                        Variant::ALL.map(|v| v.name()).join(", ")
+                    )
+                })
+        })
+        .collect()
 }
 
 #[derive(clap::Args)]
@@ -150,6 +188,10 @@ pub struct ExperimentArgs {
     /// The Bayesian decoder's rationality (decoders experiment).
     #[arg(long, default_value_t = DEFAULT_BETA)]
     beta: f32,
+    /// The decoders experiment's copilots, comma-separated (default all): raw, bayes,
+    /// bayes-warm, bayes-frozen, lstm, lstm-warm, lstm-frozen.
+    #[arg(long)]
+    variants: Option<String>,
 }
 
 pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
@@ -184,7 +226,8 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         }
     }
     let seeds: Vec<u64> = (0..a.seeds).map(|k| a.seed + k).collect();
-    let specs = plan(&a, &pilots, &seeds, &alphas);
+    let variants = parse_variants(a.variants.as_deref())?;
+    let specs = plan(&a, &pilots, &seeds, &alphas, &variants);
     let preset = match a.preset {
         Preset::Paper => String::new(),
         p => format!("-{p}"),
@@ -221,7 +264,7 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         ExperimentKind::Table2 => table2(&results, &pilots),
         ExperimentKind::Curves => (json!(null), String::new()),
         ExperimentKind::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
-        ExperimentKind::Decoders => decoders(&results, &pilots, &alphas, tail, &dir)?,
+        ExperimentKind::Decoders => decoders(&results, &pilots, &variants, &alphas, tail, &dir)?,
         ExperimentKind::Tables => {
             let (r1, m1) = table1(&results, &pilots, tail);
             let (r2, m2) = table2(&results, &pilots);
@@ -323,7 +366,13 @@ fn assisted(
 }
 
 /// The runs of an experiment, every seed spelled out.
-fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32]) -> Vec<RunSpec> {
+fn plan(
+    a: &ExperimentArgs,
+    pilots: &[PilotKind],
+    seeds: &[u64],
+    alphas: &[f32],
+    variants: &[Variant],
+) -> Vec<RunSpec> {
     let mut specs = Vec::new();
     for &seed in seeds {
         for &p in pilots {
@@ -342,7 +391,7 @@ fn plan(a: &ExperimentArgs, pilots: &[PilotKind], seeds: &[u64], alphas: &[f32])
                     }
                 }
                 ExperimentKind::Decoders => {
-                    for v in Variant::ALL {
+                    for &v in variants {
                         for &alpha in alphas {
                             specs.push(RunSpec {
                                 copilot: Some(v.copilot(alpha, a.beta)),
@@ -712,13 +761,14 @@ fn alpha_sweep(
 fn decoders(
     results: &[RunResult],
     pilots: &[PilotKind],
+    variants: &[Variant],
     alphas: &[f32],
     tail: usize,
     dir: &Path,
 ) -> Result<(serde_json::Value, String)> {
     let mut groups = Vec::new();
     for &p in pilots {
-        for v in Variant::ALL {
+        for &v in variants {
             groups.push(Group {
                 label: format!("{p}: {}", v.label()),
                 keep: Box::new(move |s: &RunSpec| {

@@ -80,6 +80,9 @@ enum Command {
         #[arg(long)]
         save: std::path::PathBuf,
     },
+    /// Train the supervised goal decoder (an LSTM predicting the goal from the pilot's
+    /// observations and actions) on a simulated pilot's rollouts, and save it.
+    TrainGoalDecoder(train::GoalDecoderArgs),
     /// Reproduce one of the paper's simulation results (tables, curves, alpha sweep).
     Experiment(experiments::ExperimentArgs),
     /// Draw one episode into PNG frames with the page's renderer (offscreen, e.g. lavapipe).
@@ -190,6 +193,7 @@ fn run(cli: Cli) -> Result<()> {
             save,
         } => train::train_pilot(scene, preset, episodes, steps, seed, &save),
         Command::Experiment(args) => experiments::experiment(args),
+        Command::TrainGoalDecoder(args) => train::train_goal_decoder(args),
         Command::Render(args) => render::render(args),
         Command::Hash {
             scene,

@@ -410,3 +410,80 @@ fn rate(records: &[EpisodeRecord], f: impl Fn(&EpisodeRecord) -> bool) -> f64 {
     }
     records.iter().filter(|r| f(r)).count() as f64 / records.len() as f64
 }
+
+#[derive(clap::Args)]
+pub struct GoalDecoderArgs {
+    #[arg(long, default_value = "lander")]
+    scene: SceneKind,
+    #[arg(long, default_value = "paper")]
+    preset: Preset,
+    /// The pilot whose rollouts it learns from (shipped: laggy).
+    #[arg(long, default_value = "laggy")]
+    pilot: PilotKind,
+    /// Training rollouts (the authors: 1,000).
+    #[arg(long, default_value_t = 1000)]
+    episodes: u32,
+    #[arg(long, default_value_t = 30)]
+    epochs: u32,
+    /// LSTM units (the authors: 32).
+    #[arg(long, default_value_t = 32)]
+    hidden: usize,
+    /// Adam's learning rate (the authors: 1e-2).
+    #[arg(long, default_value_t = 1e-2)]
+    lr: f32,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Save as PATH.safetensors (the record embedded) and PATH.json (the shipped ones are
+    /// assets/decoders/SCENE-PILOT).
+    #[arg(long)]
+    save: std::path::PathBuf,
+}
+
+pub fn train_goal_decoder(a: GoalDecoderArgs) -> Result<()> {
+    use shared_autonomy::experiments::goal_decoder::{GoalDecoderTraining, train_goal_decoder};
+    if a.episodes == 0 || a.epochs == 0 || a.hidden == 0 || a.hidden > 1024 {
+        bail!("--episodes and --epochs must be positive, --hidden in 1..=1024");
+    }
+    if !(a.lr.is_finite() && a.lr > 0.0) {
+        bail!("--lr must be a positive number, got {}", a.lr);
+    }
+    let cfg = GoalDecoderTraining {
+        episodes: a.episodes,
+        epochs: a.epochs,
+        hidden: a.hidden,
+        lr: a.lr,
+        seed: a.seed,
+        ..GoalDecoderTraining::default()
+    };
+    let start = std::time::Instant::now();
+    let (net, meta) = train_goal_decoder(a.scene, a.preset, a.pilot, cfg, |epoch, mse, nearest| {
+        eprintln!(
+            "epoch {epoch:>3}: held-out mean squared error {mse:.4}{}, {:.0} s",
+            nearest
+                .map(|n| format!(", estimate nearest the true pad at {n:.3} of steps"))
+                .unwrap_or_default(),
+            start.elapsed().as_secs_f64()
+        );
+    })?;
+    let body = weights::save_goal_decoder(&net, &meta);
+    let (st, js) = (a.save.with_extension("safetensors"), a.save.with_extension("json"));
+    if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
+    std::fs::write(&js, serde_json::to_string_pretty(&meta)?)
+        .with_context(|| format!("writing {}", js.display()))?;
+    println!(
+        "goal decoder for the {} pilot ({} scene, {} preset): held-out mean squared error {:.4}{}; saved {} in {:.0} s",
+        a.pilot,
+        a.scene.name(),
+        a.preset,
+        meta.validation_mse,
+        meta.validation_nearest
+            .map(|n| format!(", nearest the true pad at {n:.3} of steps"))
+            .unwrap_or_default(),
+        st.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

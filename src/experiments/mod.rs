@@ -4,6 +4,7 @@
 //! Contract: every episode is played by [`crate::episode::run_episode`], the step the page
 //! uses too; a run is deterministic for its spec.
 
+pub mod goal_decoder;
 pub mod speed;
 
 use serde::{Deserialize, Serialize};

@@ -212,6 +212,19 @@ impl Game {
         self.paused_between > 0.0 && self.pending_updates == 0
     }
 
+    /// The copilot's belief over candidate goals, when its decoder keeps one: each
+    /// candidate's first value (the lander's pad x) and its probability. For display only.
+    pub fn belief(&self) -> Option<Vec<(f32, f64)>> {
+        let (candidates, probs) = self.copilot.decoder.as_ref()?.belief()?;
+        Some(
+            candidates
+                .iter()
+                .zip(probs)
+                .filter_map(|(c, p)| Some((*c.first()?, p)))
+                .collect(),
+        )
+    }
+
     pub fn training(&self) -> TrainStatus {
         TrainStatus {
             pending: self.pending_updates,

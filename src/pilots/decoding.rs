@@ -1,12 +1,15 @@
 //! What a copilot is told of its pilot (the paper's section 4), and the copilots built for
-//! each choice: the raw action embedding (no pilot model), or a goal decoded by Bayesian
-//! inference with the optimal pilot as the known user model.
+//! each choice: the raw action embedding (no pilot model), a goal decoded by Bayesian
+//! inference with the optimal pilot as the known user model, or a goal predicted by an LSTM
+//! trained on the pilot's rollouts (known goal space).
 //!
 //! Contract: [`assisted_copilot`] is the one constructor the CLI, the experiments and the
 //! page use for an assisted copilot, so a decoder is wired the same way everywhere. The
 //! Bayesian decoder's user model is the preset's shipped optimal pilot; its candidate goals
 //! are the scene's finite goal set (the lander's nine pad places). A warm start copies that
 //! pilot's goal-conditioned network into the copilot, whose decoded input has the same layout.
+//! The LSTM decoders ship in `assets/decoders/` (`sa train-goal-decoder`), one per scene for
+//! its laggy pilot (and the lander's under the authors' preset), compiled in.
 
 use core::fmt;
 use core::str::FromStr;
@@ -16,7 +19,8 @@ use thiserror::Error;
 
 use super::OptimalPilot;
 use crate::agent::copilot::{Copilot, PilotInput};
-use crate::agent::decoder::BayesGoalDecoder;
+use crate::agent::decoder::{BayesGoalDecoder, GoalDecoder, LstmGoalDecoder};
+use crate::agent::weights::{self, WeightsError};
 use crate::agent::dqn::DqnConfig;
 use crate::agent::sharing::SharingRule;
 use crate::sim::{Preset, SceneKind};
@@ -30,15 +34,18 @@ pub enum DecoderKind {
     Raw,
     /// The most probable goal under a known pilot model (Bayesian goal inference).
     Bayes,
+    /// The goal an LSTM predicts from the pilot's observations and actions so far.
+    Lstm,
 }
 
 impl DecoderKind {
-    pub const ALL: [DecoderKind; 2] = [DecoderKind::Raw, DecoderKind::Bayes];
+    pub const ALL: [DecoderKind; 3] = [DecoderKind::Raw, DecoderKind::Bayes, DecoderKind::Lstm];
 
     pub fn name(self) -> &'static str {
         match self {
             DecoderKind::Raw => "raw",
             DecoderKind::Bayes => "bayes",
+            DecoderKind::Lstm => "lstm",
         }
     }
 }
@@ -51,7 +58,7 @@ impl fmt::Display for DecoderKind {
 
 #[derive(Debug, Error, PartialEq)]
 pub enum DecodingError {
-    #[error("unknown decoder '{0}' (raw or bayes)")]
+    #[error("unknown decoder '{0}' (raw, bayes or lstm)")]
     Unknown(String),
     #[error(
         "the Bayesian decoder needs a fixed set of candidate goals; the {0} scene's goal (a bearing from the drone) has none"
@@ -63,8 +70,15 @@ pub enum DecodingError {
     WarmStartNeedsGoal,
     #[error("beta must be a finite number >= 0, not {0}")]
     Beta(f32),
+    #[error("this copilot reads {found}, not what the {decoder} decoder gives")]
+    Mismatch {
+        decoder: &'static str,
+        found: &'static str,
+    },
     #[error("{0}")]
     Network(String),
+    #[error("the shipped goal decoder does not load: {0}")]
+    Weights(#[from] WeightsError),
 }
 
 impl FromStr for DecoderKind {
@@ -110,6 +124,43 @@ pub fn bayes_decoder(
     .ok_or_else(|| DecodingError::Network("the pilot network does not take [obs; goal]".into()))
 }
 
+const LSTM_LANDER: &[u8] = include_bytes!("../../assets/decoders/lander-laggy.safetensors");
+const LSTM_LANDER_AUTHORS: &[u8] =
+    include_bytes!("../../assets/decoders/lander-laggy-authors.safetensors");
+const LSTM_QUADROTOR: &[u8] = include_bytes!("../../assets/decoders/quadrotor-laggy.safetensors");
+
+/// The shipped LSTM goal decoder for a scene under a preset (trained on its laggy pilot).
+pub fn lstm_decoder(scene: SceneKind, preset: Preset) -> Result<LstmGoalDecoder, DecodingError> {
+    let body = match (scene, preset) {
+        (SceneKind::Lander, Preset::Paper) => LSTM_LANDER,
+        (SceneKind::Lander, Preset::Authors) => LSTM_LANDER_AUTHORS,
+        (SceneKind::Quadrotor, _) => LSTM_QUADROTOR,
+    };
+    let spec = scene.spec();
+    let (net, _) = weights::load_goal_decoder(
+        body,
+        scene.name(),
+        spec.obs_dim + spec.actions.len(),
+        spec.goal_dim,
+    )?;
+    LstmGoalDecoder::new(net, spec.obs_dim, spec.actions.len())
+        .ok_or_else(|| DecodingError::Network("the goal decoder's input size".into()))
+}
+
+/// The decoder a plan names (`None` for the raw embedding).
+fn make_decoder(
+    scene: SceneKind,
+    preset: Preset,
+    decoder: DecoderKind,
+    beta: f32,
+) -> Result<Option<Box<dyn GoalDecoder>>, DecodingError> {
+    Ok(match decoder {
+        DecoderKind::Raw => None,
+        DecoderKind::Bayes => Some(Box::new(bayes_decoder(scene, preset, beta)?)),
+        DecoderKind::Lstm => Some(Box::new(lstm_decoder(scene, preset)?)),
+    })
+}
+
 /// What an assisted copilot is built from, beside its learner's settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CopilotPlan {
@@ -137,6 +188,38 @@ impl Default for CopilotPlan {
     }
 }
 
+/// A loaded copilot made ready for a decoder: a decoded one gets the decoder (saved files
+/// hold the network, not the decoder), a raw one is checked to read the one-hot. Refused
+/// when the copilot's input is not the decoder's.
+pub fn attach_decoder(
+    copilot: Copilot,
+    scene: SceneKind,
+    preset: Preset,
+    decoder: DecoderKind,
+    beta: f32,
+) -> Result<Copilot, DecodingError> {
+    match (decoder, copilot.input_mode) {
+        (DecoderKind::Raw, PilotInput::OneHot) => Ok(copilot),
+        (DecoderKind::Bayes | DecoderKind::Lstm, PilotInput::Decoded { dim })
+            if dim == scene.spec().goal_dim =>
+        {
+            let d = make_decoder(scene, preset, decoder, beta)?.expect("a decoder");
+            let mut c = copilot.with_decoder(d);
+            c.shape_decoded = true;
+            Ok(c)
+        }
+        (d, input) => Err(DecodingError::Mismatch {
+            decoder: d.name(),
+            found: match input {
+                PilotInput::OneHot => "the pilot's raw action",
+                PilotInput::None => "nothing of the pilot",
+                PilotInput::Goal { .. } => "the true goal",
+                PilotInput::Decoded { .. } => "a decoded goal",
+            },
+        }),
+    }
+}
+
 /// An assisted copilot for a scene under a preset (see the module contract); the sharing
 /// rule is the preset's.
 pub fn assisted_copilot(
@@ -150,8 +233,8 @@ pub fn assisted_copilot(
     let copilot = match plan.decoder {
         DecoderKind::Raw if plan.warm_start => return Err(DecodingError::WarmStartNeedsGoal),
         DecoderKind::Raw => Copilot::new(spec.obs_dim, spec.actions, PilotInput::OneHot, cfg, seed),
-        DecoderKind::Bayes => {
-            let decoder = bayes_decoder(scene, preset, plan.beta)?;
+        DecoderKind::Bayes | DecoderKind::Lstm => {
+            let decoder = make_decoder(scene, preset, plan.decoder, plan.beta)?.expect("a decoder");
             let mut c = Copilot::new(
                 spec.obs_dim,
                 spec.actions,
@@ -159,7 +242,7 @@ pub fn assisted_copilot(
                 cfg,
                 seed,
             )
-            .with_decoder(Box::new(decoder));
+            .with_decoder(decoder);
             c.shape_decoded = plan.decoded_shaping;
             if plan.warm_start {
                 c.warm_start_from(OptimalPilot::shipped_for(scene, preset).network())
@@ -225,6 +308,43 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_lstm_decoders_load_and_estimate_the_lander_pad_from_its_flight() {
+        for (scene, preset) in [
+            (SceneKind::Lander, Preset::Paper),
+            (SceneKind::Lander, Preset::Authors),
+            (SceneKind::Quadrotor, Preset::Paper),
+        ] {
+            let d = lstm_decoder(scene, preset).unwrap();
+            assert_eq!(d.estimate().len(), scene.spec().goal_dim);
+        }
+        // Flown by the laggy pilot it was trained on, the estimate ends nearer the true pad
+        // than guessing the middle would, on most episodes.
+        let scene = SceneKind::Lander;
+        let mut env = make_env_for(scene, Preset::Paper);
+        let mut pilot = PilotKind::Laggy.make_for(scene, Preset::Paper).unwrap();
+        let mut d = lstm_decoder(scene, Preset::Paper).unwrap();
+        let (mut err, mut middle) = (0.0f32, 0.0f32);
+        for seed in 0..20 {
+            let mut obs = env.reset(900 + seed);
+            pilot.reset(seed);
+            d.reset();
+            let goal = env.goal();
+            for _ in 0..150 {
+                let a = pilot.act(&obs, &goal, scene.spec().actions);
+                d.observe(&obs, a);
+                let s = env.step(a);
+                obs = s.obs;
+                if s.outcome.is_some() {
+                    break;
+                }
+            }
+            err += (d.estimate()[0] - goal[0]).powi(2);
+            middle += goal[0].powi(2);
+        }
+        assert!(err < 0.6 * middle, "squared error {err} against the middle's {middle}");
+    }
+
+    #[test]
     fn a_warm_started_copilot_acts_as_the_pilot_on_the_true_goal() {
         let scene = SceneKind::Lander;
         let plan = CopilotPlan {
@@ -245,9 +365,16 @@ mod tests {
             Some(DecodingError::WarmStartNeedsGoal)
         );
         assert!(bayes_decoder(scene, Preset::Paper, f32::NAN).is_err());
+        // A saved decoded copilot gets its decoder back; the wrong decoder is refused.
+        let back = attach_decoder(c, scene, Preset::Paper, DecoderKind::Bayes, 3.0).unwrap();
+        assert!(back.decoder.is_some() && back.shape_decoded);
+        assert!(matches!(
+            attach_decoder(back, scene, Preset::Paper, DecoderKind::Raw, 3.0),
+            Err(DecodingError::Mismatch { .. })
+        ));
         assert_eq!(
-            "lstm".parse::<DecoderKind>(),
-            Err(DecodingError::Unknown("lstm".into()))
+            "gru".parse::<DecoderKind>(),
+            Err(DecodingError::Unknown("gru".into()))
         );
     }
 }

@@ -212,6 +212,56 @@ pub fn draw(view: &SceneView, exhaust: Option<&Exhaust>, width: u32, height: u32
     }
 }
 
+/// The copilot's belief about the goal, for the researcher's eye: one faint marker on the
+/// terrain at each candidate pad (the goal slot's normalised x), as opaque as it is
+/// probable. Drawn over a frame already made by [`draw`]; the lander only (the quadrotor's
+/// goal has no candidate set), so other views are left as they are.
+pub fn draw_belief(
+    frame: &mut Frame,
+    view: &SceneView,
+    belief: &[(f32, f64)],
+    width: u32,
+    height: u32,
+) {
+    let SceneView::Lander(v) = view else { return };
+    let mut p = Painter {
+        m: Mapper::new(W, H, width, height),
+        out: std::mem::take(&mut frame.vertices),
+    };
+    for &(goal, prob) in belief {
+        let x = (goal + 1.0) * W / 2.0;
+        let y = terrain_height(&v.terrain, x);
+        let a = (prob as f32).clamp(0.0, 1.0);
+        if a < 0.02 {
+            continue;
+        }
+        let (hw, top) = (12.0 / SCALE, y + 36.0 / SCALE);
+        p.convex(
+            &[[x - hw, top], [x + hw, top], [x, y + 4.0 / SCALE]],
+            [BELIEF[0], BELIEF[1], BELIEF[2], 0.15 + 0.6 * a],
+        );
+    }
+    frame.vertices = p.out;
+}
+
+const BELIEF: Rgba = [0.3, 0.9, 1.0, 1.0];
+
+/// The terrain's height at `x`, between its surface points.
+fn terrain_height(terrain: &[[f32; 2]], x: f32) -> f32 {
+    for seg in terrain.windows(2) {
+        let (a, b) = (seg[0], seg[1]);
+        if x >= a[0] && x <= b[0] {
+            let t = if b[0] > a[0] {
+                (x - a[0]) / (b[0] - a[0])
+            } else {
+                0.0
+            };
+            return a[1] + t * (b[1] - a[1]);
+        }
+    }
+    terrain.last().map_or(0.0, |q| q[1])
+}
+
 fn outcome_tint(outcome: Option<Outcome>) -> Rgba {
     match outcome {
         Some(Outcome::Success) => [0.04, 0.18, 0.06, 1.0],
@@ -411,6 +461,38 @@ mod tests {
         assert!((max_y - 400.0 / 600.0).abs() < 1e-4, "{max_y}");
         let max_x = world.iter().map(|p| p[0].abs()).fold(0.0, f32::max);
         assert!((max_x - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn belief_markers_sit_on_the_terrain_and_fade_with_probability() {
+        let mut env = Lander::new(LanderConfig::default());
+        env.reset(3);
+        let view = env.view();
+        let base = draw(&view, None, 600, 400);
+        let mut f = base.clone();
+        // One likely pad, one unlikely, one too unlikely to draw.
+        draw_belief(
+            &mut f,
+            &view,
+            &[(0.0, 0.9), (0.4, 0.1), (-0.8, 0.001)],
+            600,
+            400,
+        );
+        assert_eq!(&f.vertices[..base.vertices.len()], &base.vertices[..]);
+        let added: Vec<&[f32]> = f.vertices[base.vertices.len()..]
+            .chunks_exact(VERTEX_FLOATS)
+            .collect();
+        assert_eq!(added.len(), 6, "two triangles");
+        let (likely, unlikely) = (added[0][5], added[3][5]);
+        assert!(likely > unlikely, "{likely} {unlikely}");
+        // The quadrotor has no candidate set: nothing is drawn.
+        let mut q = Quadrotor::new(QuadrotorConfig::default());
+        q.reset(3);
+        let qv = q.view();
+        let mut qf = draw(&qv, None, 400, 400);
+        let n = qf.vertices.len();
+        draw_belief(&mut qf, &qv, &[(0.0, 1.0)], 400, 400);
+        assert_eq!(qf.vertices.len(), n);
     }
 
     #[test]

@@ -9,5 +9,5 @@ pub mod gpu;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod offscreen;
 
-pub use draw::{Exhaust, Frame, draw};
+pub use draw::{Exhaust, Frame, draw, draw_belief};
 pub use gpu::Renderer;

@@ -17,7 +17,7 @@ use super::gpu::{self, Gpu};
 use super::{now, window};
 use crate::episode::EpisodeRecord;
 use crate::game::{Game, Keys};
-use crate::render::{Exhaust, draw};
+use crate::render::{Exhaust, draw, draw_belief};
 
 /// Milliseconds of training per frame at most: with the frame's own work this stays well
 /// under the 20 ms frame target.
@@ -211,7 +211,11 @@ impl App {
             c.exhaust.update(&view, dt as f32);
         }
         let (w, h) = c.gpu.size();
-        match c.gpu.present(&draw(&view, Some(&c.exhaust), w, h)) {
+        let mut drawn = draw(&view, Some(&c.exhaust), w, h);
+        if let Some(belief) = c.game.belief() {
+            draw_belief(&mut drawn, &view, &belief, w, h);
+        }
+        match c.gpu.present(&drawn) {
             Ok(()) => c.presented += 1,
             Err(why) => c.skipped = why,
         }
@@ -244,6 +248,8 @@ impl App {
             "skipped": c.skipped,
             "canvas": [c.gpu.config.width, c.gpu.config.height],
             "format": format!("{:?} {:?}", c.gpu.config.format, c.gpu.config.alpha_mode),
+            "decoder": g.copilot.decoder.as_ref().map(|d| d.name()),
+            "belief": g.belief(),
         })
         .to_string()
     }

@@ -11,9 +11,13 @@ use std::rc::Rc;
 use super::app::{Ctx, Driver};
 use super::{dom, storage};
 use crate::agent::copilot::Copilot;
+use crate::agent::dqn::DqnConfig;
 use crate::agent::weights;
 use crate::game::{load_copilot, shipped_copilot};
-use crate::sim::SceneKind;
+use crate::pilots::decoding::{
+    CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, attach_decoder,
+};
+use crate::sim::{Preset, SceneKind};
 
 enum Request {
     Export,
@@ -25,27 +29,65 @@ pub struct FreePlay {
     requests: Rc<RefCell<Vec<Request>>>,
     /// The updates count of the copilot last saved in this browser.
     saved_updates: u64,
+    /// What the copilot is told of the pilot, and under which preset's user model.
+    decoder: DecoderKind,
+    preset: Preset,
 }
 
-/// The copilot free play starts from: the one saved in this browser, else the shipped one,
-/// with the words the HUD shows for it.
-pub fn start_copilot(scene: SceneKind) -> (Copilot, &'static str) {
-    const SHIPPED: &str = "shipped (pretrained with the no-op pilot)";
-    match storage::load_copilot(scene) {
-        Ok(Some(c)) => (c, "saved in this browser"),
-        Ok(None) => (shipped_copilot(scene), SHIPPED),
+/// The copilot a fresh start gets: the shipped raw copilot (pretrained with the no-op
+/// pilot), or for a decoder the optimal pilot's network reading the decoded pad, fine-tuned
+/// from there.
+fn fresh_copilot(
+    scene: SceneKind,
+    preset: Preset,
+    decoder: DecoderKind,
+) -> Result<Copilot, String> {
+    match decoder {
+        DecoderKind::Raw => Ok(shipped_copilot(scene)),
+        d => {
+            let plan = CopilotPlan {
+                decoder: d,
+                warm_start: true,
+                ..CopilotPlan::default()
+            };
+            assisted_copilot(scene, preset, plan, DqnConfig::fine_tuning(), 0)
+                .map_err(|e| e.to_string())
+        }
+    }
+}
+
+/// The copilot free play starts from: the one saved in this browser for this decoder, else a
+/// fresh one, with the words the HUD shows for it.
+pub fn start_copilot(
+    scene: SceneKind,
+    preset: Preset,
+    decoder: DecoderKind,
+) -> Result<(Copilot, &'static str), String> {
+    let fresh = match decoder {
+        DecoderKind::Raw => "shipped (pretrained with the no-op pilot)",
+        _ => "the optimal pilot's network on the Bayesian decoder's pad",
+    };
+    let stored = storage::load_copilot(scene, decoder).and_then(|c| match c {
+        Some(c) => attach_decoder(c, scene, preset, decoder, DEFAULT_BETA)
+            .map(Some)
+            .map_err(|e| e.to_string()),
+        None => Ok(None),
+    });
+    match stored {
+        Ok(Some(c)) => Ok((c, "saved in this browser")),
+        Ok(None) => Ok((fresh_copilot(scene, preset, decoder)?, fresh)),
         Err(e) => {
             dom::message(&format!(
-                "The copilot saved in this browser could not be read ({e}); using the shipped one."
+                "The copilot saved in this browser could not be read ({e}); starting afresh."
             ));
-            (shipped_copilot(scene), SHIPPED)
+            Ok((fresh_copilot(scene, preset, decoder)?, fresh))
         }
     }
 }
 
 impl FreePlay {
     /// Wires the buttons; `updates` is the starting copilot's count (nothing to save yet).
-    pub fn install(updates: u64) -> Result<FreePlay, String> {
+    pub fn install(updates: u64, preset: Preset, decoder: DecoderKind) -> Result<FreePlay, String> {
         let requests: Rc<RefCell<Vec<Request>>> = Rc::default();
         let q = requests.clone();
         dom::on_click("export", move || q.borrow_mut().push(Request::Export))?;
@@ -58,6 +100,8 @@ impl FreePlay {
         Ok(FreePlay {
             requests,
             saved_updates: updates,
+            decoder,
+            preset,
         })
     }
 }
@@ -76,7 +120,7 @@ fn export(ctx: &Ctx) {
     dom::message(&format!("Exported {stem}.safetensors and {stem}.json."));
 }
 
-fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)]) {
+fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)], preset: Preset, decoder: DecoderKind) {
     let scene = ctx.game.scene;
     let body = files.iter().find(|(n, _)| !n.ends_with(".json"));
     let json = files
@@ -87,10 +131,17 @@ fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)]) {
         dom::error("Choose a .safetensors file (and, optionally, its .json record).");
         return;
     };
-    match load_copilot(scene, body, json.as_deref()) {
+    let loaded = load_copilot(scene, body, json.as_deref())
+        .map_err(|e| e.to_string())
+        .and_then(|c| {
+            attach_decoder(c, scene, preset, decoder, DEFAULT_BETA).map_err(|e| {
+                format!("{e} (this page runs the {decoder} decoder: see its decoder= parameter)")
+            })
+        });
+    match loaded {
         Ok(c) => {
-            ctx.game.copilot = c;
-            storage::save_copilot(scene, &ctx.game.copilot, ctx.game.alpha);
+            ctx.game.copilot = c.with_sharing(ctx.game.copilot.sharing);
+            storage::save_copilot(scene, decoder, &ctx.game.copilot, ctx.game.alpha);
             dom::message(&format!(
                 "Loaded {name}: {} updates.",
                 ctx.game.copilot.dqn.updates
@@ -110,11 +161,16 @@ impl Driver for FreePlay {
                 Request::Export => export(ctx),
                 Request::Reset => {
                     let scene = ctx.game.scene;
-                    storage::forget_copilot(scene);
-                    ctx.game.copilot = shipped_copilot(scene);
-                    dom::message("The copilot is back to the shipped one.");
+                    storage::forget_copilot(scene, self.decoder);
+                    match fresh_copilot(scene, self.preset, self.decoder) {
+                        Ok(c) => {
+                            ctx.game.copilot = c.with_sharing(ctx.game.copilot.sharing);
+                            dom::message("The copilot is back to where it started.");
+                        }
+                        Err(e) => dom::error(&format!("The copilot could not be reset: {e}")),
+                    }
                 }
-                Request::Import(files) => import(ctx, &files),
+                Request::Import(files) => import(ctx, &files, self.preset, self.decoder),
             }
             self.saved_updates = ctx.game.copilot.dqn.updates;
         }
@@ -124,7 +180,12 @@ impl Driver for FreePlay {
         let t = ctx.game.training();
         if t.pending == 0 && t.total_updates != self.saved_updates {
             self.saved_updates = t.total_updates;
-            storage::save_copilot(ctx.game.scene, &ctx.game.copilot, ctx.game.alpha);
+            storage::save_copilot(
+                ctx.game.scene,
+                self.decoder,
+                &ctx.game.copilot,
+                ctx.game.alpha,
+            );
         }
     }
 }

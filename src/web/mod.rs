@@ -22,6 +22,7 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 
 use crate::game::{Game, Mode};
+use crate::pilots::decoding::{DecoderKind, goal_candidates};
 use crate::sim::{Preset, SceneKind};
 
 use app::{App, Driver};
@@ -52,13 +53,16 @@ fn now() -> f64 {
 }
 
 /// Free play's settings, from the URL
-/// (`?scene=lander&preset=paper&mode=human-copilot&alpha=0.6&seed=0`).
+/// (`?scene=lander&preset=paper&mode=human-copilot&alpha=0.6&seed=0&decoder=raw`).
 struct Settings {
     scene: SceneKind,
     preset: Preset,
     mode: Mode,
     alpha: f32,
     seed: u64,
+    /// What the copilot is told of the pilot (`decoder=raw|bayes`, default raw as in the
+    /// paper's user study).
+    decoder: DecoderKind,
 }
 
 fn settings(params: &[(String, String)]) -> Result<Settings, String> {
@@ -97,12 +101,25 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
             .map_err(|_| format!("URL parameter seed: '{s}' is not a whole number"))?,
         None => 0,
     };
+    let decoder = match get("decoder") {
+        Some(d) => {
+            let d = d
+                .parse::<DecoderKind>()
+                .map_err(|e| format!("URL parameter decoder: {e}"))?;
+            if d != DecoderKind::Raw {
+                goal_candidates(scene).map_err(|e| format!("URL parameter decoder: {e}"))?;
+            }
+            d
+        }
+        None => DecoderKind::Raw,
+    };
     Ok(Settings {
         scene,
         preset,
         mode,
         alpha,
         seed,
+        decoder,
     })
 }
 
@@ -132,6 +149,7 @@ async fn run() -> Result<(), String> {
                 mode: Mode::Human,
                 alpha: def.alpha,
                 seed: def.seed,
+                decoder: DecoderKind::Raw,
             }
         }
         None => settings(&params)?,
@@ -146,8 +164,8 @@ async fn run() -> Result<(), String> {
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note)?)),
         None => {
-            let (c, source) = free_play::start_copilot(s.scene);
-            let fp = free_play::FreePlay::install(c.dqn.updates)?;
+            let (c, source) = free_play::start_copilot(s.scene, s.preset, s.decoder)?;
+            let fp = free_play::FreePlay::install(c.dqn.updates, s.preset, s.decoder)?;
             (c, source, Box::new(fp))
         }
     };

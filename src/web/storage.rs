@@ -8,10 +8,15 @@
 use crate::agent::copilot::Copilot;
 use crate::agent::weights;
 use crate::game::load_copilot as load_body;
+use crate::pilots::decoding::DecoderKind;
 use crate::sim::SceneKind;
 
-fn key(scene: SceneKind) -> String {
-    format!("shared-autonomy.copilot.{}", scene.name())
+/// One copilot per scene and decoder (a decoded copilot's network reads another input).
+fn key(scene: SceneKind, decoder: DecoderKind) -> String {
+    match decoder {
+        DecoderKind::Raw => format!("shared-autonomy.copilot.{}", scene.name()),
+        d => format!("shared-autonomy.copilot.{}.{d}", scene.name()),
+    }
 }
 
 fn storage() -> Option<web_sys::Storage> {
@@ -19,10 +24,10 @@ fn storage() -> Option<web_sys::Storage> {
 }
 
 /// Keeps `copilot` in this browser; `alpha` is the one it trained at, recorded in the file.
-pub fn save_copilot(scene: SceneKind, copilot: &Copilot, alpha: f32) {
+pub fn save_copilot(scene: SceneKind, decoder: DecoderKind, copilot: &Copilot, alpha: f32) {
     let (body, _) = weights::save(copilot, scene.name(), 0, alpha);
     let ok = storage().is_some_and(|s| {
-        s.set_item(&key(scene), &crate::base64::encode(&body))
+        s.set_item(&key(scene, decoder), &crate::base64::encode(&body))
             .is_ok()
     });
     if !ok {
@@ -32,8 +37,9 @@ pub fn save_copilot(scene: SceneKind, copilot: &Copilot, alpha: f32) {
     }
 }
 
-pub fn load_copilot(scene: SceneKind) -> Result<Option<Copilot>, String> {
-    let Some(text) = storage().and_then(|s| s.get_item(&key(scene)).ok().flatten()) else {
+/// The stored copilot as saved: the caller attaches a decoder.
+pub fn load_copilot(scene: SceneKind, decoder: DecoderKind) -> Result<Option<Copilot>, String> {
+    let Some(text) = storage().and_then(|s| s.get_item(&key(scene, decoder)).ok().flatten()) else {
         return Ok(None);
     };
     let body = crate::base64::decode(&text).ok_or("stored copilot is not base64")?;
@@ -42,8 +48,8 @@ pub fn load_copilot(scene: SceneKind) -> Result<Option<Copilot>, String> {
         .map_err(|e| e.to_string())
 }
 
-pub fn forget_copilot(scene: SceneKind) {
+pub fn forget_copilot(scene: SceneKind, decoder: DecoderKind) {
     if let Some(s) = storage() {
-        let _ = s.remove_item(&key(scene));
+        let _ = s.remove_item(&key(scene, decoder));
     }
 }

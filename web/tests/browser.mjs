@@ -147,6 +147,25 @@ async function runBackend(backend, base, figures) {
     }
     await page.close();
 
+    // 9. The Bayesian decoder: a simulated laggy pilot with the decoded copilot; the belief
+    // moves off uniform and the frames stay within budget (printed, not timed).
+    page = await open(browser, `${base}?mode=laggy-copilot&decoder=bayes&alpha=0.3&seed=2`, errors);
+    await page.waitForTimeout(1500);
+    s = await state(page);
+    check(s.decoder === 'bayes', `decoder=bayes runs the Bayesian decoder (got ${s.decoder})`);
+    const belief = s.belief || [];
+    const top = Math.max(...belief.map((b) => b[1]));
+    check(belief.length === 9 && top > 1 / 9 + 0.05, `the belief covers the nine pads and has moved (largest ${top.toFixed(3)})`);
+    check(/Bayesian/.test(await page.textContent('#hud-copilot')), 'the HUD names the decoded copilot');
+    const ds = JSON.parse(await page.evaluate(() => window.saFrameStats()));
+    console.log(`  decoder=bayes, ${ds.frames} frames: work p50 ${ds.work_p50_ms.toFixed(2)} ms, p99 ${ds.work_p99_ms.toFixed(2)} ms, max ${ds.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
+    await page.close();
+    const badDecoder = await browser.newPage();
+    await badDecoder.goto(`${base}?scene=quadrotor&decoder=bayes`);
+    await waitFor(badDecoder, () => document.querySelector('#loading.fatal'), 'the error message');
+    check(/decoder/.test(await badDecoder.textContent('#loading')), 'a decoder the scene cannot have is reported');
+    await badDecoder.close();
+
     // 8. A bad URL parameter is named on the page and nothing starts.
     const bad = await browser.newPage();
     await bad.goto(`${base}?alpha=2`);
@@ -154,7 +173,7 @@ async function runBackend(backend, base, figures) {
     check(/alpha/.test(await bad.textContent('#loading')), 'a bad URL parameter is reported');
     await bad.close();
 
-    const unexpected = errors.filter((e) => !/alpha|not loaded|broken/.test(e));
+    const unexpected = errors.filter((e) => !/alpha|decoder|not loaded|broken/.test(e));
     check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
   } finally {
     await browser.close();
