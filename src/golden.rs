@@ -7,7 +7,9 @@
 //! If a deliberate change to the simulation or the learner moves a hash, re-mint the
 //! constants with `sa golden` and commit them with the change that explains why.
 
+use crate::agent::adam::{Adam, clip_grad_norm};
 use crate::agent::dqn::{Dqn, DqnConfig};
+use crate::agent::lstm::Lstm;
 use crate::agent::replay::Transition;
 use crate::sim::hash::{TrajectoryHash, hash_episode};
 use crate::sim::rng::SimRng;
@@ -81,18 +83,48 @@ pub fn learner() -> u64 {
     h.finish()
 }
 
+/// An LSTM goal decoder (14 inputs, 16 units, 1 output) trained 40 Adam steps by
+/// backpropagation through time on 4 seeded 30-step sequences, then its outputs over a fifth
+/// sequence, hashed bit for bit: its gates use `libm`, so native and wasm32 must agree.
+pub fn goal_decoder() -> u64 {
+    let mut rng = SimRng::new(21);
+    let mut net = Lstm::new(14, 16, 1, || rng.unit());
+    let mut seq = || -> (Vec<f32>, Vec<f32>) {
+        let xs = (0..30 * 14).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let ys = (0..30).map(|_| rng.uniform(-0.8, 0.8)).collect();
+        (xs, ys)
+    };
+    let data: Vec<_> = (0..4).map(|_| seq()).collect();
+    let (probe, _) = seq();
+    let mut adam = Adam::new(net.params().len(), 1e-2);
+    let mut grad = vec![0.0; net.params().len()];
+    for step in 0..40 {
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let (xs, ys) = &data[step % data.len()];
+        net.loss_and_grad(xs, ys, &mut grad);
+        clip_grad_norm(&mut grad, 1.0);
+        adam.step(net.params_mut(), &grad);
+    }
+    let mut h = TrajectoryHash::default();
+    h.f32s(&net.outputs(&probe));
+    h.f32s(net.params());
+    h.finish()
+}
+
 pub const LEARNER: u64 = 0x27ca21e3e3670426;
+pub const GOAL_DECODER: u64 = 0xc99c88f57797f76e;
 
 pub const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 pub const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
 pub const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
 
 /// Every golden hash with its name, its value now and the committed one.
-pub fn all() -> [(&'static str, u64, u64); 4] {
+pub fn all() -> [(&'static str, u64, u64); 5] {
     [
         ("PAPER_LANDER", paper_lander(), PAPER_LANDER),
         ("GYM_LANDER_WIND", gym_lander_with_wind(), GYM_LANDER_WIND),
         ("QUADROTOR", quadrotor(), QUADROTOR),
         ("LEARNER", learner(), LEARNER),
+        ("GOAL_DECODER", goal_decoder(), GOAL_DECODER),
     ]
 }

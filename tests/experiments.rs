@@ -168,6 +168,8 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
         vec!["experiment", "decoders", "--scene", "quadrotor"],
         vec!["experiment", "decoders", "--pilots", "laggy,nobody"],
         vec!["experiment", "decoders", "--beta=-3"],
+        vec!["experiment", "decoders", "--variants", "bayes,psychic"],
+        vec!["experiment", "table1", "--alphas", "chosen"],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args(&args)
@@ -203,6 +205,9 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
         "laggy: Bayesian goal, from scratch",
         "laggy: Bayesian goal, warm start, fine-tuned",
         "laggy: Bayesian goal, warm start, not trained",
+        "laggy: LSTM goal, from scratch",
+        "laggy: LSTM goal, warm start, fine-tuned",
+        "laggy: LSTM goal, warm start, not trained",
     ] {
         assert!(stdout.contains(&format!("| {row} |")), "{stdout}");
     }
@@ -216,6 +221,26 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
     }
     let svg = std::fs::read_to_string(dir.join("decoders.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("warm start"));
+    // Each copilot at its documented alpha, a row each.
+    let chosen = tempdir("decoders-chosen");
+    let stdout = experiment(
+        "decoders",
+        "lander",
+        &chosen,
+        &[
+            "--alphas",
+            "chosen",
+            "--variants",
+            "raw,bayes-warm,lstm-frozen",
+        ],
+    );
+    for row in [
+        "| laggy: raw action, from scratch | 0.5 |",
+        "| laggy: Bayesian goal, warm start, fine-tuned | 0.3 |",
+        "| noisy: LSTM goal, warm start, not trained | 0.8 |",
+    ] {
+        assert!(stdout.contains(row), "{row} in {stdout}");
+    }
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {

@@ -3,7 +3,9 @@
 //! wasm-bindgen-test). If a deliberate change moves a hash, `sa golden` prints the new
 //! constants for `src/golden.rs`.
 
-use shared_autonomy::golden::{self, GYM_LANDER_WIND, LEARNER, PAPER_LANDER, QUADROTOR};
+use shared_autonomy::golden::{
+    self, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAPER_LANDER, QUADROTOR,
+};
 
 #[cfg(target_arch = "wasm32")]
 use wasm_bindgen_test::wasm_bindgen_test as test;
@@ -39,6 +41,11 @@ fn golden_quadrotor() {
 #[test]
 fn golden_learner() {
     check("learner", golden::learner(), LEARNER);
+}
+
+#[test]
+fn golden_goal_decoder() {
+    check("goal decoder", golden::goal_decoder(), GOAL_DECODER);
 }
 
 #[test]

@@ -83,7 +83,12 @@ struct Tape {
 impl Lstm {
     /// Sizes and PyTorch's initialisation (every tensor uniform in +-1/sqrt(hidden)) from
     /// `next_unit`, a source of uniform numbers in [0, 1).
-    pub fn new(input: usize, hidden: usize, output: usize, mut next_unit: impl FnMut() -> f32) -> Self {
+    pub fn new(
+        input: usize,
+        hidden: usize,
+        output: usize,
+        mut next_unit: impl FnMut() -> f32,
+    ) -> Self {
         assert!(input > 0 && hidden > 0 && output > 0, "an LSTM needs sizes");
         let bound = 1.0 / (hidden as f32).sqrt();
         let n = layout(input, hidden, output).len;
@@ -97,7 +102,12 @@ impl Lstm {
     }
 
     /// From sizes and parameters in the layout above; `None` if the count is wrong.
-    pub fn from_params(input: usize, hidden: usize, output: usize, params: Vec<f32>) -> Option<Self> {
+    pub fn from_params(
+        input: usize,
+        hidden: usize,
+        output: usize,
+        params: Vec<f32>,
+    ) -> Option<Self> {
         (input > 0 && hidden > 0 && output > 0 && params.len() == layout(input, hidden, output).len)
             .then_some(Lstm {
                 input,
@@ -162,7 +172,12 @@ impl Lstm {
             };
         }
         for k in 0..h_n {
-            let (ig, fg, gg, og) = (gates[k], gates[h_n + k], gates[2 * h_n + k], gates[3 * h_n + k]);
+            let (ig, fg, gg, og) = (
+                gates[k],
+                gates[h_n + k],
+                gates[2 * h_n + k],
+                gates[3 * h_n + k],
+            );
             state.c[k] = fg * state.c[k] + ig * gg;
             tanh_c[k] = libm::tanhf(state.c[k]);
             state.h[k] = og * tanh_c[k];
@@ -248,7 +263,11 @@ impl Lstm {
             let tc = &tape.tanh_c[t * h_n..(t + 1) * h_n];
             for k in 0..h_n {
                 let (ig, fg, gg, og) = (g[k], g[h_n + k], g[2 * h_n + k], g[3 * h_n + k]);
-                let c_prev = if t > 0 { tape.cells[(t - 1) * h_n + k] } else { 0.0 };
+                let c_prev = if t > 0 {
+                    tape.cells[(t - 1) * h_n + k]
+                } else {
+                    0.0
+                };
                 let d_o = dh[k] * tc[k];
                 let dc = dh[k] * og * (1.0 - tc[k] * tc[k]) + dc_next[k];
                 dz[k] = dc * gg * ig * (1.0 - ig);
@@ -309,7 +328,7 @@ mod tests {
         let scale = grad.iter().fold(0.0f32, |m, g| m.max(g.abs()));
         let eps = 1e-2;
         let mut scratch = vec![0.0; grad.len()];
-        for i in 0..grad.len() {
+        for (i, &g) in grad.iter().enumerate() {
             let p0 = lstm.params()[i];
             lstm.params_mut()[i] = p0 + eps;
             let up = lstm.loss_and_grad(&xs, &ys, &mut scratch);
@@ -318,9 +337,8 @@ mod tests {
             lstm.params_mut()[i] = p0;
             let numeric = (up - down) / (2.0 * eps);
             assert!(
-                (numeric - grad[i]).abs() <= 0.02 * scale + 2e-4,
-                "parameter {i}: backprop {} against finite differences {numeric}",
-                grad[i]
+                (numeric - g).abs() <= 0.02 * scale + 2e-4,
+                "parameter {i}: backprop {g} against finite differences {numeric}"
             );
         }
     }

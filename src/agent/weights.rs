@@ -220,7 +220,11 @@ pub fn load_goal_decoder(
             found: meta.scene,
         });
     }
-    if meta.input != input || meta.output != output || meta.hidden == 0 || meta.hidden > MAX_LAYER_WIDTH {
+    if meta.input != input
+        || meta.output != output
+        || meta.hidden == 0
+        || meta.hidden > MAX_LAYER_WIDTH
+    {
         return Err(WeightsError::Architecture {
             expected: vec![input, 0, output],
             found: vec![meta.input, meta.hidden, meta.output],

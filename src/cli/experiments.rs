@@ -21,7 +21,9 @@ use shared_autonomy::episode::EpisodeRecord;
 use shared_autonomy::experiments::{
     BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec, run,
 };
-use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, goal_candidates};
+use shared_autonomy::pilots::decoding::{
+    CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha, goal_candidates,
+};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
 use shared_autonomy::sim::{Preset, SceneKind};
 use shared_autonomy::stats::{band, mean, moving_average, std_err};
@@ -110,6 +112,13 @@ impl Variant {
             plan,
             learn,
         }
+    }
+
+    /// The documented alpha for this copilot with `pilot` (the paper's per pilot otherwise).
+    fn chosen_alpha(self, pilot: PilotKind) -> f32 {
+        let c = self.copilot(0.0, DEFAULT_BETA);
+        chosen_alpha(pilot, c.plan.decoder, c.plan.warm_start, c.learn)
+            .unwrap_or_else(|| pilot.paper_alpha())
     }
 
     fn of(c: &CopilotSpec) -> Variant {
@@ -209,7 +218,16 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
     if a.seeds == 0 || a.episodes == Some(0) || a.eval_episodes == 0 || a.steps == Some(0) {
         bail!("--seeds, --episodes, --steps and --eval-episodes must be positive");
     }
-    let alphas = parse_alphas(&a.alphas)?;
+    // `--alphas chosen`: each pilot and copilot at its documented alpha (decoders only).
+    let chosen = a.alphas.trim() == "chosen";
+    if chosen && !matches!(a.which, ExperimentKind::Decoders) {
+        bail!("--alphas chosen is for the decoders experiment");
+    }
+    let alphas = if chosen {
+        Vec::new()
+    } else {
+        parse_alphas(&a.alphas)?
+    };
     let pilots = match (&a.pilots, a.which) {
         (Some(list), _) => list
             .split(',')
@@ -264,6 +282,7 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         ExperimentKind::Table2 => table2(&results, &pilots),
         ExperimentKind::Curves => (json!(null), String::new()),
         ExperimentKind::AlphaSweep => alpha_sweep(&results, &pilots, &alphas, tail, &dir)?,
+        ExperimentKind::Decoders if chosen => chosen_table(&results, &pilots, &variants, tail),
         ExperimentKind::Decoders => decoders(&results, &pilots, &variants, &alphas, tail, &dir)?,
         ExperimentKind::Tables => {
             let (r1, m1) = table1(&results, &pilots, tail);
@@ -388,6 +407,15 @@ fn plan(
                 ExperimentKind::AlphaSweep => {
                     for &alpha in alphas {
                         specs.push(assisted(a.scene, p, alpha, a, seed));
+                    }
+                }
+                ExperimentKind::Decoders if alphas.is_empty() => {
+                    for &v in variants {
+                        let alpha = v.chosen_alpha(p);
+                        specs.push(RunSpec {
+                            copilot: Some(v.copilot(alpha, a.beta)),
+                            ..assisted(a.scene, p, alpha, a, seed)
+                        });
                     }
                 }
                 ExperimentKind::Decoders => {
@@ -786,6 +814,58 @@ fn decoders(
         dir,
         "decoders",
     )
+}
+
+/// Each pilot and copilot at its chosen alpha: last-100 rates with standard errors over
+/// seeds, and the best window.
+fn chosen_table(
+    results: &[RunResult],
+    pilots: &[PilotKind],
+    variants: &[Variant],
+    tail: usize,
+) -> (serde_json::Value, String) {
+    let mut md = format!(
+        "| pilot: copilot | alpha | last {tail}: success | crash | best window: success | crash | episode | seeds |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    let mut rows = Vec::new();
+    for &p in pilots {
+        for &v in variants {
+            let keep =
+                |s: &RunSpec| s.pilot == p && s.copilot.is_some_and(|c| Variant::of(&c) == v);
+            let per_seed = rates_where(results, tail, keep);
+            let runs: Vec<&[EpisodeRecord]> = results
+                .iter()
+                .filter(|r| keep(&r.spec))
+                .map(|r| r.records.as_slice())
+                .collect();
+            let alpha = v.chosen_alpha(p);
+            let (s, c) = (cell(&per_seed, |r| r.success), cell(&per_seed, |r| r.crash));
+            let best = BestWindow::of(&runs, BEST_WINDOW.min(tail.max(1)), BEST_WINDOW_HORIZON);
+            let (bs, bc, be) = match best {
+                Some(b) => (
+                    format!("{:.3} ± {:.3}", b.success, b.success_se),
+                    format!("{:.3} ± {:.3}", b.crash, b.crash_se),
+                    b.end.to_string(),
+                ),
+                None => ("-".into(), "-".into(), "-".into()),
+            };
+            md.push_str(&format!(
+                "| {p}: {} | {alpha:.1} | {} | {} | {bs} | {bc} | {be} | {} |\n",
+                v.label(),
+                fmt_cell(s),
+                fmt_cell(c),
+                per_seed.len()
+            ));
+            rows.push(
+                json!({"pilot": p, "copilot": v.name(), "alpha": alpha, "success": s,
+                "crash": c, "best_window": best, "seeds": per_seed.len()}),
+            );
+        }
+    }
+    md.push_str(&format!(
+        "\nMean ± standard error over seeds; each run's last {tail} of its training episodes; the best window as in Table 1. Alphas from `chosen_alpha` (src/pilots/decoding.rs), chosen on other seeds.\n"
+    ));
+    (json!(rows), md)
 }
 
 /// A row of a sweep: the runs it holds (before the alpha is matched).

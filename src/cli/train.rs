@@ -11,7 +11,9 @@ use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
 use shared_autonomy::experiments::{Selection, train_optimal_pilot};
-use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot};
+use shared_autonomy::pilots::decoding::{
+    CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, chosen_alpha,
+};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
 use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
 
@@ -27,8 +29,10 @@ pub struct TrainArgs {
     #[arg(long, default_value = "laggy")]
     pilot: PilotKind,
     /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
-    #[arg(long, default_value_t = 0.8)]
-    alpha: f32,
+    /// Default: 0.8 for the raw embedding, the documented alpha of the pilot and decoder
+    /// otherwise (`chosen_alpha` in src/pilots/decoding.rs).
+    #[arg(long)]
+    alpha: Option<f32>,
     /// Episodes at most (default: 500 under the paper's preset, no limit under the authors').
     #[arg(long)]
     episodes: Option<u32>,
@@ -173,6 +177,11 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         diagnostics,
         learner,
     } = args;
+    let alpha = match (alpha, decoder) {
+        (Some(a), _) => a,
+        (None, DecoderKind::Raw) => 0.8,
+        (None, d) => chosen_alpha(pilot_kind, d, warm_start, !no_train).unwrap_or(0.8),
+    };
     if !(0.0..=1.0).contains(&alpha) {
         bail!("--alpha must be in [0, 1], got {alpha}");
     }
@@ -456,17 +465,21 @@ pub fn train_goal_decoder(a: GoalDecoderArgs) -> Result<()> {
         ..GoalDecoderTraining::default()
     };
     let start = std::time::Instant::now();
-    let (net, meta) = train_goal_decoder(a.scene, a.preset, a.pilot, cfg, |epoch, mse, nearest| {
-        eprintln!(
-            "epoch {epoch:>3}: held-out mean squared error {mse:.4}{}, {:.0} s",
-            nearest
-                .map(|n| format!(", estimate nearest the true pad at {n:.3} of steps"))
-                .unwrap_or_default(),
-            start.elapsed().as_secs_f64()
-        );
-    })?;
+    let (net, meta) =
+        train_goal_decoder(a.scene, a.preset, a.pilot, cfg, |epoch, mse, nearest| {
+            eprintln!(
+                "epoch {epoch:>3}: held-out mean squared error {mse:.4}{}, {:.0} s",
+                nearest
+                    .map(|n| format!(", estimate nearest the true pad at {n:.3} of steps"))
+                    .unwrap_or_default(),
+                start.elapsed().as_secs_f64()
+            );
+        })?;
     let body = weights::save_goal_decoder(&net, &meta);
-    let (st, js) = (a.save.with_extension("safetensors"), a.save.with_extension("json"));
+    let (st, js) = (
+        a.save.with_extension("safetensors"),
+        a.save.with_extension("json"),
+    );
     if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -90,7 +90,11 @@ pub fn rollouts(
 
 /// Mean squared error over every step of `seqs`, and the share of steps whose estimate is
 /// nearest the true goal among the scene's candidates (`None` without a candidate set).
-pub fn evaluate(net: &Lstm, seqs: &[Sequence], candidates: Option<&[Vec<f32>]>) -> (f32, Option<f32>) {
+pub fn evaluate(
+    net: &Lstm,
+    seqs: &[Sequence],
+    candidates: Option<&[Vec<f32>]>,
+) -> (f32, Option<f32>) {
     let (_, _, o) = net.sizes();
     let (mut se, mut n, mut right, mut steps) = (0.0f64, 0usize, 0usize, 0usize);
     for s in seqs {
@@ -209,9 +213,14 @@ mod tests {
         assert!(meta.validation_mse < 0.2, "{meta:?}");
         assert_eq!(net.sizes(), (14, 8, 1));
         // Same settings, same network.
-        let (again, _) =
-            train_goal_decoder(SceneKind::Lander, Preset::Paper, PilotKind::Optimal, cfg, |_, _, _| {})
-                .unwrap();
+        let (again, _) = train_goal_decoder(
+            SceneKind::Lander,
+            Preset::Paper,
+            PilotKind::Optimal,
+            cfg,
+            |_, _, _| {},
+        )
+        .unwrap();
         assert_eq!(again, net);
     }
 }

@@ -212,17 +212,21 @@ impl Game {
         self.paused_between > 0.0 && self.pending_updates == 0
     }
 
-    /// The copilot's belief over candidate goals, when its decoder keeps one: each
-    /// candidate's first value (the lander's pad x) and its probability. For display only.
+    /// What the copilot's decoder believes about the goal, for display only: each candidate
+    /// goal's first value (the lander's pad x) with its probability, or a decoder's single
+    /// estimate with probability 1. `None` without a decoder.
     pub fn belief(&self) -> Option<Vec<(f32, f64)>> {
-        let (candidates, probs) = self.copilot.decoder.as_ref()?.belief()?;
-        Some(
-            candidates
-                .iter()
-                .zip(probs)
-                .filter_map(|(c, p)| Some((*c.first()?, p)))
-                .collect(),
-        )
+        let d = self.copilot.decoder.as_ref()?;
+        match d.belief() {
+            Some((candidates, probs)) => Some(
+                candidates
+                    .iter()
+                    .zip(probs)
+                    .filter_map(|(c, p)| Some((*c.first()?, p)))
+                    .collect(),
+            ),
+            None => Some(vec![(*d.estimate().first()?, 1.0)]),
+        }
     }
 
     pub fn training(&self) -> TrainStatus {

@@ -17,12 +17,12 @@ use core::str::FromStr;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::OptimalPilot;
+use super::{OptimalPilot, PilotKind};
 use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::decoder::{BayesGoalDecoder, GoalDecoder, LstmGoalDecoder};
-use crate::agent::weights::{self, WeightsError};
 use crate::agent::dqn::DqnConfig;
 use crate::agent::sharing::SharingRule;
+use crate::agent::weights::{self, WeightsError};
 use crate::sim::{Preset, SceneKind};
 
 /// How the copilot learns of the pilot's intent.
@@ -158,6 +158,39 @@ fn make_decoder(
         DecoderKind::Raw => None,
         DecoderKind::Bayes => Some(Box::new(bayes_decoder(scene, preset, beta)?)),
         DecoderKind::Lstm => Some(Box::new(lstm_decoder(scene, preset)?)),
+    })
+}
+
+/// The alpha a copilot runs at by default with the laggy and noisy pilots, for each way of
+/// telling it about the pilot: the alpha with the highest mean return over the last 100 of
+/// 500 training episodes among 0.1, 0.3, 0.5 and 0.8, measured on seeds 1000-1002 (never
+/// the reported seeds 0-9): `sa experiment decoders --seed 1000 --seeds 3 --alphas
+/// 0.1,0.3,0.5,0.8` (docs/results.md, "Goal decoding"). `learn` false is the warm start
+/// measured as it is. `None` for other pilots.
+pub fn chosen_alpha(
+    pilot: PilotKind,
+    decoder: DecoderKind,
+    warm_start: bool,
+    learn: bool,
+) -> Option<f32> {
+    use DecoderKind::*;
+    use PilotKind::{Laggy, Noisy};
+    Some(match (pilot, decoder, warm_start, learn) {
+        (Laggy, Raw, ..) => 0.5,
+        (Noisy, Raw, ..) => 0.8,
+        (Laggy, Bayes, false, _) => 0.8,
+        (Noisy, Bayes, false, _) => 0.8,
+        (Laggy, Bayes, true, true) => 0.3,
+        (Noisy, Bayes, true, true) => 0.5,
+        (Laggy, Bayes, true, false) => 0.3,
+        (Noisy, Bayes, true, false) => 0.8,
+        (Laggy, Lstm, false, _) => 0.8,
+        (Noisy, Lstm, false, _) => 0.8,
+        (Laggy, Lstm, true, true) => 0.3,
+        (Noisy, Lstm, true, true) => 0.8,
+        (Laggy, Lstm, true, false) => 0.5,
+        (Noisy, Lstm, true, false) => 0.8,
+        _ => return None,
     })
 }
 
@@ -341,7 +374,10 @@ mod tests {
             err += (d.estimate()[0] - goal[0]).powi(2);
             middle += goal[0].powi(2);
         }
-        assert!(err < 0.6 * middle, "squared error {err} against the middle's {middle}");
+        assert!(
+            err < 0.6 * middle,
+            "squared error {err} against the middle's {middle}"
+        );
     }
 
     #[test]

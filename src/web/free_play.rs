@@ -65,7 +65,8 @@ pub fn start_copilot(
 ) -> Result<(Copilot, &'static str), String> {
     let fresh = match decoder {
         DecoderKind::Raw => "shipped (pretrained with the no-op pilot)",
-        _ => "the optimal pilot's network on the Bayesian decoder's pad",
+        DecoderKind::Bayes => "the optimal pilot's network on the Bayesian decoder's pad",
+        DecoderKind::Lstm => "the optimal pilot's network on the LSTM decoder's pad",
     };
     let stored = storage::load_copilot(scene, decoder).and_then(|c| match c {
         Some(c) => attach_decoder(c, scene, preset, decoder, DEFAULT_BETA)

@@ -60,8 +60,8 @@ struct Settings {
     mode: Mode,
     alpha: f32,
     seed: u64,
-    /// What the copilot is told of the pilot (`decoder=raw|bayes`, default raw as in the
-    /// paper's user study).
+    /// What the copilot is told of the pilot (`decoder=raw|bayes|lstm`, default raw as in
+    /// the paper's user study).
     decoder: DecoderKind,
 }
 
@@ -106,7 +106,8 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
             let d = d
                 .parse::<DecoderKind>()
                 .map_err(|e| format!("URL parameter decoder: {e}"))?;
-            if d != DecoderKind::Raw {
+            // The Bayesian decoder needs a finite set of goals to weigh.
+            if d == DecoderKind::Bayes {
                 goal_candidates(scene).map_err(|e| format!("URL parameter decoder: {e}"))?;
             }
             d
