@@ -7,6 +7,7 @@
 //! researcher's URL must not silently run a different study), except the parameters that
 //! recruitment platforms add.
 
+use crate::pilots::decoding::DecoderKind;
 use serde::{Deserialize, Serialize};
 
 use super::{StudyError, field};
@@ -174,6 +175,11 @@ pub struct StudyDef {
     /// Whether the copilot keeps learning from the participant's assisted episodes.
     #[serde(default = "default_learn_online")]
     pub learn_online: bool,
+    /// What the copilot is told of the participant: `raw` (a one-hot of their action, the
+    /// paper's user study), `bayes` or `lstm` (a decoded goal; `copilot: shipped` then starts
+    /// from the optimal pilot's network, a file must hold a decoded copilot).
+    #[serde(default)]
+    pub decoder: DecoderKind,
     #[serde(default = "default_pause_between_blocks_s")]
     pub pause_between_blocks_s: f32,
     #[serde(default = "default_pause_between_episodes_s")]
@@ -375,6 +381,10 @@ impl StudyDef {
         if !(0.0..=1.0).contains(&self.alpha) {
             return Err(field("alpha", format!("{} is outside [0, 1]", self.alpha)));
         }
+        if self.decoder == DecoderKind::Bayes {
+            crate::pilots::decoding::goal_candidates(self.scene)
+                .map_err(|e| field("decoder", e.to_string()))?;
+        }
         for (name, v) in [
             ("pause_between_blocks_s", self.pause_between_blocks_s),
             ("pause_between_episodes_s", self.pause_between_episodes_s),
@@ -518,6 +528,21 @@ mod tests {
             StudyDef::parse(&mutate("typo_field", Value::from(1))),
             Err(StudyError::StudyJson(_))
         ));
+        // A decoder: named, and possible for the scene.
+        assert_eq!(StudyDef::parse(&base.to_string()).unwrap().decoder, DecoderKind::Raw);
+        let lstm = StudyDef::parse(&mutate("decoder", Value::from("lstm"))).unwrap();
+        assert_eq!(lstm.decoder, DecoderKind::Lstm);
+        assert!(matches!(
+            StudyDef::parse(&mutate("decoder", Value::from("psychic"))),
+            Err(StudyError::StudyJson(_))
+        ));
+        let mut quad_bayes = base.clone();
+        quad_bayes["scene"] = Value::from("quadrotor");
+        quad_bayes["decoder"] = Value::from("bayes");
+        match StudyDef::parse(&quad_bayes.to_string()) {
+            Err(StudyError::Field { field, .. }) => assert_eq!(field, "decoder"),
+            other => panic!("bayes on the quadrotor: {other:?}"),
+        }
         assert!(matches!(
             StudyDef::parse("{\"id\": \"x\""),
             Err(StudyError::StudyJson(_))

@@ -135,7 +135,7 @@ fn param_value(key: &str, raw: &str) -> Result<Value, String> {
             serde_json::from_str(raw).map_err(|e| format!("expects a JSON list of items: {e}"))?
         }
         "completion_code" | "completion_url" | "id" | "title" | "copilot" | "consent"
-        | "instructions" | "scene" | "counterbalance" | "practice_condition" => {
+        | "instructions" | "scene" | "counterbalance" | "practice_condition" | "decoder" => {
             if raw.is_empty() && matches!(key, "completion_code" | "completion_url") {
                 Value::Null
             } else {

@@ -41,6 +41,11 @@ pub trait Driver {
     fn state_json(&self) -> String {
         String::new()
     }
+    /// Whether the copilot's belief about the goal is drawn (for the researcher in free
+    /// play; a participant in a study never sees what the copilot inferred).
+    fn shows_belief(&self) -> bool {
+        true
+    }
 }
 
 /// Frame-time figures for the HUD and the browser benchmark.
@@ -212,7 +217,7 @@ impl App {
         }
         let (w, h) = c.gpu.size();
         let mut drawn = draw(&view, Some(&c.exhaust), w, h);
-        if let Some(belief) = c.game.belief() {
+        if let Some(belief) = c.game.belief().filter(|_| self.driver.shows_belief()) {
             draw_belief(&mut drawn, &view, &belief, w, h);
         }
         match c.gpu.present(&drawn) {

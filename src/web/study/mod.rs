@@ -205,6 +205,10 @@ impl StudyRun {
 }
 
 impl Driver for StudyRun {
+    fn shows_belief(&self) -> bool {
+        false
+    }
+
     fn playing(&self) -> bool {
         self.playing
     }

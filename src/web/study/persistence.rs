@@ -6,6 +6,11 @@
 //! `study::progress`; a write counts as saved only once its transaction has committed, and a
 //! stored part that does not parse is an error, never skipped.
 
+use crate::agent::dqn::DqnConfig;
+use crate::pilots::decoding::{
+    CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, attach_decoder,
+};
+use crate::sim::Preset;
 use std::cell::RefCell;
 use std::rc::Rc;
 
@@ -195,6 +200,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
         match crate::base64::decode(&text)
             .ok_or_else(|| "not base64".to_string())
             .and_then(|b| load_copilot(def.scene, &b, None).map_err(|e| e.to_string()))
+            .and_then(|c| with_decoder(c, &def))
         {
             Ok(c) => copilot = Some(c),
             Err(e) => {
@@ -206,12 +212,32 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
     }
     let copilot = match copilot {
         Some(c) => c,
-        None if def.copilot == "shipped" => shipped_copilot(def.scene),
+        None if def.copilot == "shipped" && def.decoder == DecoderKind::Raw => {
+            shipped_copilot(def.scene)
+        }
+        None if def.copilot == "shipped" => {
+            // A decoded copilot starts from the optimal pilot's goal-conditioned network.
+            let plan = CopilotPlan {
+                decoder: def.decoder,
+                warm_start: true,
+                ..CopilotPlan::default()
+            };
+            assisted_copilot(
+                def.scene,
+                Preset::Paper,
+                plan,
+                DqnConfig::fine_tuning(),
+                def.seed,
+            )
+            .map_err(|e| format!("The study's copilot cannot be built: {e}."))?
+        }
         None => {
             let body = fetch_bytes(&def.copilot)
                 .await
                 .map_err(|e| format!("The study's copilot could not be loaded: {e}."))?;
             load_copilot(def.scene, &body, None)
+                .map_err(|e| e.to_string())
+                .and_then(|c| with_decoder(c, &def))
                 .map_err(|e| format!("The study's copilot {} does not load: {e}.", def.copilot))?
         }
     };
@@ -269,4 +295,13 @@ pub async fn all_sessions(db: &Db) -> Result<Vec<Session>, String> {
         }
     }
     Ok(out)
+}
+
+/// A loaded copilot made ready for the study's decoder (refused if it reads another input).
+fn with_decoder(
+    c: crate::agent::copilot::Copilot,
+    def: &crate::study::StudyDef,
+) -> Result<crate::agent::copilot::Copilot, String> {
+    attach_decoder(c, def.scene, Preset::Paper, def.decoder, DEFAULT_BETA)
+        .map_err(|e| e.to_string())
 }
