@@ -529,7 +529,10 @@ mod tests {
             Err(StudyError::StudyJson(_))
         ));
         // A decoder: named, and possible for the scene.
-        assert_eq!(StudyDef::parse(&base.to_string()).unwrap().decoder, DecoderKind::Raw);
+        assert_eq!(
+            StudyDef::parse(&base.to_string()).unwrap().decoder,
+            DecoderKind::Raw
+        );
         let lstm = StudyDef::parse(&mutate("decoder", Value::from("lstm"))).unwrap();
         assert_eq!(lstm.decoder, DecoderKind::Lstm);
         assert!(matches!(
