@@ -216,6 +216,7 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
         "laggy-copilot-a0.80-bayes3-seed1",
         "laggy-copilot-a0.30-bayes3-warm-seed0",
         "laggy-copilot-a0.80-bayes3-warm-frozen-seed1",
+        "laggy-copilot-a0.30-lstm-warm-seed0",
     ] {
         assert_eq!(lines(&dir.join(format!("runs/{run}.jsonl"))), 12, "{run}");
     }

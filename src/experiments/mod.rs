@@ -185,7 +185,8 @@ impl RunSpec {
             Some(c) => {
                 let decoder = match c.plan.decoder {
                     DecoderKind::Raw => String::new(),
-                    d => format!("-{d}{}", c.plan.beta),
+                    DecoderKind::Bayes => format!("-bayes{}", c.plan.beta),
+                    DecoderKind::Lstm => "-lstm".into(),
                 };
                 let warm = if c.plan.warm_start { "-warm" } else { "" };
                 let unshaped = match c.plan.decoder {
