@@ -234,7 +234,7 @@ fn train_copilot_takes_a_bayes_decoder_and_a_warm_start_and_refuses_what_cannot_
             "warm start needs a decoded goal",
         ),
         (
-            &["train-copilot", "--decoder", "lstm"][..],
+            &["train-copilot", "--decoder", "gru"][..],
             "unknown decoder",
         ),
         (
