@@ -9,7 +9,7 @@ use crate::agent::adam::{Adam, clip_grad_norm};
 use crate::agent::decoder::LstmGoalDecoder;
 use crate::agent::lstm::Lstm;
 use crate::agent::weights::{FORMAT_VERSION, GoalDecoderMeta};
-use crate::episode::episode_seed;
+use crate::episode::{Episode, episode_seed};
 use crate::pilots::decoding::goal_candidates;
 use crate::pilots::{PilotError, PilotKind};
 use crate::sim::rng::SimRng;
@@ -65,23 +65,20 @@ pub fn rollouts(
     let mut out = Vec::with_capacity(episodes as usize);
     for ep in 0..episodes {
         let s = episode_seed(seed, ep);
-        let mut obs = env.reset(s);
+        // The pilot alone, through the one episode step.
+        let mut e = Episode::begin(env.as_mut(), ep, s);
         p.reset(s);
         let mut seq = Sequence {
             inputs: Vec::new(),
             targets: Vec::new(),
         };
-        loop {
+        while e.outcome().is_none() {
             let goal = env.goal();
-            let a = p.act(&obs, &goal, spec.actions);
-            LstmGoalDecoder::features(&obs, a, spec.actions.len(), &mut x);
+            let a = p.act(e.obs(), &goal, spec.actions);
+            LstmGoalDecoder::features(e.obs(), a, spec.actions.len(), &mut x);
             seq.inputs.extend_from_slice(&x);
             seq.targets.extend_from_slice(&goal);
-            let step = env.step(a);
-            obs = step.obs;
-            if step.outcome.is_some() {
-                break;
-            }
+            e.step(env.as_mut(), a, None);
         }
         out.push(seq);
     }

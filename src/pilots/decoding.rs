@@ -291,6 +291,7 @@ pub fn assisted_copilot(
 mod tests {
     use super::*;
     use crate::agent::decoder::GoalDecoder;
+    use crate::episode::Episode;
     use crate::pilots::{Pilot, PilotKind};
     use crate::sim::make_env_for;
 
@@ -319,16 +320,14 @@ mod tests {
         let space = scene.spec().actions;
         let mut right = 0;
         for seed in 0..10 {
-            let mut obs = env.reset(500 + seed);
+            let mut e = Episode::begin(env.as_mut(), 0, 500 + seed);
             pilot.reset(seed);
             d.reset();
             let goal = env.goal();
             for _ in 0..100 {
-                let a = pilot.act(&obs, &goal, space);
-                d.observe(&obs, a);
-                let s = env.step(a);
-                obs = s.obs;
-                if s.outcome.is_some() {
+                let a = pilot.act(e.obs(), &goal, space);
+                d.observe(e.obs(), a);
+                if e.step(env.as_mut(), a, None).step.outcome.is_some() {
                     break;
                 }
             }
@@ -358,16 +357,14 @@ mod tests {
         let mut d = lstm_decoder(scene, Preset::Paper).unwrap();
         let (mut err, mut middle) = (0.0f32, 0.0f32);
         for seed in 0..20 {
-            let mut obs = env.reset(900 + seed);
+            let mut e = Episode::begin(env.as_mut(), 0, 900 + seed);
             pilot.reset(seed);
             d.reset();
             let goal = env.goal();
             for _ in 0..150 {
-                let a = pilot.act(&obs, &goal, scene.spec().actions);
-                d.observe(&obs, a);
-                let s = env.step(a);
-                obs = s.obs;
-                if s.outcome.is_some() {
+                let a = pilot.act(e.obs(), &goal, scene.spec().actions);
+                d.observe(e.obs(), a);
+                if e.step(env.as_mut(), a, None).step.outcome.is_some() {
                     break;
                 }
             }
