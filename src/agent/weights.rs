@@ -122,19 +122,7 @@ pub fn save(copilot: &Copilot, scene: &str, seed: u64, alpha: f32) -> (Vec<u8>, 
         let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
         tensors.push((name.to_string(), vec![v.len()], bytes));
     }
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
-        .iter()
-        .map(|(n, shape, data)| {
-            (
-                n.clone(),
-                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
-                    .expect("shape matches data"),
-            )
-        })
-        .collect();
-    let mut info = hashbrown::HashMap::new();
-    info.insert("copilot".to_string(), json.clone());
-    let body = safetensors::serialize(views, Some(info)).expect("tensors serialise");
+    let body = serialize_f32(&tensors, "copilot", json.clone());
     (body, json)
 }
 
@@ -175,21 +163,9 @@ pub fn save_goal_decoder(net: &Lstm, meta: &GoalDecoderMeta) -> Vec<u8> {
             .flat_map(|v| v.to_le_bytes())
             .collect();
         at += n;
-        data.push((name, shape, bytes));
+        data.push((name.to_string(), shape, bytes));
     }
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
-        .iter()
-        .map(|(n, shape, bytes)| {
-            (
-                n.to_string(),
-                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytes)
-                    .expect("shape matches data"),
-            )
-        })
-        .collect();
-    let mut info = hashbrown::HashMap::new();
-    info.insert("goal_decoder".to_string(), json);
-    safetensors::serialize(views, Some(info)).expect("tensors serialise")
+    serialize_f32(&data, "goal_decoder", json)
 }
 
 /// Reads a goal decoder for `scene` whose input is `input` wide and whose output is the
@@ -239,6 +215,24 @@ pub fn load_goal_decoder(
     let net = Lstm::from_params(input, meta.hidden, output, params)
         .ok_or_else(|| WeightsError::Meta("parameter count".into()))?;
     Ok((net, meta))
+}
+
+/// A safetensors body of f32 tensors (name, shape, little-endian bytes) with one JSON record
+/// embedded in its header under `key`.
+fn serialize_f32(tensors: &[(String, Vec<usize>, Vec<u8>)], key: &str, json: String) -> Vec<u8> {
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(n, shape, data)| {
+            (
+                n.clone(),
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
+                    .expect("shape matches data"),
+            )
+        })
+        .collect();
+    let mut info = hashbrown::HashMap::new();
+    info.insert(key.to_string(), json);
+    safetensors::serialize(views, Some(info)).expect("tensors serialise")
 }
 
 /// Reads one network back from PyTorch's layout into ours, checking shapes and values.
