@@ -205,6 +205,27 @@ impl Episode {
             }
             None => (pilot, 0.0, None),
         };
+        self.advance(env, pilot, action, alpha, copilot)
+    }
+
+    /// One tick whose executed action was chosen by the caller (an agent outside the
+    /// library that shares control itself, as the Python package's assisted environment
+    /// lets a PyTorch copilot do): `pilot` is what the pilot asked for, `action` what runs,
+    /// counted as an override when they differ.
+    pub fn step_decided(&mut self, env: &mut dyn Env, pilot: usize, action: usize) -> Tick {
+        self.advance(env, pilot, action, 0.0, None)
+    }
+
+    /// The part of a tick after the executed action is known: the scene steps, the sums
+    /// move, and a learning copilot stores the transition.
+    fn advance(
+        &mut self,
+        env: &mut dyn Env,
+        pilot: usize,
+        action: usize,
+        alpha: f32,
+        copilot: Option<(&mut Copilot, Vec<f32>)>,
+    ) -> Tick {
         let step = env.step(action);
         self.ticks += 1;
         self.general += f64::from(step.reward.general);

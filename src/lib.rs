@@ -1,7 +1,8 @@
 //! Model-free shared autonomy via deep reinforcement learning (Reddy, Dragan, Levine).
 //!
 //! Layers, each using only those above it in this list: `sim` (the scenes), `agent` (the
-//! copilot's learning), `pilots`, `episode` (the one step every caller uses), `stats`,
+//! copilot's learning), `pilots`, `episode` (the one step every caller uses), `gym`
+//! (Gymnasium's semantics over it, for the Python package), `stats`,
 //! `study` (protocol, records, analysis), `experiments`, `render`, `game` (the page's game
 //! without the page), and on wasm32 `web` (the page).
 
@@ -11,6 +12,7 @@ pub mod episode;
 pub mod experiments;
 pub mod game;
 pub mod golden;
+pub mod gym;
 pub mod pilots;
 pub mod render;
 pub mod sim;

@@ -153,6 +153,10 @@ pub struct SceneSpec {
     pub noop: usize,
     /// Ticks per simulated second.
     pub fps: u32,
+    /// `[low, high]` of each observation component, for Gymnasium's `Box` spaces: what a
+    /// running episode can show (infinite where nothing bounds it); a test rolls every scene
+    /// out at random and checks that no observation leaves them.
+    pub obs_bounds: &'static [[f32; 2]],
 }
 
 impl SceneKind {

@@ -67,6 +67,26 @@ pub static SPEC: SceneSpec = SceneSpec {
     actions: &QUAD_ACTIONS,
     noop: NOOP,
     fps: FPS,
+    obs_bounds: &OBS_BOUNDS,
+};
+
+/// The room (one tick past its walls ends the episode), the commanded speeds, the wrapped
+/// yaw, and the pad's offset, at most the room's diagonal plus the pad's range.
+static OBS_BOUNDS: [[f32; 2]; 10] = {
+    const PI: f32 = core::f32::consts::PI;
+    const XY: f32 = BOUND_XY + 0.5;
+    [
+        [-XY, XY],
+        [-XY, XY],
+        [0.0, BOUND_Z + 0.5],
+        [-1.0, 1.0],
+        [-1.0, 1.0],
+        [-1.0, 1.0],
+        [-PI, PI],
+        [-1.0, 1.0],
+        [-2.0 * XY, 2.0 * XY],
+        [-2.0 * XY, 2.0 * XY],
+    ]
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

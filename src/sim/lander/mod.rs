@@ -119,12 +119,41 @@ pub static PAPER_SPEC: SceneSpec = SceneSpec {
     actions: &PAPER_ACTIONS,
     noop: 1,
     fps: FPS,
+    obs_bounds: &OBS_BOUNDS,
+};
+
+/// Gymnasium's bounds for LunarLander-v3 (position, velocity, angle, angular velocity, legs),
+/// kept as they are for the Gymnasium task. Leaving the screen ends the episode at |x| = 1
+/// and the speeds stay far below 10, but the angle is never wrapped (a lander spinning before
+/// it crashes passes 2 pi) and nothing stops a lander that holds its main engine from rising
+/// past 2.5, in Gymnasium as here.
+static GYM_OBS_BOUNDS: [[f32; 2]; 8] = {
+    const TAU: f32 = 2.0 * core::f32::consts::PI;
+    [
+        [-2.5, 2.5],
+        [-2.5, 2.5],
+        [-10.0, 10.0],
+        [-10.0, 10.0],
+        [-TAU, TAU],
+        [-10.0, 10.0],
+        [0.0, 1.0],
+        [0.0, 1.0],
+    ]
+};
+
+/// The paper's task: Gymnasium's bounds with the height and the angle unbounded (see above).
+static OBS_BOUNDS: [[f32; 2]; 8] = {
+    let mut b = GYM_OBS_BOUNDS;
+    b[1][1] = f32::INFINITY;
+    b[4] = [f32::NEG_INFINITY, f32::INFINITY];
+    b
 };
 
 /// Gymnasium's task on the same physics: its four actions, action 0 the no-op.
 pub static GYM_SPEC: SceneSpec = SceneSpec {
     actions: &GYM_ACTIONS,
     noop: 0,
+    obs_bounds: &GYM_OBS_BOUNDS,
     ..PAPER_SPEC
 };
 

@@ -1,0 +1,442 @@
+//! Gymnasium's semantics over the one episode step: what the Python package binds, usable from
+//! Rust too.
+//!
+//! Contract:
+//! - [`GymEnv`] is one environment as Gymnasium sees it: `reset(seed)` then `step(action)`,
+//!   each step saying `terminated` (the task ended: success, crash, leaving, landing off
+//!   target) apart from `truncated` (the time limit), with the reward split and the hidden
+//!   goal beside the learner's scalar reward. Every step goes through [`Episode`].
+//! - Seeds: `reset(Some(s))` plays the episode of seed `s` (the same trajectory the golden
+//!   tests hash for `s`) and seeds the stream later unseeded resets draw from; `reset(None)`
+//!   before any seed is refused (the Python layer passes its own entropy).
+//! - A bad action or a step after the episode ended is refused with [`GymError`] and changes
+//!   nothing.
+//! - [`Bare`] is a scene alone (reward: the sum of all three parts, Gymnasium's return);
+//!   [`assisted::Assisted`] is the paper's copilot MDP with a simulated pilot inside;
+//!   [`vector::VectorEnv`] steps many of either in one call.
+
+pub mod assisted;
+pub mod vector;
+
+use core::str::FromStr;
+
+use serde::Deserialize;
+
+use crate::episode::{Episode, Tick};
+use crate::sim::rng::SimRng;
+use crate::sim::{
+    Env, Lander, LanderConfig, Outcome, Preset, Quadrotor, QuadrotorConfig, Reward, SceneView, Wind,
+};
+
+/// Why a request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GymError {
+    #[error("action {action} is not in the action space (0..{n})")]
+    InvalidAction { action: i64, n: usize },
+    #[error("the episode has ended: call reset() before stepping again")]
+    ResetNeeded,
+    #[error("reset needs a seed the first time")]
+    Unseeded,
+    #[error("{0}")]
+    Config(String),
+}
+
+/// One step as Gymnasium reports it, plus what the library knows beside it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GymStep {
+    pub obs: Vec<f32>,
+    /// What the learner is paid: the bare scene's total, the assisted copilot's general +
+    /// feedback.
+    pub reward: f32,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub parts: Reward,
+    pub outcome: Option<Outcome>,
+    /// The assisted environment's pilot action for the next decision (the one control sharing
+    /// takes); `None` for a bare scene or at the end.
+    pub pilot_action: Option<usize>,
+    /// Ticks since reset.
+    pub steps: u32,
+}
+
+/// The time limit is truncation; every other ending is termination.
+pub fn ending(outcome: Option<Outcome>) -> (bool, bool) {
+    match outcome {
+        None => (false, false),
+        Some(Outcome::Timeout) => (false, true),
+        Some(_) => (true, false),
+    }
+}
+
+/// One environment with Gymnasium's step semantics (see the module contract).
+pub trait GymEnv: Send {
+    fn obs_dim(&self) -> usize;
+    fn n_actions(&self) -> usize;
+    /// `[low, high]` per observation component.
+    fn obs_bounds(&self) -> Vec<[f32; 2]>;
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, GymError>;
+    fn step(&mut self, action: i64) -> Result<GymStep, GymError>;
+    /// The seed of the episode running now.
+    fn episode_seed(&self) -> u64;
+    /// The private goal of the episode (the lander's pad x; the quadrotor's bearing).
+    fn goal(&self) -> Vec<f32>;
+    /// The assisted environment's pilot action for the current observation.
+    fn pilot_action(&self) -> Option<usize> {
+        None
+    }
+    fn view(&self) -> SceneView;
+}
+
+/// The environments the package registers, by the name it gives them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SceneId {
+    /// The paper's lander task (random pad, six actions) under a preset.
+    Lander(Preset),
+    /// Gymnasium's LunarLander-v3 task on our physics.
+    GymLander,
+    Quadrotor,
+}
+
+impl FromStr for SceneId {
+    type Err = GymError;
+    fn from_str(s: &str) -> Result<Self, GymError> {
+        Ok(match s {
+            "lander" | "lander-paper" => SceneId::Lander(Preset::Paper),
+            "lander-authors" => SceneId::Lander(Preset::Authors),
+            "gym-lander" => SceneId::GymLander,
+            "quadrotor" => SceneId::Quadrotor,
+            other => {
+                return Err(GymError::Config(format!(
+                    "unknown scene '{}': expected lander-paper, lander-authors, gym-lander or quadrotor",
+                    cut(other)
+                )));
+            }
+        })
+    }
+}
+
+/// Settings a caller may change, all optional (the scene's defaults otherwise).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneOptions {
+    pub max_episode_steps: Option<u32>,
+    /// Gymnasium's `enable_wind`, `wind_power` and `turbulence_power` (the Gymnasium lander).
+    pub enable_wind: bool,
+    pub wind_power: Option<f32>,
+    pub turbulence_power: Option<f32>,
+}
+
+/// A user's string, cut to what an error message should echo.
+pub(crate) fn cut(s: &str) -> String {
+    const MAX: usize = 80;
+    match s.char_indices().nth(MAX) {
+        Some((i, _)) => format!("{}...", &s[..i]),
+        None => s.to_string(),
+    }
+}
+
+impl SceneId {
+    pub fn preset(self) -> Preset {
+        match self {
+            SceneId::Lander(p) => p,
+            _ => Preset::Paper,
+        }
+    }
+
+    /// Builds the scene, refusing options it does not take or values that would break it.
+    pub fn build(self, opts: &SceneOptions) -> Result<Box<dyn Env + Send>, GymError> {
+        let windy =
+            opts.enable_wind || opts.wind_power.is_some() || opts.turbulence_power.is_some();
+        match self {
+            SceneId::Lander(_) | SceneId::GymLander => {
+                let mut cfg = match self {
+                    SceneId::Lander(p) => LanderConfig::for_preset(p),
+                    _ => LanderConfig::gym(),
+                };
+                if windy {
+                    if self != SceneId::GymLander {
+                        return Err(GymError::Config(
+                            "wind is an option of the Gymnasium lander only".into(),
+                        ));
+                    }
+                    if opts.enable_wind {
+                        let d = Wind::default();
+                        cfg.wind = Some(Wind {
+                            power: opts.wind_power.unwrap_or(d.power),
+                            turbulence: opts.turbulence_power.unwrap_or(d.turbulence),
+                        });
+                    }
+                }
+                if let Some(m) = opts.max_episode_steps {
+                    cfg.max_steps = m;
+                }
+                cfg.check().map_err(GymError::Config)?;
+                Ok(Box::new(Lander::new(cfg)))
+            }
+            SceneId::Quadrotor => {
+                if windy {
+                    return Err(GymError::Config(
+                        "wind is an option of the Gymnasium lander only".into(),
+                    ));
+                }
+                let mut cfg = QuadrotorConfig::default();
+                if let Some(m) = opts.max_episode_steps {
+                    cfg.max_steps = m;
+                }
+                cfg.check().map_err(GymError::Config)?;
+                Ok(Box::new(Quadrotor::new(cfg)))
+            }
+        }
+    }
+}
+
+/// The seeds of one environment's episodes: the one asked for, else the next of a stream
+/// seeded by the last one asked for.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Seeds(Option<SimRng>);
+
+impl Seeds {
+    pub(crate) fn next(&mut self, seed: Option<u64>) -> Result<u64, GymError> {
+        match seed {
+            Some(s) => {
+                self.0 = Some(SimRng::new(s ^ 0x5eed_5eed_5eed_5eed));
+                Ok(s)
+            }
+            None => Ok(self.0.as_mut().ok_or(GymError::Unseeded)?.next_u64()),
+        }
+    }
+}
+
+/// Checks an action from outside against the space.
+pub(crate) fn action_index(action: i64, n: usize) -> Result<usize, GymError> {
+    usize::try_from(action)
+        .ok()
+        .filter(|&a| a < n)
+        .ok_or(GymError::InvalidAction { action, n })
+}
+
+/// A scene alone, with Gymnasium's semantics.
+pub struct Bare {
+    env: Box<dyn Env + Send>,
+    episode: Option<Episode>,
+    seeds: Seeds,
+}
+
+impl Bare {
+    pub fn new(id: SceneId, opts: &SceneOptions) -> Result<Self, GymError> {
+        Ok(Bare {
+            env: id.build(opts)?,
+            episode: None,
+            seeds: Seeds::default(),
+        })
+    }
+
+    pub fn env(&self) -> &dyn Env {
+        self.env.as_ref()
+    }
+}
+
+/// What a tick means to Gymnasium.
+pub(crate) fn gym_step(tick: Tick, reward: f32, steps: u32) -> GymStep {
+    let (terminated, truncated) = ending(tick.step.outcome);
+    GymStep {
+        obs: tick.step.obs,
+        reward,
+        terminated,
+        truncated,
+        parts: tick.step.reward,
+        outcome: tick.step.outcome,
+        pilot_action: None,
+        steps,
+    }
+}
+
+impl GymEnv for Bare {
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn n_actions(&self) -> usize {
+        self.env.action_space().len()
+    }
+    fn obs_bounds(&self) -> Vec<[f32; 2]> {
+        self.env.spec().obs_bounds.to_vec()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, GymError> {
+        let seed = self.seeds.next(seed)?;
+        let ep = Episode::begin(self.env.as_mut(), 0, seed);
+        let obs = ep.obs().to_vec();
+        self.episode = Some(ep);
+        Ok(obs)
+    }
+    fn step(&mut self, action: i64) -> Result<GymStep, GymError> {
+        let a = action_index(action, self.n_actions())?;
+        let ep = match &mut self.episode {
+            Some(ep) if ep.outcome().is_none() => ep,
+            _ => return Err(GymError::ResetNeeded),
+        };
+        let tick = ep.step(self.env.as_mut(), a, None);
+        let reward = tick.step.reward.total();
+        Ok(gym_step(tick, reward, self.env.steps()))
+    }
+    fn episode_seed(&self) -> u64 {
+        self.episode.as_ref().map_or(0, |e| e.seed)
+    }
+    fn goal(&self) -> Vec<f32> {
+        self.env.goal()
+    }
+    fn view(&self) -> SceneView {
+        self.env.view()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::golden;
+
+    fn bare(id: SceneId) -> Bare {
+        Bare::new(id, &SceneOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn random_rollouts_stay_within_every_scenes_observation_bounds() {
+        for id in [
+            SceneId::Lander(Preset::Paper),
+            SceneId::Lander(Preset::Authors),
+            SceneId::GymLander,
+            SceneId::Quadrotor,
+        ] {
+            let mut env = bare(id);
+            let bounds = env.obs_bounds();
+            let mut rng = SimRng::new(3);
+            let check = |o: &[f32], at: &str| {
+                assert_eq!(o.len(), bounds.len());
+                for (i, (v, [lo, hi])) in o.iter().zip(&bounds).enumerate() {
+                    if id == SceneId::GymLander && (i == 1 || i == 4) {
+                        continue; // Gymnasium's own height and angle bounds, see GYM_SPEC
+                    }
+                    assert!(
+                        lo <= v && v <= hi,
+                        "{id:?} {at}: obs[{i}] = {v} outside [{lo}, {hi}]"
+                    );
+                }
+            };
+            for ep in 0..40 {
+                check(&env.reset(Some(ep)).unwrap(), "reset");
+                // Half the episodes hold one action throughout, to reach the walls.
+                let hold = (ep % 2 == 0).then(|| rng.int_inclusive(0, env.n_actions() as i64 - 1));
+                loop {
+                    let a =
+                        hold.unwrap_or_else(|| rng.int_inclusive(0, env.n_actions() as i64 - 1));
+                    let s = env.step(a).unwrap();
+                    check(&s.obs, "step");
+                    if s.terminated || s.truncated {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_seeded_reset_plays_the_golden_trajectory_of_that_seed() {
+        // The golden paper-lander hash plays seeds 11..15 with its own action stream; the
+        // same seeds and actions through a Bare env must give the same observations.
+        let mut env = bare(SceneId::Lander(Preset::Paper));
+        let mut plain = Lander::new(LanderConfig::default());
+        let mut rng = SimRng::new(4);
+        for seed in 11..15 {
+            assert_eq!(env.reset(Some(seed)).unwrap(), plain.reset(seed));
+            loop {
+                let a = rng.int_inclusive(0, 5);
+                let s = env.step(a).unwrap();
+                let p = plain.step(a as usize);
+                assert_eq!(s.obs, p.obs);
+                assert_eq!(s.parts, p.reward);
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+        }
+        assert_eq!(golden::paper_lander(), golden::PAPER_LANDER);
+    }
+
+    #[test]
+    fn unseeded_resets_follow_the_last_seed_and_are_refused_before_any() {
+        let mut env = bare(SceneId::Quadrotor);
+        assert_eq!(env.reset(None), Err(GymError::Unseeded));
+        let a = env.reset(Some(5)).unwrap();
+        let b1 = env.reset(None).unwrap();
+        let b2 = env.reset(None).unwrap();
+        assert_eq!(env.reset(Some(5)).unwrap(), a);
+        assert_eq!(env.reset(None).unwrap(), b1);
+        assert_eq!(env.reset(None).unwrap(), b2);
+        assert_ne!(b1, b2);
+    }
+
+    #[test]
+    fn a_bad_action_or_a_step_after_the_end_is_refused_and_changes_nothing() {
+        let mut env = bare(SceneId::GymLander);
+        env.reset(Some(1)).unwrap();
+        for bad in [-1, 4, i64::MAX] {
+            assert_eq!(
+                env.step(bad),
+                Err(GymError::InvalidAction { action: bad, n: 4 })
+            );
+        }
+        assert_eq!(env.env().steps(), 0);
+        let end = loop {
+            let s = env.step(2).unwrap();
+            if s.terminated || s.truncated {
+                break s;
+            }
+        };
+        assert_eq!(env.step(0), Err(GymError::ResetNeeded));
+        assert_eq!(env.env().steps(), end.steps);
+    }
+
+    #[test]
+    fn the_time_limit_is_truncation_and_a_crash_termination() {
+        let opts = SceneOptions {
+            max_episode_steps: Some(5),
+            ..Default::default()
+        };
+        let mut env = Bare::new(SceneId::Lander(Preset::Paper), &opts).unwrap();
+        env.reset(Some(2)).unwrap();
+        let last = (0..5).map(|_| env.step(1).unwrap()).last().unwrap();
+        assert_eq!((last.terminated, last.truncated), (false, true));
+        let mut env = bare(SceneId::Lander(Preset::Paper));
+        env.reset(Some(2)).unwrap();
+        let last = loop {
+            let s = env.step(1).unwrap();
+            if s.terminated || s.truncated {
+                break s;
+            }
+        };
+        assert_eq!(last.outcome, Some(Outcome::Crash), "free fall crashes");
+        assert_eq!((last.terminated, last.truncated), (true, false));
+    }
+
+    #[test]
+    fn wind_is_refused_outside_the_gymnasium_lander_and_bad_limits_everywhere() {
+        let windy = SceneOptions {
+            enable_wind: true,
+            ..Default::default()
+        };
+        assert!(Bare::new(SceneId::GymLander, &windy).is_ok());
+        assert!(Bare::new(SceneId::Quadrotor, &windy).is_err());
+        assert!(Bare::new(SceneId::Lander(Preset::Paper), &windy).is_err());
+        let zero = SceneOptions {
+            max_episode_steps: Some(0),
+            ..Default::default()
+        };
+        assert!(Bare::new(SceneId::Quadrotor, &zero).is_err());
+        let storm = SceneOptions {
+            enable_wind: true,
+            wind_power: Some(f32::NAN),
+            ..Default::default()
+        };
+        assert!(Bare::new(SceneId::GymLander, &storm).is_err());
+        assert!("lander-nope".parse::<SceneId>().is_err());
+    }
+}

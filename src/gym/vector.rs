@@ -1,0 +1,372 @@
+//! Many environments stepped in one call, on worker threads, with Gymnasium's next-step
+//! autoreset.
+//!
+//! Contract:
+//! - `reset(Some(s))` resets environment `i` with seed `s + i` (Gymnasium's vector rule);
+//!   `reset(None)` draws each environment's next seed from its own stream.
+//! - `step(actions)` checks every action before any environment moves (a bad one is refused
+//!   and nothing changes). An environment whose episode ended on the previous step is reset
+//!   instead of stepped, its action ignored, with reward 0 and neither flag set (Gymnasium's
+//!   `AutoresetMode.NEXT_STEP`).
+//! - The environments are split into contiguous chunks, one per thread; the results are the
+//!   same bit for bit whatever the thread count, since each environment is stepped alone.
+
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+
+use super::{GymEnv, GymError, GymStep, action_index};
+use crate::sim::Outcome;
+
+/// One step of every environment, as flat columns.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// `num_envs * obs_dim`, environment by environment.
+    pub obs: Vec<f32>,
+    pub reward: Vec<f32>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    /// The reward's parts: general, feedback, goal shaping.
+    pub parts: Vec<[f32; 3]>,
+    pub outcome: Vec<Option<Outcome>>,
+    /// The assisted pilot's next action (`-1`: none, a bare scene or the episode's end).
+    pub pilot_action: Vec<i64>,
+    /// Whether the environment was reset by this call instead of stepped.
+    pub reset: Vec<bool>,
+}
+
+impl Batch {
+    fn sized(n: usize, obs_dim: usize) -> Batch {
+        Batch {
+            obs: vec![0.0; n * obs_dim],
+            reward: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            parts: vec![[0.0; 3]; n],
+            outcome: vec![None; n],
+            pilot_action: vec![-1; n],
+            reset: vec![false; n],
+        }
+    }
+}
+
+/// A contiguous slice of the environments, owned by one thread at a time.
+struct Chunk {
+    envs: Vec<Box<dyn GymEnv>>,
+    /// The episode ended on the last step: reset on the next.
+    done: Vec<bool>,
+    actions: Vec<usize>,
+    out: Batch,
+}
+
+impl Chunk {
+    fn step(&mut self, obs_dim: usize) -> Result<(), GymError> {
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let obs = if self.done[i] {
+                let obs = env.reset(None)?;
+                self.done[i] = false;
+                self.out.reward[i] = 0.0;
+                self.out.terminated[i] = false;
+                self.out.truncated[i] = false;
+                self.out.parts[i] = [0.0; 3];
+                self.out.outcome[i] = None;
+                self.out.reset[i] = true;
+                obs
+            } else {
+                let s: GymStep = env.step(self.actions[i] as i64)?;
+                self.done[i] = s.terminated || s.truncated;
+                self.out.reward[i] = s.reward;
+                self.out.terminated[i] = s.terminated;
+                self.out.truncated[i] = s.truncated;
+                self.out.parts[i] = [s.parts.general, s.parts.feedback, s.parts.goal_shaping];
+                self.out.outcome[i] = s.outcome;
+                self.out.reset[i] = false;
+                s.obs
+            };
+            self.out.pilot_action[i] = env.pilot_action().map_or(-1, |a| a as i64);
+            self.out.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
+        }
+        Ok(())
+    }
+}
+
+fn lock(c: &Mutex<Chunk>) -> MutexGuard<'_, Chunk> {
+    c.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A worker thread and its mailbox.
+struct Worker {
+    go: Sender<()>,
+    done: Receiver<Result<(), GymError>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+pub struct VectorEnv {
+    chunks: Vec<Arc<Mutex<Chunk>>>,
+    /// One per chunk after the first (the calling thread runs the first).
+    workers: Vec<Worker>,
+    num_envs: usize,
+    obs_dim: usize,
+    n_actions: usize,
+}
+
+impl VectorEnv {
+    /// `envs` must agree on their sizes; `threads` is capped at the number of environments
+    /// (and falls back to fewer where the platform cannot start a thread).
+    pub fn new(envs: Vec<Box<dyn GymEnv>>, threads: usize) -> Result<VectorEnv, GymError> {
+        let Some(first) = envs.first() else {
+            return Err(GymError::Config(
+                "a vector environment needs at least one".into(),
+            ));
+        };
+        let (obs_dim, n_actions) = (first.obs_dim(), first.n_actions());
+        if envs
+            .iter()
+            .any(|e| e.obs_dim() != obs_dim || e.n_actions() != n_actions)
+        {
+            return Err(GymError::Config(
+                "the environments of a vector environment must have the same spaces".into(),
+            ));
+        }
+        let num_envs = envs.len();
+        let threads = threads.clamp(1, num_envs);
+        let per = num_envs.div_ceil(threads);
+        let mut chunks = Vec::new();
+        let mut rest = envs.into_iter();
+        loop {
+            let envs: Vec<_> = rest.by_ref().take(per).collect();
+            if envs.is_empty() {
+                break;
+            }
+            let n = envs.len();
+            chunks.push(Arc::new(Mutex::new(Chunk {
+                envs,
+                done: vec![false; n],
+                actions: vec![0; n],
+                out: Batch::sized(n, obs_dim),
+            })));
+        }
+        let mut workers = Vec::new();
+        for chunk in chunks.iter().skip(1) {
+            let (go, go_rx) = channel::<()>();
+            let (done_tx, done) = channel();
+            let chunk = Arc::clone(chunk);
+            let spawned = std::thread::Builder::new()
+                .name("vector-env".into())
+                .spawn(move || {
+                    while go_rx.recv().is_ok() {
+                        let r = lock(&chunk).step(obs_dim);
+                        if done_tx.send(r).is_err() {
+                            break;
+                        }
+                    }
+                });
+            match spawned {
+                Ok(h) => workers.push(Worker {
+                    go,
+                    done,
+                    handle: Some(h),
+                }),
+                // No thread (a platform without them, or none left): the caller's thread
+                // steps the chunks that have no worker.
+                Err(_) => break,
+            }
+        }
+        Ok(VectorEnv {
+            chunks,
+            workers,
+            num_envs,
+            obs_dim,
+            n_actions,
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    /// Threads stepping the environments, the caller's included.
+    pub fn threads(&self) -> usize {
+        1 + self.workers.len()
+    }
+
+    /// Visits every environment in order.
+    pub fn for_each(&self, mut f: impl FnMut(usize, &dyn GymEnv)) {
+        let mut i = 0;
+        for c in &self.chunks {
+            for e in &lock(c).envs {
+                f(i, e.as_ref());
+                i += 1;
+            }
+        }
+    }
+
+    /// Resets every environment: `(obs, pilot_action)` columns.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<f32>, Vec<i64>), GymError> {
+        let mut obs = Vec::with_capacity(self.num_envs * self.obs_dim);
+        let mut pilot = Vec::with_capacity(self.num_envs);
+        let mut i = 0u64;
+        for c in &self.chunks {
+            let mut c = lock(c);
+            let Chunk { envs, done, .. } = &mut *c;
+            for (e, d) in envs.iter_mut().zip(done.iter_mut()) {
+                obs.extend(e.reset(seed.map(|s| s.wrapping_add(i)))?);
+                pilot.push(e.pilot_action().map_or(-1, |a| a as i64));
+                *d = false;
+                i += 1;
+            }
+        }
+        Ok((obs, pilot))
+    }
+
+    /// Steps (or autoresets) every environment; see the module contract.
+    pub fn step(&mut self, actions: &[i64]) -> Result<Batch, GymError> {
+        if actions.len() != self.num_envs {
+            return Err(GymError::Config(format!(
+                "{} actions for {} environments",
+                actions.len(),
+                self.num_envs
+            )));
+        }
+        let checked = actions
+            .iter()
+            .map(|&a| action_index(a, self.n_actions))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut at = 0;
+        for c in &self.chunks {
+            let mut c = lock(c);
+            let n = c.envs.len();
+            c.actions.copy_from_slice(&checked[at..at + n]);
+            at += n;
+        }
+        for w in &self.workers {
+            w.go.send(()).map_err(|_| worker_lost())?;
+        }
+        let mut first = Ok(());
+        // The chunks no worker took (the first, and any whose thread could not start).
+        for c in self
+            .chunks
+            .iter()
+            .take(self.chunks.len() - self.workers.len())
+        {
+            first = first.and(lock(c).step(self.obs_dim));
+        }
+        for w in &self.workers {
+            first = first.and(w.done.recv().map_err(|_| worker_lost())?);
+        }
+        first?;
+        let mut out = Batch::default();
+        for c in &self.chunks {
+            let c = lock(c);
+            let b = &c.out;
+            out.obs.extend_from_slice(&b.obs);
+            out.reward.extend_from_slice(&b.reward);
+            out.terminated.extend_from_slice(&b.terminated);
+            out.truncated.extend_from_slice(&b.truncated);
+            out.parts.extend_from_slice(&b.parts);
+            out.outcome.extend_from_slice(&b.outcome);
+            out.pilot_action.extend_from_slice(&b.pilot_action);
+            out.reset.extend_from_slice(&b.reset);
+        }
+        Ok(out)
+    }
+}
+
+fn worker_lost() -> GymError {
+    GymError::Config("a vector environment's worker thread has stopped".into())
+}
+
+impl Drop for VectorEnv {
+    fn drop(&mut self) {
+        for mut w in self.workers.drain(..) {
+            drop(w.go);
+            if let Some(h) = w.handle.take() {
+                let _ = h.join();
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gym::{Bare, SceneId, SceneOptions};
+    use crate::sim::Preset;
+    use crate::sim::rng::SimRng;
+
+    fn envs(n: usize) -> Vec<Box<dyn GymEnv>> {
+        (0..n)
+            .map(|_| {
+                Box::new(
+                    Bare::new(SceneId::Lander(Preset::Paper), &SceneOptions::default()).unwrap(),
+                ) as Box<dyn GymEnv>
+            })
+            .collect()
+    }
+
+    fn play(threads: usize, steps: usize) -> Vec<Batch> {
+        let mut v = VectorEnv::new(envs(5), threads).unwrap();
+        v.reset(Some(40)).unwrap();
+        let mut rng = SimRng::new(1);
+        (0..steps)
+            .map(|_| {
+                let a: Vec<i64> = (0..5).map(|_| rng.int_inclusive(0, 5)).collect();
+                v.step(&a).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_thread_count_changes_nothing() {
+        let one = play(1, 300);
+        assert_eq!(one, play(2, 300));
+        assert_eq!(one, play(3, 300));
+    }
+
+    #[test]
+    fn an_ended_episode_is_reset_on_the_next_step_with_its_action_ignored() {
+        let batches = play(2, 300);
+        let mut seen = 0;
+        for w in batches.windows(2) {
+            for i in 0..5 {
+                if w[0].terminated[i] || w[0].truncated[i] {
+                    seen += 1;
+                    assert!(w[1].reset[i]);
+                    assert_eq!(w[1].reward[i], 0.0);
+                    assert!(!w[1].terminated[i] && !w[1].truncated[i]);
+                } else {
+                    assert!(!w[1].reset[i]);
+                }
+            }
+        }
+        assert!(seen > 5, "random play ends episodes ({seen})");
+        // Environment i was reset with seed 40 + i, as a lone environment would be.
+        let mut lone = Bare::new(SceneId::Lander(Preset::Paper), &SceneOptions::default()).unwrap();
+        let v = VectorEnv::new(envs(3), 2).unwrap();
+        let mut v = v;
+        let (obs, _) = v.reset(Some(7)).unwrap();
+        assert_eq!(&obs[16..24], lone.reset(Some(9)).unwrap().as_slice());
+    }
+
+    #[test]
+    fn one_bad_action_is_refused_before_any_environment_moves() {
+        let mut v = VectorEnv::new(envs(4), 2).unwrap();
+        v.reset(Some(1)).unwrap();
+        let before = v.step(&[1, 1, 1, 1]).unwrap();
+        assert!(v.step(&[1, 1, 9, 1]).is_err());
+        assert!(v.step(&[1, 1]).is_err());
+        let mut steps = Vec::new();
+        v.for_each(|_, e| steps.push(e.view()));
+        let mut again = VectorEnv::new(envs(4), 2).unwrap();
+        again.reset(Some(1)).unwrap();
+        assert_eq!(again.step(&[1, 1, 1, 1]).unwrap(), before);
+        let mut views = Vec::new();
+        again.for_each(|_, e| views.push(e.view()));
+        assert_eq!(steps, views);
+    }
+}
