@@ -1,0 +1,78 @@
+"""The single-environment class behind every registered id: Gymnasium's API over
+``_core.Env``, which steps the scene in Rust through the library's one episode step."""
+
+import json
+import operator
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import InvalidAction
+
+from . import _core
+
+_FPS = {"gym-lander": 50, "lander": 50, "quadrotor": 15}
+
+
+def _scene_name(scene, preset):
+    if scene == "lander":
+        if preset not in ("paper", "authors"):
+            raise ValueError(f"preset must be 'paper' or 'authors', not {preset!r}")
+        return f"lander-{preset}"
+    if preset != "paper":
+        raise ValueError(f"the {scene} scene has no {preset!r} preset")
+    return scene
+
+
+def action_index(action):
+    """An action as an int, or Gymnasium's InvalidAction for anything that is not an integer."""
+    try:
+        return operator.index(action)
+    except TypeError:
+        raise InvalidAction(f"action {action!r} is not an integer action") from None
+
+
+class SharedAutonomyEnv(gymnasium.Env):
+    """One scene, bare or with a simulated pilot inside (``pilot=...``).
+
+    ``reset(seed=s)`` plays the episode the Rust core plays for seed ``s`` (bit for bit the
+    trajectory the golden tests hash); later ``reset()`` calls draw from a stream seeded by
+    ``s``. ``terminated`` is the task's end, ``truncated`` the time limit. ``info`` has the
+    ``outcome``, the reward split (``reward_general``, ``reward_feedback``,
+    ``reward_goal_shaping``), the hidden ``goal``, the episode ``seed`` and, assisted, the
+    ``pilot_action``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, scene="lander", preset="paper", pilot=None, decoder="raw", beta=3.0,
+                 render_mode=None, render_size=(600, 400), **options):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self._core = _core.Env(_scene_name(scene, preset), pilot, decoder, float(beta),
+                               json.dumps(options))
+        low, high = self._core.obs_bounds()
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Discrete(self._core.n_actions)
+        self.render_mode = render_mode
+        self.render_size = tuple(render_size)
+        self.metadata = {**self.metadata, "render_fps": _FPS[scene]}
+        self._seeded = False
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset takes no options, got {options!r}")
+        if seed is None and not self._seeded:
+            seed = int(self.np_random.integers(2**63))
+        self._seeded = True
+        return self._core.reset(seed)
+
+    def step(self, action):
+        return self._core.step(action_index(action))
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        width, height = self.render_size
+        return self._core.render_rgb(width, height)

@@ -1,0 +1,54 @@
+"""The vector environment: N scenes stepped in one call from Rust on worker threads, with the
+GIL released, and Gymnasium's next-step autoreset."""
+
+import json
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import InvalidAction
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+from .envs import _FPS, _scene_name
+
+
+class SharedAutonomyVectorEnv(VectorEnv):
+    """``num_envs`` copies of one scene. ``reset(seed=s)`` seeds environment ``i`` with
+    ``s + i``; an environment whose episode ended is reset by the next ``step`` (its action
+    ignored, reward 0, neither flag set; ``infos["reset"]`` marks it). ``threads`` worker
+    threads share the environments (results are identical for any count)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs, scene="lander", preset="paper", pilot=None, decoder="raw",
+                 beta=3.0, threads=2, render_mode=None, **options):
+        if render_mode is not None:
+            raise ValueError("the vector environment does not render")
+        self._core = _core.VectorEnv(int(num_envs), int(threads), _scene_name(scene, preset),
+                                     pilot, decoder, float(beta), json.dumps(options))
+        self.num_envs = self._core.num_envs
+        low, high = self._core.obs_bounds()
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Discrete(self._core.n_actions)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {**self.metadata, "render_fps": _FPS[scene]}
+        self._seeded = False
+
+    def reset(self, *, seed=None, options=None):
+        if options:
+            raise ValueError(f"reset takes no options, got {options!r}")
+        if isinstance(seed, (list, tuple)):
+            raise ValueError("give one integer seed: environment i gets seed + i")
+        super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            seed = int(self.np_random.integers(2**62))
+        self._seeded = True
+        return self._core.reset(seed)
+
+    def step(self, actions):
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iu":
+            raise InvalidAction(f"actions must be integers, got dtype {a.dtype}")
+        return self._core.step(a.astype(np.int64, copy=False).reshape(-1))

@@ -1,0 +1,518 @@
+//! `shared_autonomy._core`: the library's Gymnasium layer (`shared_autonomy::gym`) and a few of
+//! its functions, bound for Python. Nothing is computed here that the library does not
+//! compute; this file converts arguments and results and maps errors onto Gymnasium's.
+
+use numpy::{
+    PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::{Mutex, MutexGuard, PoisonError};
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+use shared_autonomy::agent::sharing::{
+    SharingRule, authors_cascade as cascade, shared_action as eq3,
+};
+use shared_autonomy::agent::weights;
+use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
+use shared_autonomy::golden;
+use shared_autonomy::gym::assisted::Assisted;
+use shared_autonomy::gym::vector::VectorEnv as RustVector;
+use shared_autonomy::gym::{Bare, GymEnv, GymError, GymStep, SceneId, SceneOptions};
+use shared_autonomy::pilots::PilotKind;
+use shared_autonomy::pilots::decoding::DecoderKind;
+use shared_autonomy::render::draw::draw;
+use shared_autonomy::render::offscreen::Offscreen;
+use shared_autonomy::sim::rng::SimRng;
+use shared_autonomy::sim::{ActionSpace, SceneKind};
+
+pyo3::import_exception!(gymnasium.error, InvalidAction);
+pyo3::import_exception!(gymnasium.error, ResetNeeded);
+
+fn gym_err(e: GymError) -> PyErr {
+    match e {
+        GymError::InvalidAction { .. } => InvalidAction::new_err(e.to_string()),
+        GymError::ResetNeeded => ResetNeeded::new_err(e.to_string()),
+        GymError::Unseeded | GymError::Config(_) => PyValueError::new_err(e.to_string()),
+    }
+}
+
+fn value_err(e: impl ToString) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// One environment of either kind, from the package's arguments.
+fn build(
+    scene: &str,
+    pilot: Option<&str>,
+    decoder: &str,
+    beta: f32,
+    options: &str,
+) -> PyResult<Box<dyn GymEnv>> {
+    let id: SceneId = scene.parse().map_err(gym_err)?;
+    let opts: SceneOptions = serde_json::from_str(options)
+        .map_err(|e| value_err(format!("bad environment options: {e}")))?;
+    Ok(match pilot {
+        None => Box::new(Bare::new(id, &opts).map_err(gym_err)?),
+        Some(p) => {
+            let pilot: PilotKind = p.parse().map_err(value_err)?;
+            let decoder: DecoderKind = decoder.parse().map_err(value_err)?;
+            Box::new(Assisted::new(id, &opts, pilot, decoder, beta).map_err(gym_err)?)
+        }
+    })
+}
+
+fn bounds<'py>(
+    py: Python<'py>,
+    env: &dyn GymEnv,
+) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+    let b = env.obs_bounds();
+    let lo: Vec<f32> = b.iter().map(|x| x[0]).collect();
+    let hi: Vec<f32> = b.iter().map(|x| x[1]).collect();
+    (PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi))
+}
+
+/// A single environment (bare scene or assisted) with Gymnasium's step results.
+// The classes hold their state behind a mutex: PyO3 wants them `Sync` (free-threaded
+// Python), the scenes are only `Send`. Python calls are serialised per object anyway.
+#[pyclass(module = "shared_autonomy._core")]
+struct Env(Mutex<EnvState>);
+
+struct EnvState {
+    inner: Box<dyn GymEnv>,
+    offscreen: Option<Offscreen>,
+}
+
+fn info<'py>(
+    py: Python<'py>,
+    env: &dyn GymEnv,
+    s: Option<&GymStep>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    match s {
+        Some(s) => {
+            d.set_item("outcome", s.outcome.map(|o| o.name()))?;
+            d.set_item("reward_general", s.parts.general)?;
+            d.set_item("reward_feedback", s.parts.feedback)?;
+            d.set_item("reward_goal_shaping", s.parts.goal_shaping)?;
+            d.set_item("steps", s.steps)?;
+        }
+        None => {
+            d.set_item("outcome", py.None())?;
+            d.set_item("steps", 0)?;
+        }
+    }
+    d.set_item("goal", PyArray1::from_vec(py, env.goal()))?;
+    d.set_item("seed", env.episode_seed())?;
+    if let Some(a) = env.pilot_action() {
+        d.set_item("pilot_action", a)?;
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    #[pyo3(signature = (scene, pilot=None, decoder="raw", beta=3.0, options="{}"))]
+    fn new(
+        scene: &str,
+        pilot: Option<&str>,
+        decoder: &str,
+        beta: f32,
+        options: &str,
+    ) -> PyResult<Self> {
+        Ok(Env(Mutex::new(EnvState {
+            inner: build(scene, pilot, decoder, beta, options)?,
+            offscreen: None,
+        })))
+    }
+
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        lock(&self.0).inner.obs_dim()
+    }
+
+    #[getter]
+    fn n_actions(&self) -> usize {
+        lock(&self.0).inner.n_actions()
+    }
+
+    /// `(low, high)` float32 arrays.
+    fn obs_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+        bounds(py, lock(&self.0).inner.as_ref())
+    }
+
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+        let mut st = lock(&self.0);
+        let obs = st.inner.reset(seed).map_err(gym_err)?;
+        Ok((
+            PyArray1::from_vec(py, obs),
+            info(py, st.inner.as_ref(), None)?,
+        ))
+    }
+
+    /// `(obs, reward, terminated, truncated, info)`.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f32,
+        bool,
+        bool,
+        Bound<'py, PyDict>,
+    )> {
+        let mut st = lock(&self.0);
+        let s = st.inner.step(action).map_err(gym_err)?;
+        let d = info(py, st.inner.as_ref(), Some(&s))?;
+        Ok((
+            PyArray1::from_vec(py, s.obs),
+            s.reward,
+            s.terminated,
+            s.truncated,
+            d,
+        ))
+    }
+
+    /// The scene drawn by the native offscreen renderer as `[height, width, 3]` uint8.
+    fn render_rgb<'py>(
+        &mut self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
+            return Err(value_err(
+                "the frame must be within 1..=4096 pixels each way",
+            ));
+        }
+        let mut st = lock(&self.0);
+        if st
+            .offscreen
+            .as_ref()
+            .is_none_or(|o| o.size() != (width, height))
+        {
+            st.offscreen = Some(
+                Offscreen::new(width, height)
+                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
+            );
+        }
+        let frame = draw(&st.inner.view(), None, width, height);
+        let gpu = st.offscreen.as_mut().expect("made above");
+        let rgba = gpu
+            .draw(&frame)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let rgb: Vec<u8> = rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
+        let flat = PyArray1::from_vec(py, rgb);
+        flat.reshape([height as usize, width as usize, 3])
+    }
+}
+
+/// Many environments stepped in one call from Rust, with the GIL released.
+#[pyclass(module = "shared_autonomy._core")]
+struct VectorEnv(Mutex<RustVector>);
+
+fn batch_info<'py>(
+    py: Python<'py>,
+    b: &shared_autonomy::gym::vector::Batch,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let outcome: Vec<String> = b
+        .outcome
+        .iter()
+        .map(|o| o.map_or(String::new(), |o| o.name().to_string()))
+        .collect();
+    d.set_item("outcome", outcome)?;
+    for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
+        .iter()
+        .enumerate()
+    {
+        let col: Vec<f32> = b.parts.iter().map(|p| p[i]).collect();
+        d.set_item(*name, PyArray1::from_vec(py, col))?;
+    }
+    d.set_item("pilot_action", PyArray1::from_slice(py, &b.pilot_action))?;
+    d.set_item("reset", PyArray1::from_slice(py, &b.reset))?;
+    Ok(d)
+}
+
+#[pymethods]
+impl VectorEnv {
+    #[new]
+    #[pyo3(signature = (num_envs, threads, scene, pilot=None, decoder="raw", beta=3.0, options="{}"))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        num_envs: usize,
+        threads: usize,
+        scene: &str,
+        pilot: Option<&str>,
+        decoder: &str,
+        beta: f32,
+        options: &str,
+    ) -> PyResult<Self> {
+        if !(1..=65_536).contains(&num_envs) {
+            return Err(value_err("num_envs must be in 1..=65536"));
+        }
+        let envs = (0..num_envs)
+            .map(|_| build(scene, pilot, decoder, beta, options))
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(VectorEnv(Mutex::new(
+            RustVector::new(envs, threads).map_err(gym_err)?,
+        )))
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        lock(&self.0).num_envs()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        lock(&self.0).obs_dim()
+    }
+    #[getter]
+    fn n_actions(&self) -> usize {
+        lock(&self.0).n_actions()
+    }
+    #[getter]
+    fn threads(&self) -> usize {
+        lock(&self.0).threads()
+    }
+
+    fn obs_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+        let mut out = None;
+        lock(&self.0).for_each(|i, e| {
+            if i == 0 {
+                out = Some(e.obs_bounds());
+            }
+        });
+        let b = out.expect("at least one environment");
+        let lo: Vec<f32> = b.iter().map(|x| x[0]).collect();
+        let hi: Vec<f32> = b.iter().map(|x| x[1]).collect();
+        (PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi))
+    }
+
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyDict>)> {
+        let mut inner = lock(&self.0);
+        let (n, d) = (inner.num_envs(), inner.obs_dim());
+        let v = &mut *inner;
+        let (obs, pilot) = py.detach(|| v.reset(seed)).map_err(gym_err)?;
+        let obs = PyArray1::from_vec(py, obs).reshape([n, d])?;
+        let info = PyDict::new(py);
+        info.set_item("pilot_action", PyArray1::from_vec(py, pilot))?;
+        Ok((obs, info))
+    }
+
+    /// `(obs, rewards, terminations, truncations, infos)` for int64 actions.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f32>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+    )> {
+        let mut inner = lock(&self.0);
+        let (n, d) = (inner.num_envs(), inner.obs_dim());
+        if actions.len() != n {
+            return Err(value_err(format!(
+                "{} actions for {n} environments",
+                actions.len()
+            )));
+        }
+        let actions = actions.as_slice()?.to_vec();
+        let v = &mut *inner;
+        let b = py.detach(|| v.step(&actions)).map_err(gym_err)?;
+        let info = batch_info(py, &b)?;
+        Ok((
+            PyArray1::from_vec(py, b.obs).reshape([n, d])?,
+            PyArray1::from_vec(py, b.reward),
+            PyArray1::from_vec(py, b.terminated),
+            PyArray1::from_vec(py, b.truncated),
+            info,
+        ))
+    }
+}
+
+fn space_of(scene: &str) -> PyResult<&'static ActionSpace> {
+    let id: SceneId = scene.parse().map_err(gym_err)?;
+    Ok(match id {
+        SceneId::GymLander => shared_autonomy::sim::lander::GYM_SPEC.actions,
+        SceneId::Lander(_) => SceneKind::Lander.spec().actions,
+        SceneId::Quadrotor => SceneKind::Quadrotor.spec().actions,
+    })
+}
+
+fn check_q(q: &[f32], pilot: usize, alpha: f32, space: &ActionSpace) -> PyResult<()> {
+    if q.len() != space.len() {
+        return Err(value_err(format!(
+            "{} Q values for {} actions",
+            q.len(),
+            space.len()
+        )));
+    }
+    if pilot >= space.len() {
+        return Err(InvalidAction::new_err(format!(
+            "pilot action {pilot} is not in 0..{}",
+            space.len()
+        )));
+    }
+    if !(0.0..=1.0).contains(&alpha) {
+        return Err(value_err(format!("alpha must be in [0, 1], got {alpha}")));
+    }
+    if q.iter().any(|v| !v.is_finite()) {
+        return Err(value_err("Q values must be finite"));
+    }
+    Ok(())
+}
+
+/// The paper's control sharing (equation 3): the feasible action most like the pilot's.
+#[pyfunction]
+#[pyo3(signature = (q_values, pilot_action, alpha, scene="lander-paper"))]
+fn shared_action(
+    q_values: Vec<f32>,
+    pilot_action: usize,
+    alpha: f32,
+    scene: &str,
+) -> PyResult<usize> {
+    let space = space_of(scene)?;
+    check_q(&q_values, pilot_action, alpha, space)?;
+    Ok(eq3(&q_values, pilot_action, alpha, space))
+}
+
+/// The authors' cascade (two action dimensions; `first` is the dimension kept first).
+#[pyfunction]
+#[pyo3(signature = (q_values, pilot_action, alpha, scene="lander-paper", first=1))]
+fn authors_cascade(
+    q_values: Vec<f32>,
+    pilot_action: usize,
+    alpha: f32,
+    scene: &str,
+    first: usize,
+) -> PyResult<usize> {
+    let space = space_of(scene)?;
+    check_q(&q_values, pilot_action, alpha, space)?;
+    if space.dims.len() != 2 || first > 1 {
+        return Err(value_err(
+            "the cascade is defined for two action dimensions, first 0 or 1",
+        ));
+    }
+    Ok(cascade(&q_values, pilot_action, alpha, space, first))
+}
+
+/// The golden tests' action stream for a seed: `count` actions below `n_actions`.
+#[pyfunction]
+fn golden_actions(seed: u64, count: usize, n_actions: i64) -> PyResult<Vec<i64>> {
+    if n_actions < 1 || count > 10_000_000 {
+        return Err(value_err(
+            "n_actions must be positive and count at most 10,000,000",
+        ));
+    }
+    let mut rng = SimRng::new(seed ^ 0xa5a5);
+    Ok((0..count)
+        .map(|_| rng.int_inclusive(0, n_actions - 1))
+        .collect())
+}
+
+/// Plays a saved copilot (a `.safetensors` body with its record embedded, as `sa
+/// train-copilot --save` writes and the Python example writes from PyTorch) greedily with a
+/// simulated pilot: the rates and every episode's outcome.
+#[pyfunction]
+#[pyo3(signature = (path, pilot, alpha, episodes=100, seed=0, preset="paper"))]
+fn evaluate_copilot<'py>(
+    py: Python<'py>,
+    path: &str,
+    pilot: &str,
+    alpha: f32,
+    episodes: u32,
+    seed: u64,
+    preset: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let preset = preset.parse().map_err(value_err)?;
+    let pilot: PilotKind = pilot.parse().map_err(value_err)?;
+    if !(0.0..=1.0).contains(&alpha) || episodes == 0 || episodes > 1_000_000 {
+        return Err(value_err(
+            "alpha must be in [0, 1] and episodes in 1..=1000000",
+        ));
+    }
+    let body = std::fs::read(path).map_err(|e| value_err(format!("reading {path}: {e}")))?;
+    let scene = SceneKind::Lander;
+    let mut copilot = weights::load_for(scene.spec(), &body, None)
+        .map_err(|e| value_err(format!("{path}: {e}")))?
+        .with_sharing(SharingRule::of(preset));
+    let spec = RunSpec {
+        scene,
+        preset,
+        pilot,
+        copilot: Some(CopilotSpec {
+            learn: false,
+            ..CopilotSpec::raw(alpha)
+        }),
+        episodes,
+        steps: None,
+        seed,
+        solo_asked_twice: false,
+        eval: vec![],
+        eval_episodes: 0,
+    };
+    let r = py
+        .detach(|| run_with(&spec, Some(&mut copilot), &|| {}))
+        .map_err(value_err)?;
+    let rates = Rates::of(&r.records);
+    let d = PyDict::new(py);
+    d.set_item("success", rates.success)?;
+    d.set_item("crash", rates.crash)?;
+    d.set_item("reward", rates.reward)?;
+    d.set_item("episodes", rates.episodes)?;
+    let outcomes: Vec<&str> = r.records.iter().map(|r| r.outcome.name()).collect();
+    d.set_item("outcomes", outcomes)?;
+    Ok(d)
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<VectorEnv>()?;
+    m.add_function(wrap_pyfunction!(shared_action, m)?)?;
+    m.add_function(wrap_pyfunction!(authors_cascade, m)?)?;
+    m.add_function(wrap_pyfunction!(golden_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_copilot, m)?)?;
+    let g = PyDict::new(m.py());
+    for (name, committed) in [
+        ("PAPER_LANDER", golden::PAPER_LANDER),
+        ("GYM_LANDER_WIND", golden::GYM_LANDER_WIND),
+        ("QUADROTOR", golden::QUADROTOR),
+    ] {
+        g.set_item(name, committed)?;
+    }
+    m.add("GOLDEN", g)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
