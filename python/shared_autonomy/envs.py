@@ -58,6 +58,8 @@ class SharedAutonomyEnv(gymnasium.Env):
         self.render_size = tuple(render_size)
         self.metadata = {**self.metadata, "render_fps": _FPS[scene]}
         self._seeded = False
+        # Gymnasium's LunarLander-v3 attribute, read by its heuristic controller.
+        self.continuous = False
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
