@@ -104,3 +104,15 @@ ensure_apt_packages() {
   ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || missing+=(mesa-vulkan-drivers)
   if [ "${#missing[@]}" -gt 0 ]; then apt_install "${missing[@]}"; fi
 }
+
+# The Python virtual environment of the package's tests (and scripts/fidelity.sh): .venv with
+# Gymnasium (Box2D included, for its LunarLander-v3 and heuristic), pytest, maturin and
+# safetensors from PyPI.
+ensure_python_venv() {
+  if ! .venv/bin/python -c "import gymnasium, Box2D, pytest, safetensors, maturin" 2>/dev/null; then
+    step "installing the Python test environment into .venv (python/requirements-test.txt)"
+    python3 -m venv .venv || { apt_install python3-venv && python3 -m venv .venv; }
+    .venv/bin/pip install --quiet --upgrade pip
+    .venv/bin/pip install --quiet -r python/requirements-test.txt
+  fi
+}

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs every check CI runs, installing what is missing first (wasm target, wasm-bindgen-cli,
 # Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied),
-# native tests (reference images included), the wasm32 golden-hash tests in Node, the
-# experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
+# native tests (reference images included), the Python package's tests (pytest), the wasm32
+# golden-hash tests in Node, the experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
 # and WebGL2, and the whole-study test. `.ci/run` calls this script; it prints each step's
 # wall time at the end.
 set -euo pipefail
@@ -15,18 +15,26 @@ ensure_wasm_bindgen_cli
 ensure_node_packages
 ensure_apt_packages
 ensure_trunk
+ensure_python_venv
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "clippy (native)"
-cargo clippy --all-targets --locked -- -D warnings
+step "clippy (native, the Python bindings included)"
+cargo clippy --workspace --all-targets --locked -- -D warnings
 
 step "clippy (wasm32)"
 cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D warnings
 
 step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --locked
+
+# maturin's dev profile is set like the test profile, so the extension links against the
+# dependencies the tests just built.
+step "Python package (maturin build into .venv, pytest)"
+PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
+  .venv/bin/pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
+SA_REQUIRE_RENDER=1 .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 
 step "release build of the page (trunk build --release, wasm-opt -O1)"
 trunk build --release --locked

@@ -445,7 +445,8 @@ fn golden_actions(seed: u64, count: usize, n_actions: i64) -> PyResult<Vec<i64>>
 /// train-copilot --save` writes and the Python example writes from PyTorch) greedily with a
 /// simulated pilot: the rates and every episode's outcome.
 #[pyfunction]
-#[pyo3(signature = (path, pilot, alpha, episodes=100, seed=0, preset="paper"))]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (path, pilot, alpha, episodes=100, seed=0, preset="paper", scene="lander"))]
 fn evaluate_copilot<'py>(
     py: Python<'py>,
     path: &str,
@@ -454,8 +455,10 @@ fn evaluate_copilot<'py>(
     episodes: u32,
     seed: u64,
     preset: &str,
+    scene: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let preset = preset.parse().map_err(value_err)?;
+    let scene: SceneKind = scene.parse().map_err(value_err)?;
     let pilot: PilotKind = pilot.parse().map_err(value_err)?;
     if !(0.0..=1.0).contains(&alpha) || episodes == 0 || episodes > 1_000_000 {
         return Err(value_err(
@@ -463,7 +466,6 @@ fn evaluate_copilot<'py>(
         ));
     }
     let body = std::fs::read(path).map_err(|e| value_err(format!("reading {path}: {e}")))?;
-    let scene = SceneKind::Lander;
     let mut copilot = weights::load_for(scene.spec(), &body, None)
         .map_err(|e| value_err(format!("{path}: {e}")))?
         .with_sharing(SharingRule::of(preset));

@@ -257,3 +257,53 @@ def test_rgb_array_renders_the_scene_or_says_why_not():
     env.step(2)
     env.step(2)
     assert not np.array_equal(frame, env.render()), "the frame follows the scene"
+
+
+def write_copilot(path, sizes, rng, input_mode="one_hot", scene="lander"):
+    """A copilot file as a PyTorch user writes one: nn.Linear tensors, the record embedded."""
+    import json
+
+    from safetensors.numpy import save_file
+
+    tensors = {}
+    n = 0
+    for l in range(len(sizes) - 1):
+        w = rng.normal(0, 0.3, size=(sizes[l + 1], sizes[l])).astype(np.float32)
+        b = rng.normal(0, 0.1, size=sizes[l + 1]).astype(np.float32)
+        for prefix in ("q", "target"):
+            tensors[f"{prefix}.{l}.weight"] = w
+            tensors[f"{prefix}.{l}.bias"] = b
+        n += w.size + b.size
+    tensors["adam.m"] = np.zeros(n, dtype=np.float32)
+    tensors["adam.v"] = np.zeros(n, dtype=np.float32)
+    meta = {"format_version": 1, "scene": scene, "input_mode": input_mode, "sizes": sizes,
+            "alpha": 0.5, "env_steps": 0, "updates": 0, "adam_t": 0, "seed": 0,
+            "crate_version": shared_autonomy.__version__}
+    save_file(tensors, str(path), metadata={"copilot": json.dumps(meta)})
+
+
+def test_a_copilot_written_from_python_loads_into_the_rust_copilot(tmp_path):
+    rng = np.random.default_rng(0)
+    path = tmp_path / "copilot.safetensors"
+    write_copilot(path, [14, 16, 6], rng)
+    r = shared_autonomy.evaluate_copilot(str(path), "laggy", alpha=1.0, episodes=5, seed=3)
+    assert r["episodes"] == 5 and len(r["outcomes"]) == 5
+    # At alpha 1 the copilot never overrides: the laggy pilot's own rates, whatever the net.
+    write_copilot(path, [14, 16, 6], np.random.default_rng(1))
+    assert shared_autonomy.evaluate_copilot(str(path), "laggy", alpha=1.0, episodes=5, seed=3) == r
+    # A file that does not fit is refused with the loader's message.
+    write_copilot(path, [14, 16, 5], rng)
+    with pytest.raises(ValueError, match="actions"):
+        shared_autonomy.evaluate_copilot(str(path), "laggy", alpha=0.5, episodes=1)
+    path.write_bytes(b"not safetensors")
+    with pytest.raises(ValueError, match="safetensors|record"):
+        shared_autonomy.evaluate_copilot(str(path), "laggy", alpha=0.5, episodes=1)
+
+
+def test_the_shipped_optimal_pilot_as_a_copilot_rescues_the_laggy_pilot():
+    # Its network sees the true pad, so as a copilot at alpha 0.3 it should land far more
+    # often than the laggy pilot alone (0.1-0.3 in docs/results.md).
+    shipped = str(ROOT / "assets/pilots/lander-optimal.safetensors")
+    alone = shared_autonomy.evaluate_copilot(shipped, "laggy", alpha=1.0, episodes=40, seed=7)
+    helped = shared_autonomy.evaluate_copilot(shipped, "laggy", alpha=0.3, episodes=40, seed=7)
+    assert helped["success"] >= alone["success"] + 0.3, (alone, helped)
