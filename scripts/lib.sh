@@ -102,6 +102,7 @@ ensure_apt_packages() {
   local missing=()
   [ -x /usr/bin/chromium ] || missing+=(chromium)
   ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || missing+=(mesa-vulkan-drivers)
+  command -v parallel >/dev/null 2>&1 || missing+=(parallel)
   if [ "${#missing[@]}" -gt 0 ]; then apt_install "${missing[@]}"; fi
 }
 

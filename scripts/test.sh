@@ -29,6 +29,18 @@ cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D
 step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --locked
 
+# The cluster recipe as far as it can run here: two slices under GNU parallel must give the
+# table one process gives, bit for bit (the records' provenance lets the reader reuse them).
+step "sharded sweep (GNU parallel, 2 slices) against one process"
+sweep=$(mktemp -d)
+scripts/sweep-parallel.sh 2 target/debug/sa table1 --quick --out "$sweep/sharded" >/dev/null
+target/debug/sa experiment table1 --quick --out "$sweep/one" >/dev/null
+cmp "$sweep/sharded/lander-table1/table1.md" "$sweep/one/lander-table1/table1.md"
+.venv/bin/python -c 'import json, sys; rows = [json.load(open(f))["rows"] for f in sys.argv[1:]]; sys.exit(rows[0] != rows[1])' \
+  "$sweep/sharded/lander-table1/summary.json" "$sweep/one/lander-table1/summary.json"
+echo "the sharded table equals the one-process table"
+rm -rf "$sweep"
+
 # maturin's dev profile is set like the test profile, so the extension links against the
 # dependencies the tests just built.
 step "Python package (maturin build into .venv, pytest)"

@@ -170,6 +170,9 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
         vec!["experiment", "decoders", "--beta=-3"],
         vec!["experiment", "decoders", "--variants", "bayes,psychic"],
         vec!["experiment", "table1", "--alphas", "chosen"],
+        vec!["experiment", "table1", "--shard", "2/2"],
+        vec!["experiment", "table1", "--shard", "0/0"],
+        vec!["experiment", "table1", "--shard", "1"],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args(&args)
@@ -242,6 +245,50 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
     ] {
         assert!(stdout.contains(row), "{row} in {stdout}");
     }
+}
+
+#[test]
+fn slices_add_up_to_the_whole_and_records_made_another_way_are_not_reused() {
+    let out = tempdir("shards");
+    let sa = |extra: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sa"))
+            .args(["experiment", "table1", "--quick", "--threads", "1", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (s0, _) = sa(&["--shard", "0/2"]);
+    let (s1, _) = sa(&["--shard", "1/2"]);
+    assert!(s0.contains("slice 0/2: 9 of 18 runs") && !s0.contains("| laggy |"), "{s0}");
+    assert!(s1.contains("slice 1/2: 9 of 18 runs"), "{s1}");
+    let (table, log) = sa(&[]);
+    assert!(log.contains("18 of 18 runs reused"), "{log}");
+    assert!(table.contains("| laggy |"));
+    // One record made by another version, one with no provenance at all (older code): both
+    // run again, to the same records, and the reader says why.
+    let runs = out.join("lander-table1/runs");
+    let prov = runs.join("laggy-copilot-a0.80-seed0.provenance.json");
+    let text = std::fs::read_to_string(&prov).unwrap();
+    let mut p: serde_json::Value = serde_json::from_str(&text).unwrap();
+    p["crate_version"] = "0.0.0".into();
+    std::fs::write(&prov, p.to_string()).unwrap();
+    std::fs::remove_file(runs.join("noisy-copilot-a0.50-seed1.provenance.json")).unwrap();
+    let before = std::fs::read_to_string(runs.join("laggy-copilot-a0.80-seed0.jsonl")).unwrap();
+    let (again, log) = sa(&[]);
+    assert!(log.contains("16 of 18 runs reused"), "{log}");
+    assert!(log.contains("made by version 0.0.0"), "{log}");
+    assert!(log.contains("no provenance record"), "{log}");
+    let no_wall = |t: &str| t.split("wall time").next().unwrap().to_string();
+    assert_eq!(no_wall(&again), no_wall(&table));
+    let after = std::fs::read_to_string(runs.join("laggy-copilot-a0.80-seed0.jsonl")).unwrap();
+    assert_eq!(before, after);
+    assert_eq!(std::fs::read_to_string(&prov).unwrap(), text);
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {

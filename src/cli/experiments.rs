@@ -14,12 +14,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use shared_autonomy::episode::EpisodeRecord;
 use shared_autonomy::experiments::{
-    BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec, run,
+    BEST_WINDOW, BEST_WINDOW_HORIZON, BestWindow, CopilotSpec, Rates, RunResult, RunSpec,
+    learner_config, run,
 };
 use shared_autonomy::pilots::decoding::{
     CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha, goal_candidates,
@@ -201,6 +202,24 @@ pub struct ExperimentArgs {
     /// bayes-warm, bayes-frozen, lstm, lstm-warm, lstm-frozen.
     #[arg(long)]
     variants: Option<String>,
+    /// `i/n`: run only slice i (0-based) of n of the run list into --out, and print no
+    /// table; the same command without --shard then reads every slice back (see
+    /// docs/cluster.md).
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("--shard takes i/n with 0 <= i < n, got '{s}'");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
 }
 
 pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
@@ -273,8 +292,30 @@ pub fn experiment(mut a: ExperimentArgs) -> Result<()> {
         threads,
         dir.display()
     );
+    let made_by = Maker::here();
     let start = Instant::now();
-    let results = run_all(&specs, threads, &dir)?;
+    if let Some((i, n)) = a.shard {
+        // Slice i of n: every n-th run from the i-th, so long and short runs spread evenly.
+        let slice: Vec<RunSpec> = specs.iter().skip(i).step_by(n).cloned().collect();
+        let (_, reused) = run_all(&slice, threads, &dir, &made_by)?;
+        println!(
+            "slice {i}/{n}: {} of {} runs ({} reused, {} run) in {:.1} s -> {}",
+            slice.len(),
+            specs.len(),
+            reused,
+            slice.len() - reused,
+            start.elapsed().as_secs_f64(),
+            dir.join("runs").display()
+        );
+        return Ok(());
+    }
+    let (results, reused) = run_all(&specs, threads, &dir, &made_by)?;
+    eprintln!(
+        "{reused} of {} runs reused from {} (made earlier or by other slices), {} run now",
+        specs.len(),
+        dir.join("runs").display(),
+        specs.len() - reused
+    );
     let wall = start.elapsed().as_secs_f64();
     let tail = a.eval_episodes as usize;
     let (rows, markdown) = match a.which {
@@ -462,8 +503,92 @@ fn plan(
     specs
 }
 
-/// Runs the specs on `threads` workers, writing each run's records as it finishes.
-fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResult>> {
+/// What made a run's records, saved beside them as `NAME.provenance.json`: records are
+/// reused only when the run asked for now would be made the same way.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Provenance {
+    crate_version: String,
+    /// `git rev-parse HEAD` where the command ran (with `+dirty` for uncommitted changes),
+    /// when known.
+    git_commit: Option<String>,
+    preset: Preset,
+    /// The learner's hyperparameters, as the library prints them.
+    hyperparameters: String,
+    seed: u64,
+    spec: RunSpec,
+}
+
+/// The build and checkout this command runs from.
+struct Maker {
+    crate_version: String,
+    git_commit: Option<String>,
+}
+
+impl Maker {
+    fn here() -> Maker {
+        let git = |args: &[&str]| {
+            std::process::Command::new("git")
+                .args(args)
+                .stderr(std::process::Stdio::null())
+                .output()
+                .ok()
+                .filter(|o| o.status.success())
+                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        };
+        let git_commit = git(&["rev-parse", "HEAD"]).map(|c| {
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty { format!("{c}+dirty") } else { c }
+        });
+        Maker {
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit,
+        }
+    }
+
+    fn provenance(&self, spec: &RunSpec) -> Provenance {
+        Provenance {
+            crate_version: self.crate_version.clone(),
+            git_commit: self.git_commit.clone(),
+            preset: spec.preset,
+            hyperparameters: format!("{:?}", learner_config(spec)),
+            seed: spec.seed,
+            spec: spec.clone(),
+        }
+    }
+}
+
+/// Why saved records may not stand for the run asked for now; `None` when they may.
+fn provenance_differs(saved: &Provenance, now: &Provenance) -> Option<String> {
+    if saved.crate_version != now.crate_version {
+        return Some(format!(
+            "made by version {}, this is {}",
+            saved.crate_version, now.crate_version
+        ));
+    }
+    if let (Some(a), Some(b)) = (&saved.git_commit, &now.git_commit)
+        && a != b
+    {
+        return Some(format!("made at commit {a}, this checkout is {b}"));
+    }
+    if saved.hyperparameters != now.hyperparameters {
+        return Some("made with other learner hyperparameters".into());
+    }
+    if saved.spec != now.spec || saved.preset != now.preset || saved.seed != now.seed {
+        return Some("made for another run specification".into());
+    }
+    None
+}
+
+/// Runs the specs on `threads` workers, writing each run's records as it finishes; returns
+/// the results in order and how many were read back instead of run.
+fn run_all(
+    specs: &[RunSpec],
+    threads: usize,
+    dir: &Path,
+    made_by: &Maker,
+) -> Result<(Vec<RunResult>, usize)> {
+    let reused = AtomicUsize::new(0);
     // Runs counted in steps have an unknown number of episodes; the ETA guesses 500 steps
     // an episode for them.
     let total: usize = specs
@@ -493,17 +618,27 @@ fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResul
                     let tick = || {
                         done.fetch_add(1, Ordering::Relaxed);
                     };
-                    let r = match read_records(&specs[i], dir) {
-                        // A run finished by an earlier, interrupted invocation.
-                        Some(r) => {
+                    let now = made_by.provenance(&specs[i]);
+                    let r = match read_records(&specs[i], dir, &now) {
+                        // A run finished earlier (an interrupted invocation, another slice).
+                        Saved::Reusable(r) => {
                             let n = r.records.len()
                                 + specs[i].eval.len() * specs[i].eval_episodes as usize;
                             done.fetch_add(n, Ordering::Relaxed);
+                            reused.fetch_add(1, Ordering::Relaxed);
                             Ok(r)
                         }
-                        None => run(&specs[i], &tick)
-                            .map_err(anyhow::Error::from)
-                            .and_then(|r| write_records(&r, dir).map(|()| r)),
+                        saved => {
+                            if let Saved::Stale(why) = saved {
+                                eprintln!(
+                                    "\nnot reusing the saved {}: {why}; running it again",
+                                    specs[i].name()
+                                );
+                            }
+                            run(&specs[i], &tick)
+                                .map_err(anyhow::Error::from)
+                                .and_then(|r| write_records(&r, dir, &now).map(|()| r))
+                        }
                     };
                     results.lock().unwrap()[i] = Some(r);
                     finished.fetch_add(1, Ordering::Relaxed);
@@ -513,12 +648,22 @@ fn run_all(specs: &[RunSpec], threads: usize, dir: &Path) -> Result<Vec<RunResul
         scope.spawn(|| progress(&done, total, &finished, specs.len(), start));
     });
     eprintln!();
-    results
+    let results = results
         .into_inner()
         .unwrap()
         .into_iter()
         .map(|r| r.expect("every run was taken by a worker"))
-        .collect()
+        .collect::<Result<Vec<_>>>()?;
+    Ok((results, reused.into_inner()))
+}
+
+/// What the output folder holds for a run.
+enum Saved {
+    Missing,
+    /// Complete records whose provenance matches the run asked for.
+    Reusable(RunResult),
+    /// Complete or not, made some other way: the reason.
+    Stale(String),
 }
 
 /// A progress line with an ETA, redrawn in place on a terminal and every tenth otherwise.
@@ -570,7 +715,31 @@ fn progress(done: &AtomicUsize, total: usize, finished: &AtomicUsize, runs: usiz
 
 /// The records of a run already on disk, if complete: runs are deterministic for their
 /// spec, so an interrupted experiment resumes where it stopped.
-fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
+fn read_records(spec: &RunSpec, dir: &Path, now: &Provenance) -> Saved {
+    let runs = dir.join("runs");
+    let prov_path = runs.join(format!("{}.provenance.json", spec.name()));
+    let Ok(text) = std::fs::read_to_string(&prov_path) else {
+        return if runs.join(format!("{}.jsonl", spec.name())).exists() {
+            Saved::Stale("it has no provenance record (made by an older version)".into())
+        } else {
+            Saved::Missing
+        };
+    };
+    let saved: Provenance = match serde_json::from_str(&text) {
+        Ok(p) => p,
+        Err(e) => return Saved::Stale(format!("its provenance record is unreadable ({e})")),
+    };
+    if let Some(why) = provenance_differs(&saved, now) {
+        return Saved::Stale(why);
+    }
+    match read_complete(spec, dir) {
+        Some(r) => Saved::Reusable(r),
+        None => Saved::Stale("its records are incomplete".into()),
+    }
+}
+
+/// A run's records when every episode it should have is there.
+fn read_complete(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
     let read_all = |name: &str| -> Option<Vec<EpisodeRecord>> {
         let text = std::fs::read_to_string(dir.join("runs").join(format!("{name}.jsonl"))).ok()?;
         text.lines()
@@ -605,21 +774,33 @@ fn read_records(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
     })
 }
 
-fn write_records(r: &RunResult, dir: &Path) -> Result<()> {
-    let write = |name: String, records: &[EpisodeRecord]| {
-        let path = dir.join("runs").join(format!("{name}.jsonl"));
+/// Writes a run's records, then its provenance, each through a temporary file renamed into
+/// place: a reader on a shared folder (another slice, the table command) sees a file whole
+/// or not at all, and a provenance record only once the records it vouches for are there.
+fn write_records(r: &RunResult, dir: &Path, provenance: &Provenance) -> Result<()> {
+    let runs = dir.join("runs");
+    let put = |file: String, text: String| -> Result<()> {
+        let path = runs.join(&file);
+        let tmp = runs.join(format!(".{file}.{}.tmp", std::process::id()));
+        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))
+    };
+    let write = |name: String, records: &[EpisodeRecord]| -> Result<()> {
         let mut text = String::new();
         for rec in records {
             text.push_str(&serde_json::to_string(rec)?);
             text.push('\n');
         }
-        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+        put(format!("{name}.jsonl"), text)
     };
     write(r.spec.name(), &r.records)?;
     for (pilot, recs) in &r.evals {
         write(format!("{}-eval-{pilot}", r.spec.name()), recs)?;
     }
-    Ok(())
+    put(
+        format!("{}.provenance.json", r.spec.name()),
+        serde_json::to_string_pretty(provenance)?,
+    )
 }
 
 /// Mean and standard error over seeds of one rate.

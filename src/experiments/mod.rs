@@ -215,14 +215,20 @@ impl RunSpec {
     }
 }
 
+/// The learner's hyperparameters for a run's copilot: the fine-tuning ones for a warm start,
+/// else the preset's. Saved with each run's records (its provenance).
+pub fn learner_config(spec: &RunSpec) -> DqnConfig {
+    match spec.copilot {
+        Some(c) if c.plan.warm_start => DqnConfig::fine_tuning(),
+        _ => DqnConfig::for_preset(spec.preset),
+    }
+}
+
 /// Plays a run; `tick` is called after every episode (training and evaluation alike), for
 /// progress display. Deterministic for a spec.
 pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, RunError> {
     let s = spec.scene.spec();
-    let cfg = match spec.copilot {
-        Some(c) if c.plan.warm_start => DqnConfig::fine_tuning(),
-        _ => DqnConfig::for_preset(spec.preset),
-    };
+    let cfg = learner_config(spec);
     let mut copilot = match spec.copilot {
         None => None,
         Some(c) if !c.pilot_input => Some(

@@ -1,0 +1,141 @@
+"""Steps per second through the Python API, measured side by side in one run.
+
+Prints, for random actions drawn before timing (so only the environments are timed):
+
+- Gymnasium's LunarLander-v3 (Box2D), one environment through ``gymnasium.make``;
+- ours, ``shared_autonomy/LunarLander-v0`` (the same task on the Rust core), one environment
+  through ``gymnasium.make`` (with Gymnasium's wrappers) and unwrapped;
+- ours, the vector environment of N scenes on 1 and 2 threads;
+- EnvPool's LunarLander on 1 and 2 threads, when EnvPool is installed.
+
+Targets (issue: Python package): one environment at least 20x Gymnasium; the vector
+environment on two threads at least as fast as EnvPool's best. Each figure is the best of
+``--repeats`` timed runs; ratios are against the Gymnasium figure of the same run.
+
+Run with scripts/bench-python.sh (a release build of the package).
+"""
+
+import argparse
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import shared_autonomy
+
+
+def best_of(repeats, fn):
+    best = 0.0
+    for _ in range(repeats):
+        steps, seconds = fn()
+        best = max(best, steps / seconds)
+    return best
+
+
+def single(env, steps, seed):
+    actions = np.random.default_rng(seed).integers(0, env.action_space.n, size=steps).tolist()
+    step = env.step
+
+    def run():
+        env.reset(seed=seed)
+        t = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, _ = step(a)
+            if term or trunc:
+                env.reset()
+        return steps, time.perf_counter() - t
+
+    return run
+
+
+def vector(env, num_envs, batches, seed, n_actions):
+    actions = np.random.default_rng(seed).integers(0, n_actions, size=(batches, num_envs))
+
+    def run():
+        env.reset(seed=seed)
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        return batches * num_envs, time.perf_counter() - t
+
+    return run
+
+
+def envpool_runs(num_envs, batches, seed, repeats):
+    try:
+        import envpool
+    except ImportError:
+        return None
+    out = {}
+    for threads in (1, 2):
+        for task in ("LunarLander-v3", "LunarLander-v2"):
+            try:
+                env = envpool.make_gymnasium(task, num_envs=num_envs, num_threads=threads, seed=seed)
+                break
+            except Exception:  # noqa: BLE001 - the task names differ between EnvPool versions
+                env = None
+        if env is None:
+            return None
+        n = env.action_space.n
+        actions = np.random.default_rng(seed).integers(0, n, size=(batches, num_envs))
+
+        def run():
+            env.reset()
+            t = time.perf_counter()
+            for a in actions:
+                env.step(a)
+            return batches * num_envs, time.perf_counter() - t
+
+        out[threads] = best_of(repeats, run)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=100_000, help="steps per single-env run")
+    ap.add_argument("--num-envs", type=int, default=64)
+    ap.add_argument("--batches", type=int, default=2_000, help="vector steps per run")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    rows = []
+    gym_single = best_of(args.repeats, single(gym.make("LunarLander-v3"), args.steps, args.seed))
+    rows.append(("Gymnasium LunarLander-v3, gymnasium.make", gym_single))
+    ours = gym.make("shared_autonomy/LunarLander-v0")
+    rows.append(("ours, gymnasium.make (wrappers included)",
+                 best_of(args.repeats, single(ours, args.steps, args.seed))))
+    rows.append(("ours, unwrapped",
+                 best_of(args.repeats, single(ours.unwrapped, args.steps, args.seed))))
+    vec = {}
+    for threads in (1, 2):
+        env = shared_autonomy.SharedAutonomyVectorEnv(args.num_envs, scene="gym-lander", threads=threads)
+        vec[threads] = best_of(args.repeats, vector(env, args.num_envs, args.batches, args.seed, 4))
+        rows.append((f"ours, vector env, {args.num_envs} envs, {threads} thread(s)", vec[threads]))
+    pool = envpool_runs(args.num_envs, args.batches, args.seed, args.repeats)
+    if pool:
+        for threads, v in pool.items():
+            rows.append((f"EnvPool LunarLander, {args.num_envs} envs, {threads} thread(s)", v))
+
+    print(f"# Python API speed ({platform.processor() or platform.machine()}, "
+          f"Python {platform.python_version()}, gymnasium {gym.__version__}, "
+          f"best of {args.repeats}, seed {args.seed})\n")
+    print("| environment | steps/s | x Gymnasium |")
+    print("|---|---|---|")
+    for name, v in rows:
+        print(f"| {name} | {v:,.0f} | {v / gym_single:.1f} |")
+    wrapped = rows[1][1]
+    print(f"\none environment through gymnasium.make: {wrapped / gym_single:.1f}x Gymnasium "
+          f"(target 20x: {'met' if wrapped >= 20 * gym_single else 'missed'})")
+    if pool:
+        best_pool = max(pool.values())
+        print(f"vector env on 2 threads: {vec[2]:,.0f} steps/s against EnvPool's best "
+              f"{best_pool:,.0f} ({'met' if vec[2] >= best_pool else 'missed'})")
+    else:
+        print("EnvPool is not installed: the vector target was not measured "
+              "(pip install envpool, then run again)")
+
+
+if __name__ == "__main__":
+    main()
