@@ -265,7 +265,10 @@ fn slices_add_up_to_the_whole_and_records_made_another_way_are_not_reused() {
     };
     let (s0, _) = sa(&["--shard", "0/2"]);
     let (s1, _) = sa(&["--shard", "1/2"]);
-    assert!(s0.contains("slice 0/2: 9 of 18 runs") && !s0.contains("| laggy |"), "{s0}");
+    assert!(
+        s0.contains("slice 0/2: 9 of 18 runs") && !s0.contains("| laggy |"),
+        "{s0}"
+    );
     assert!(s1.contains("slice 1/2: 9 of 18 runs"), "{s1}");
     let (table, log) = sa(&[]);
     assert!(log.contains("18 of 18 runs reused"), "{log}");

@@ -6,8 +6,9 @@ use numpy::{
     PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -87,6 +88,8 @@ struct EnvState {
     offscreen: Option<Offscreen>,
 }
 
+/// The step's `info`. Built on every step, so its keys are interned and the goal is a tuple
+/// of floats (a numpy array per step costs more than the scene's own step).
 fn info<'py>(
     py: Python<'py>,
     env: &dyn GymEnv,
@@ -95,21 +98,21 @@ fn info<'py>(
     let d = PyDict::new(py);
     match s {
         Some(s) => {
-            d.set_item("outcome", s.outcome.map(|o| o.name()))?;
-            d.set_item("reward_general", s.parts.general)?;
-            d.set_item("reward_feedback", s.parts.feedback)?;
-            d.set_item("reward_goal_shaping", s.parts.goal_shaping)?;
-            d.set_item("steps", s.steps)?;
+            d.set_item(intern!(py, "outcome"), s.outcome.map(|o| o.name()))?;
+            d.set_item(intern!(py, "reward_general"), s.parts.general)?;
+            d.set_item(intern!(py, "reward_feedback"), s.parts.feedback)?;
+            d.set_item(intern!(py, "reward_goal_shaping"), s.parts.goal_shaping)?;
+            d.set_item(intern!(py, "steps"), s.steps)?;
         }
         None => {
-            d.set_item("outcome", py.None())?;
-            d.set_item("steps", 0)?;
+            d.set_item(intern!(py, "outcome"), py.None())?;
+            d.set_item(intern!(py, "steps"), 0)?;
         }
     }
-    d.set_item("goal", PyArray1::from_vec(py, env.goal()))?;
-    d.set_item("seed", env.episode_seed())?;
+    d.set_item(intern!(py, "goal"), PyTuple::new(py, env.goal())?)?;
+    d.set_item(intern!(py, "seed"), env.episode_seed())?;
     if let Some(a) = env.pilot_action() {
-        d.set_item("pilot_action", a)?;
+        d.set_item(intern!(py, "pilot_action"), a)?;
     }
     Ok(d)
 }
