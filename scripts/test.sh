@@ -27,7 +27,7 @@ step "clippy (wasm32)"
 cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D warnings
 
 step "native tests (with the experiments at --quick size and the reference images)"
-cargo test --locked
+cargo test --workspace --locked
 
 # The cluster recipe as far as it can run here: two slices under GNU parallel must give the
 # table one process gives, bit for bit (the records' provenance lets the reader reuse them).

@@ -3,7 +3,9 @@
 The environment is the paper's copilot MDP with a simulated laggy pilot inside: the
 observation is [state; one-hot of the pilot's action], ``info["pilot_action"]`` is the action
 the pilot asks for, and ``shared_autonomy.shared_action`` applies the paper's control-sharing
-rule (tolerance alpha) to the network's Q values. The training loop is a plain double DQN.
+rule (tolerance alpha) to the network's Q values. The training loop is a plain double DQN with
+the Rust learner's defaults (Adam 1e-4, Huber threshold 100, target copied every 1,500
+updates, epsilon from 1 to 0.02 over 50,000 steps; `src/agent/dqn.rs` says why).
 
 The trained network is saved as safetensors in the layout the Rust copilot reads (PyTorch's
 ``nn.Linear`` tensors under ``q.{l}``, the record embedded) and evaluated greedily by the Rust
@@ -66,17 +68,17 @@ def main():
     random.seed(args.seed)
     torch.set_num_threads(1)
     env = gym.make("shared_autonomy/AssistedLunarLander-v0", pilot=args.pilot)
-    sizes = [env.observation_space.shape[0], 64, 64, env.action_space.n]
+    sizes = [int(env.observation_space.shape[0]), 64, 64, int(env.action_space.n)]
     q, target = network(sizes), network(sizes)
     target.load_state_dict(q.state_dict())
-    opt = torch.optim.Adam(q.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(q.parameters(), lr=1e-4)
     replay = deque(maxlen=50_000)
-    steps, outcomes = 0, []
+    steps, updates, outcomes = 0, 0, []
 
     for ep in range(args.episodes):
         obs, info = env.reset(seed=args.seed * 100_003 + ep)
         while True:
-            eps = max(0.02, 1.0 - steps / 10_000)
+            eps = max(0.02, 1.0 - 0.98 * steps / 50_000)
             with torch.no_grad():
                 values = q(torch.as_tensor(obs)).numpy()
             if random.random() < eps:
@@ -93,13 +95,14 @@ def main():
                     best = q(o2).argmax(1, keepdim=True)  # double DQN
                     y = r.float() + 0.99 * (1 - d.float()) * target(o2).gather(1, best).squeeze(1)
                 pred = q(o).gather(1, a.long().unsqueeze(1)).squeeze(1)
-                loss = torch.nn.functional.smooth_l1_loss(pred, y)
+                loss = torch.nn.functional.huber_loss(pred, y, delta=100.0)
                 opt.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(q.parameters(), 10.0)
                 opt.step()
-            if steps % 1_000 == 0:
-                target.load_state_dict(q.state_dict())
+                updates += 1
+                if updates % 1_500 == 0:
+                    target.load_state_dict(q.state_dict())
             if term or trunc:
                 outcomes.append(info["outcome"])
                 break

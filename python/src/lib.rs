@@ -501,6 +501,39 @@ fn evaluate_copilot<'py>(
     Ok(d)
 }
 
+/// A saved LSTM goal decoder's outputs over one sequence (`[T, inputs]` float32 in,
+/// `[T, outputs]` out), computed by the Rust network: what `scripts/check_decoder.py` checks
+/// against PyTorch's `nn.LSTM`.
+#[pyfunction]
+#[pyo3(signature = (path, inputs, scene="lander"))]
+fn goal_decoder_outputs<'py>(
+    py: Python<'py>,
+    path: &str,
+    inputs: numpy::PyReadonlyArray2<'py, f32>,
+    scene: &str,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let kind: SceneKind = scene.parse().map_err(value_err)?;
+    let spec = kind.spec();
+    let body = std::fs::read(path).map_err(|e| value_err(format!("reading {path}: {e}")))?;
+    let (net, _) = weights::load_goal_decoder(
+        &body,
+        kind.name(),
+        spec.obs_dim + spec.actions.len(),
+        spec.goal_dim,
+    )
+    .map_err(|e| value_err(format!("{path}: {e}")))?;
+    let (i, _, o) = net.sizes();
+    let shape = inputs.shape();
+    if shape[1] != i {
+        return Err(value_err(format!(
+            "{} inputs per step, the network takes {i}",
+            shape[1]
+        )));
+    }
+    let out = net.outputs(inputs.as_slice()?);
+    PyArray1::from_vec(py, out).reshape([shape[0], o])
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
@@ -509,6 +542,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(authors_cascade, m)?)?;
     m.add_function(wrap_pyfunction!(golden_actions, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_copilot, m)?)?;
+    m.add_function(wrap_pyfunction!(goal_decoder_outputs, m)?)?;
     let g = PyDict::new(m.py());
     for (name, committed) in [
         ("PAPER_LANDER", golden::PAPER_LANDER),
