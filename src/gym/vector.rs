@@ -11,9 +11,10 @@
 //! - The environments are split into contiguous chunks, one per thread; the results are the
 //!   same bit for bit whatever the thread count, since each environment is stepped alone.
 
-use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use super::{GymEnv, GymError, GymStep, action_index};
 use crate::sim::Outcome;
@@ -94,10 +95,66 @@ fn lock(c: &Mutex<Chunk>) -> MutexGuard<'_, Chunk> {
     c.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// A worker thread and its mailbox.
+/// How long a waiting thread spins before it sleeps: a step of a few dozen scenes takes tens
+/// of microseconds, and waking a sleeping thread on a virtual machine can take longer than
+/// that (measured: two threads slower than one when each step woke a sleeping worker).
+const SPIN: Duration = Duration::from_micros(200);
+
+/// A counter one thread raises and another waits to see move: spinning first, then asleep.
+#[derive(Default)]
+struct Signal {
+    raised: AtomicU64,
+    lock: Mutex<()>,
+    wake: Condvar,
+}
+
+impl Signal {
+    fn raise(&self) {
+        self.raised.fetch_add(1, Ordering::AcqRel);
+        // Taken after the increment, so a waiter that checked before it is already asleep.
+        let _g = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+        self.wake.notify_all();
+    }
+
+    /// Waits until the counter differs from `seen`, and returns it.
+    fn wait_past(&self, seen: u64) -> u64 {
+        let start = Instant::now();
+        let mut spins = 0u32;
+        loop {
+            let now = self.raised.load(Ordering::Acquire);
+            if now != seen {
+                return now;
+            }
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(64) && start.elapsed() > SPIN {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        let mut g = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+        loop {
+            let now = self.raised.load(Ordering::Acquire);
+            if now != seen {
+                return now;
+            }
+            g = self.wake.wait(g).unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+}
+
+/// What a worker thread and the caller share.
+#[derive(Default)]
+struct Mailbox {
+    go: Signal,
+    done: Signal,
+    stop: AtomicBool,
+    result: Mutex<Option<Result<(), GymError>>>,
+}
+
+/// A worker thread stepping one chunk.
 struct Worker {
-    go: Sender<()>,
-    done: Receiver<Result<(), GymError>>,
+    mail: Arc<Mailbox>,
+    done_seen: u64,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -148,23 +205,26 @@ impl VectorEnv {
         }
         let mut workers = Vec::new();
         for chunk in chunks.iter().skip(1) {
-            let (go, go_rx) = channel::<()>();
-            let (done_tx, done) = channel();
-            let chunk = Arc::clone(chunk);
+            let mail = Arc::new(Mailbox::default());
+            let (m, chunk) = (Arc::clone(&mail), Arc::clone(chunk));
             let spawned = std::thread::Builder::new()
                 .name("vector-env".into())
                 .spawn(move || {
-                    while go_rx.recv().is_ok() {
-                        let r = lock(&chunk).step(obs_dim);
-                        if done_tx.send(r).is_err() {
+                    let mut seen = 0;
+                    loop {
+                        seen = m.go.wait_past(seen);
+                        if m.stop.load(Ordering::Acquire) {
                             break;
                         }
+                        let r = lock(&chunk).step(obs_dim);
+                        *m.result.lock().unwrap_or_else(PoisonError::into_inner) = Some(r);
+                        m.done.raise();
                     }
                 });
             match spawned {
                 Ok(h) => workers.push(Worker {
-                    go,
-                    done,
+                    mail,
+                    done_seen: 0,
                     handle: Some(h),
                 }),
                 // No thread (a platform without them, or none left): the caller's thread
@@ -245,7 +305,7 @@ impl VectorEnv {
             at += n;
         }
         for w in &self.workers {
-            w.go.send(()).map_err(|_| worker_lost())?;
+            w.mail.go.raise();
         }
         let mut first = Ok(());
         // The chunks no worker took (the first, and any whose thread could not start).
@@ -256,8 +316,15 @@ impl VectorEnv {
         {
             first = first.and(lock(c).step(self.obs_dim));
         }
-        for w in &self.workers {
-            first = first.and(w.done.recv().map_err(|_| worker_lost())?);
+        for w in &mut self.workers {
+            w.done_seen = w.mail.done.wait_past(w.done_seen);
+            let r = w
+                .mail
+                .result
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .take();
+            first = first.and(r.unwrap_or_else(|| Err(worker_lost())));
         }
         first?;
         let mut out = Batch::default();
@@ -284,7 +351,8 @@ fn worker_lost() -> GymError {
 impl Drop for VectorEnv {
     fn drop(&mut self) {
         for mut w in self.workers.drain(..) {
-            drop(w.go);
+            w.mail.stop.store(true, Ordering::Release);
+            w.mail.go.raise();
             if let Some(h) = w.handle.take() {
                 let _ = h.join();
             }
