@@ -67,11 +67,11 @@ fn build(
     })
 }
 
+/// `[low, high]` pairs as Gymnasium's two `Box` arrays.
 fn bounds<'py>(
     py: Python<'py>,
-    env: &dyn GymEnv,
+    b: &[[f32; 2]],
 ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
-    let b = env.obs_bounds();
     let lo: Vec<f32> = b.iter().map(|x| x[0]).collect();
     let hi: Vec<f32> = b.iter().map(|x| x[1]).collect();
     (PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi))
@@ -149,7 +149,7 @@ impl Env {
         &self,
         py: Python<'py>,
     ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
-        bounds(py, lock(&self.0).inner.as_ref())
+        bounds(py, &lock(&self.0).inner.obs_bounds())
     }
 
     #[pyo3(signature = (seed=None))]
@@ -307,10 +307,7 @@ impl VectorEnv {
                 out = Some(e.obs_bounds());
             }
         });
-        let b = out.expect("at least one environment");
-        let lo: Vec<f32> = b.iter().map(|x| x[0]).collect();
-        let hi: Vec<f32> = b.iter().map(|x| x[1]).collect();
-        (PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi))
+        bounds(py, &out.expect("at least one environment"))
     }
 
     #[pyo3(signature = (seed=None))]
