@@ -15,6 +15,17 @@ pub const VERTEX_FLOATS: usize = 6;
 
 pub type Rgba = [f32; 4];
 
+/// The lander's drawn world: Gymnasium's viewport and a strip of sky above it, because the
+/// lander starts at the viewport's top edge (Gymnasium's spawn height `H`), so the top of its
+/// hull, 17 px above its centre, would be cut off in the first frame. The strip holds the
+/// hull through the initial push's whole rise too (the regression test below checks 200
+/// seeds under both presets).
+pub const LANDER_VIEW_H: f32 = H + 2.2;
+
+/// Where the lander's time bar runs: at the top of that strip, above the hull through its
+/// spawn and first rise, and above all of Gymnasium's viewport.
+const LANDER_TIME_BAR: [f32; 2] = [H + 1.9, H + 2.1];
+
 pub const SKY: Rgba = [0.02, 0.02, 0.06, 1.0];
 const TERRAIN: Rgba = [0.93, 0.93, 0.93, 1.0];
 const HULL: Rgba = [0.50, 0.40, 0.90, 1.0];
@@ -225,7 +236,7 @@ pub fn draw_belief(
 ) {
     let SceneView::Lander(v) = view else { return };
     let mut p = Painter {
-        m: Mapper::new(W, H, width, height),
+        m: Mapper::new(W, LANDER_VIEW_H, width, height),
         out: std::mem::take(&mut frame.vertices),
     };
     for &(goal, prob) in belief {
@@ -270,9 +281,17 @@ fn outcome_tint(outcome: Option<Outcome>) -> Rgba {
     }
 }
 
-fn time_bar(p: &mut Painter, steps: u32, max_steps: u32, w: f32, h: f32, outcome: Option<Outcome>) {
+/// The episode's time used, as a thin bar across the world from `y0` to `y1`.
+fn time_bar(
+    p: &mut Painter,
+    steps: u32,
+    max_steps: u32,
+    w: f32,
+    [y0, y1]: [f32; 2],
+    outcome: Option<Outcome>,
+) {
     let frac = (steps as f32 / max_steps.max(1) as f32).clamp(0.0, 1.0);
-    let (x0, x1, y0, y1) = (0.02 * w, 0.98 * w, 0.965 * h, 0.985 * h);
+    let (x0, x1) = (0.02 * w, 0.98 * w);
     p.rect(x0, y0, x1, y1, BAR_BG);
     let col = match outcome {
         Some(Outcome::Success) => SUCCESS,
@@ -284,11 +303,11 @@ fn time_bar(p: &mut Painter, steps: u32, max_steps: u32, w: f32, h: f32, outcome
 
 fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) -> Frame {
     let mut p = Painter {
-        m: Mapper::new(W, H, width, height),
+        m: Mapper::new(W, LANDER_VIEW_H, width, height),
         out: Vec::new(),
     };
     // The sky fills the letterbox; this quad marks the world's own box.
-    p.rect(0.0, 0.0, W, H, outcome_tint(v.outcome));
+    p.rect(0.0, 0.0, W, LANDER_VIEW_H, outcome_tint(v.outcome));
     // Terrain: a strip from each surface segment down to the bottom.
     for seg in v.terrain.windows(2) {
         let (a, b) = (seg[0], seg[1]);
@@ -362,7 +381,7 @@ fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) ->
     for k in 0..hull.len() {
         p.line(hull[k], hull[(k + 1) % hull.len()], 1.5 / SCALE, HULL_EDGE);
     }
-    time_bar(&mut p, v.steps, v.max_steps, W, H, v.outcome);
+    time_bar(&mut p, v.steps, v.max_steps, W, LANDER_TIME_BAR, v.outcome);
     Frame {
         vertices: p.out,
         clear: SKY,
@@ -432,7 +451,14 @@ fn quadrotor(v: &QuadrotorView, width: u32, height: u32) -> Frame {
         0.02,
         [1.0, 1.0, 0.4, 0.8],
     );
-    time_bar(&mut p, v.steps, v.max_steps, side, side, v.outcome);
+    time_bar(
+        &mut p,
+        v.steps,
+        v.max_steps,
+        side,
+        [0.965 * side, 0.985 * side],
+        v.outcome,
+    );
     Frame {
         vertices: p.out,
         clear: SKY,
@@ -453,14 +479,44 @@ mod tests {
         let mut env = Lander::new(LanderConfig::default());
         env.reset(1);
         let view = env.view();
-        // A square target: the 3:2 world covers the full width, two thirds of the height.
-        // The first quad is the world's own box (the lander may fly above it).
+        // A square target: the world (W wide, LANDER_VIEW_H high) covers the full width and
+        // its aspect ratio's share of the height. The first quad is the world's own box.
         let f = draw(&view, None, 600, 600);
         let world: Vec<[f32; 2]> = clip_points(&f).take(6).collect();
         let max_y = world.iter().map(|p| p[1].abs()).fold(0.0, f32::max);
-        assert!((max_y - 400.0 / 600.0).abs() < 1e-4, "{max_y}");
+        assert!((max_y - LANDER_VIEW_H / W).abs() < 1e-4, "{max_y}");
         let max_x = world.iter().map(|p| p[0].abs()).fold(0.0, f32::max);
         assert!((max_x - 1.0).abs() < 1e-4);
+    }
+
+    /// The bug: the lander spawns at the viewport's top edge, so the first frame showed only
+    /// its legs under the top of the drawn world, with the time bar across them.
+    #[test]
+    fn regression_the_whole_hull_is_in_the_drawn_world_in_an_episodes_first_frames() {
+        use crate::sim::Env;
+        for preset in crate::sim::Preset::ALL {
+            let mut env = Lander::new(LanderConfig::for_preset(preset));
+            for seed in 0..200 {
+                env.reset(seed);
+                // The spawn, and the initial push's whole rise with the engines off.
+                for tick in 0..60 {
+                    let SceneView::Lander(v) = env.view() else {
+                        unreachable!()
+                    };
+                    let (s, c) = (libm::sinf(v.hull.angle), libm::cosf(v.hull.angle));
+                    for [px, py] in HULL_POLY {
+                        let (dx, dy) = (px / SCALE, py / SCALE);
+                        let (x, y) = (v.hull.x + c * dx - s * dy, v.hull.y + s * dx + c * dy);
+                        assert!(
+                            (0.0..=W).contains(&x) && (0.0..LANDER_TIME_BAR[0]).contains(&y),
+                            "{preset:?} seed {seed} tick {tick}: hull corner ({x}, {y}) is outside \
+                             the drawn world below the time bar"
+                        );
+                    }
+                    env.step(env.noop_action());
+                }
+            }
+        }
     }
 
     #[test]

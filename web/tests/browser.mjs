@@ -45,6 +45,33 @@ async function nonBlankFraction(browser, png) {
   return frac;
 }
 
+/// The lander's pixels (hull and legs, the only purple) in a canvas screenshot: how many, and
+/// the topmost row they reach.
+async function landerPixels(browser, png) {
+  const p = await browser.newPage();
+  const r = await p.evaluate(async (b64) => {
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = document.createElement('canvas');
+    c.width = img.width; c.height = img.height;
+    const g = c.getContext('2d');
+    g.drawImage(img, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let count = 0, top = c.height;
+    for (let i = 0; i < d.length; i += 4) {
+      const [r, gr, b] = [d[i], d[i + 1], d[i + 2]];
+      if (b > 170 && b > r + 40 && r > gr + 10 && r > 60) {
+        count++;
+        top = Math.min(top, Math.floor(i / 4 / c.width));
+      }
+    }
+    return { count, top, height: c.height };
+  }, png.toString('base64'));
+  await p.close();
+  return r;
+}
+
 async function runBackend(backend, base, figures) {
   console.log(`\n== ${backend.name}`);
   const browser = await chromium.launch({ executablePath: CHROMIUM, args: [...BASE_ARGS, ...backend.args] });
@@ -60,6 +87,18 @@ async function runBackend(backend, base, figures) {
     if (backend.pixels) {
       const frac = await nonBlankFraction(browser, await page.locator('#game').screenshot());
       check(frac > 0.05, `the canvas is drawn (${(frac * 100).toFixed(1)}% lit pixels in a screenshot)`);
+      // The lander starts at the top of Gymnasium's viewport: all of it must be on the
+      // canvas from the first frames, below the time bar, on a laptop and on a phone.
+      for (const viewport of [{ width: 900, height: 650 }, { width: 375, height: 667 }]) {
+        const p = await open(browser, `${base}?mode=human&seed=1`, errors, viewport);
+        const shot = await p.locator('#game').screenshot();
+        const file = join(tmpdir(), `sa-lander-${viewport.width}x${viewport.height}.png`);
+        await writeFile(file, shot);
+        const px = await landerPixels(browser, shot);
+        check(px.count > 40 && px.top > 2,
+          `at ${viewport.width}x${viewport.height} the whole lander is on the canvas at the start (${px.count} pixels, topmost row ${px.top} of ${px.height}; ${file})`);
+        await p.close();
+      }
     }
     // The page's renderer on its own device, read back from an offscreen texture: the pixel
     // check that also works on WebGPU, whose headless canvas screenshots are blank.
@@ -172,6 +211,15 @@ async function runBackend(backend, base, figures) {
     await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');
     check(/alpha/.test(await bad.textContent('#loading')), 'a bad URL parameter is reported');
     await bad.close();
+
+    // 10. The game's wasm cannot be fetched: the loading text says so and what to try.
+    const noWasm = await browser.newPage();
+    await noWasm.route('**/*.wasm', (route) => route.abort());
+    await noWasm.goto(base);
+    await waitFor(noWasm, () => document.querySelector('#loading.fatal'), 'the load-failure message');
+    const failText = await noWasm.textContent('#loading');
+    check(/could not start/.test(failText) && /Try reloading/.test(failText), `a failed wasm fetch is reported (${failText.slice(0, 80)}...)`);
+    await noWasm.close();
 
     const unexpected = errors.filter((e) => !/alpha|decoder|not loaded|broken/.test(e));
     check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);

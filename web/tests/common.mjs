@@ -46,8 +46,8 @@ export async function waitFor(page, fn, what, timeout = 60000, arg = undefined) 
   }
 }
 
-export async function open(browser, url, errors) {
-  const page = await browser.newPage({ viewport: { width: 1000, height: 600 }, acceptDownloads: true });
+export async function open(browser, url, errors, viewport = { width: 1000, height: 600 }) {
+  const page = await browser.newPage({ viewport, acceptDownloads: true });
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
   await page.goto(url);
