@@ -40,6 +40,15 @@ const FAILURE: Rgba = [0.85, 0.2, 0.2, 1.0];
 const BAR_BG: Rgba = [0.25, 0.25, 0.3, 1.0];
 const BAR: Rgba = [0.6, 0.7, 0.95, 1.0];
 
+/// The quadrotor's four objects as drawn (and as the page's task line shows the target):
+/// red chair, gray chair, white boards, door, in `quadrotor::OBJECTS` order.
+pub const OBJECT_COLOURS: [Rgba; 4] = [
+    [0.85, 0.2, 0.2, 1.0],
+    [0.55, 0.55, 0.58, 1.0],
+    [0.95, 0.95, 0.95, 1.0],
+    [0.55, 0.35, 0.2, 1.0],
+];
+
 /// Triangles ready for the GPU, plus the clear colour (the sky, tinted by the outcome).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
@@ -409,12 +418,7 @@ fn quadrotor(v: &QuadrotorView, width: u32, height: u32) -> Frame {
         PAD_RADIUS * 0.8,
         [0.3, 0.3, 0.34, 1.0],
     );
-    let colours: [Rgba; 4] = [
-        [0.85, 0.2, 0.2, 1.0],
-        [0.55, 0.55, 0.58, 1.0],
-        [0.95, 0.95, 0.95, 1.0],
-        [0.55, 0.35, 0.2, 1.0],
-    ];
+    let colours = OBJECT_COLOURS;
     for (k, (_, pos)) in OBJECTS.iter().enumerate() {
         // The objects sit at the walls; clamp them into view.
         let (x, y) = (pos[0].clamp(-1.9, 1.9), pos[1].clamp(-1.9, 1.9));

@@ -227,6 +227,7 @@ impl App {
         self.driver.after_frame(c);
         if c.hud_countdown == 0 {
             super::hud::show(&c.game, c.alpha_now, c.overrode, &c.gpu.backend);
+            super::hud::banner(&view);
             c.hud_countdown = 6;
         }
         c.hud_countdown -= 1;

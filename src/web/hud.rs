@@ -1,8 +1,37 @@
-//! The side panel's figures: episode, outcomes, alpha, overrides, training, backend.
+//! The side panel's figures (episode, outcomes, alpha, overrides, training, backend) and the
+//! banner over the game (the task, and why the episode ended).
 
-use super::dom::set_text;
+use wasm_bindgen::JsCast;
+
+use super::dom::{by_id, set_text};
 use crate::game::Game;
-use crate::sim::Outcome;
+use crate::game::task::{outcome_text, task_text};
+use crate::render::draw::OBJECT_COLOURS;
+use crate::sim::{Outcome, SceneView};
+
+/// The banner over the game: what to do (the quadrotor's target named, with its colour) and,
+/// once the episode has ended, why. Shown in every mode, the study's included; the copilot
+/// never reads it.
+pub fn banner(view: &SceneView) {
+    set_text("banner-task", &task_text(view));
+    set_text("banner-why", &outcome_text(view).unwrap_or_default());
+    if let Some(e) = by_id("banner-swatch")
+        .ok()
+        .and_then(|e| e.dyn_into::<web_sys::HtmlElement>().ok())
+    {
+        let style = e.style();
+        match view {
+            SceneView::Quadrotor(v) => {
+                let [r, g, b, _] = OBJECT_COLOURS[v.target].map(|c| (c * 255.0).round() as u8);
+                let _ = style.set_property("background", &format!("rgb({r}, {g}, {b})"));
+                let _ = style.set_property("display", "inline-block");
+            }
+            SceneView::Lander(_) => {
+                let _ = style.set_property("display", "none");
+            }
+        }
+    }
+}
 
 /// Refreshes the HUD (the page calls it every few frames).
 pub fn show(g: &Game, alpha_now: f32, overrode: bool, backend: &str) {

@@ -212,6 +212,18 @@ async function runBackend(backend, base, figures) {
     check(/alpha/.test(await bad.textContent('#loading')), 'a bad URL parameter is reported');
     await bad.close();
 
+    // 11. The quadrotor's banner names the episode's target, with its colour, and says why
+    // the episode ended.
+    const quad = await open(browser, `${base}?scene=quadrotor&mode=laggy&seed=3`, errors);
+    const task = await quad.textContent('#banner-task');
+    check(/^Land on the pad facing the (red chair|gray chair|white boards|door)\.$/.test(task), `the quadrotor banner names the target ("${task}")`);
+    const swatch = await quad.evaluate(() => getComputedStyle(document.getElementById('banner-swatch')).backgroundColor);
+    check(/^rgb/.test(swatch) && swatch !== 'rgba(0, 0, 0, 0)', `the target's colour is shown (${swatch})`);
+    await waitFor(quad, () => document.getElementById('banner-why').textContent.length > 0, 'the end of the episode');
+    const why = await quad.textContent('#banner-why');
+    check(/Landed|Flew|Out of time/.test(why), `the banner says why the episode ended ("${why}")`);
+    await quad.close();
+
     // 10. The game's wasm cannot be fetched: the loading text says so and what to try.
     const noWasm = await browser.newPage();
     await noWasm.route('**/*.wasm', (route) => route.abort());
