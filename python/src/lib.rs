@@ -58,6 +58,11 @@ fn build(
     let opts: SceneOptions = serde_json::from_str(options)
         .map_err(|e| value_err(format!("bad environment options: {e}")))?;
     Ok(match pilot {
+        None if decoder != "raw" => {
+            return Err(value_err(
+                "decoder is an option of the assisted environments (give a pilot)",
+            ));
+        }
         None => Box::new(Bare::new(id, &opts).map_err(gym_err)?),
         Some(p) => {
             let pilot: PilotKind = p.parse().map_err(value_err)?;

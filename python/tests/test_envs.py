@@ -152,6 +152,10 @@ def test_bad_constructor_arguments_are_refused_with_a_message():
         shared_autonomy.SharedAutonomyEnv("lander", pilot="ghost")
     with pytest.raises(ValueError, match="wind"):
         shared_autonomy.SharedAutonomyEnv("quadrotor", enable_wind=True)
+    with pytest.raises(ValueError, match="assisted"):
+        shared_autonomy.SharedAutonomyEnv("quadrotor", decoder="bayes")
+    with pytest.raises(ValueError, match="goal"):
+        shared_autonomy.SharedAutonomyEnv("quadrotor", pilot="laggy", decoder="bayes")
 
 
 def test_unseeded_resets_are_reproducible_after_a_seed_and_never_repeat():
