@@ -213,15 +213,15 @@ mod tests {
         // Handing back the pilot's own action is the pilot flying alone, asked once a step
         // under the paper's preset: the same episode as the experiments' solo run.
         for pilot in [PilotKind::Laggy, PilotKind::Noisy] {
-            let mut env = assisted(Preset::Paper, pilot, DecoderKind::Raw);
-            let mut obs = env.reset(Some(21)).unwrap();
+            let mut gym = assisted(Preset::Paper, pilot, DecoderKind::Raw);
+            let mut obs = gym.reset(Some(21)).unwrap();
             let (mut ret, mut steps) = (0.0f64, 0);
             let end = loop {
-                let n = env.env.obs_dim();
+                let n = gym.env.obs_dim();
                 let shown = obs[n..].iter().position(|&v| v == 1.0).unwrap();
-                let a = env.pilot_action().unwrap();
+                let a = gym.pilot_action().unwrap();
                 assert_eq!(shown, a, "one call per step under the paper's preset");
-                let s = env.step(a as i64).unwrap();
+                let s = gym.step(a as i64).unwrap();
                 ret += f64::from(s.parts.general + s.parts.feedback);
                 steps += 1;
                 obs = s.obs.clone();
@@ -247,17 +247,17 @@ mod tests {
 
     #[test]
     fn under_the_authors_preset_the_embedded_action_is_a_separate_call() {
-        let mut env = assisted(Preset::Authors, PilotKind::Noisy, DecoderKind::Raw);
-        let mut obs = env.reset(Some(3)).unwrap();
-        let n = env.env.obs_dim();
+        let mut gym = assisted(Preset::Authors, PilotKind::Noisy, DecoderKind::Raw);
+        let mut obs = gym.reset(Some(3)).unwrap();
+        let n = gym.env.obs_dim();
         let mut differ = 0;
         for _ in 0..200 {
             let shown = obs[n..].iter().position(|&v| v == 1.0).unwrap();
-            let a = env.pilot_action().unwrap();
+            let a = gym.pilot_action().unwrap();
             differ += usize::from(shown != a);
-            let s = env.step(a as i64).unwrap();
+            let s = gym.step(a as i64).unwrap();
             if s.terminated || s.truncated {
-                obs = env.reset(None).unwrap();
+                obs = gym.reset(None).unwrap();
             } else {
                 obs = s.obs;
             }
@@ -268,18 +268,18 @@ mod tests {
 
     #[test]
     fn a_decoded_observation_holds_the_decoders_estimate_within_bounds() {
-        let mut env = assisted(Preset::Paper, PilotKind::Laggy, DecoderKind::Bayes);
-        assert_eq!(env.obs_dim(), 9);
-        let bounds = env.obs_bounds();
-        let mut obs = env.reset(Some(8)).unwrap();
+        let mut gym = assisted(Preset::Paper, PilotKind::Laggy, DecoderKind::Bayes);
+        assert_eq!(gym.obs_dim(), 9);
+        let bounds = gym.obs_bounds();
+        let mut obs = gym.reset(Some(8)).unwrap();
         let candidates: Vec<f32> = (1..=9).map(|k| k as f32 / 5.0 - 1.0).collect();
         loop {
             assert!(candidates.contains(&obs[8]), "MAP pad {}", obs[8]);
             for (v, [lo, hi]) in obs.iter().zip(&bounds) {
                 assert!(lo <= v && v <= hi);
             }
-            let a = env.pilot_action().unwrap();
-            let s = env.step(a as i64).unwrap();
+            let a = gym.pilot_action().unwrap();
+            let s = gym.step(a as i64).unwrap();
             obs = s.obs;
             if s.terminated || s.truncated {
                 break;

@@ -293,6 +293,7 @@ impl GymEnv for Bare {
 mod tests {
     use super::*;
     use crate::golden;
+    use crate::sim::hash::TrajectoryHash;
 
     fn bare(id: SceneId) -> Bare {
         Bare::new(id, &SceneOptions::default()).unwrap()
@@ -306,8 +307,8 @@ mod tests {
             SceneId::GymLander,
             SceneId::Quadrotor,
         ] {
-            let mut env = bare(id);
-            let bounds = env.obs_bounds();
+            let mut gym = bare(id);
+            let bounds = gym.obs_bounds();
             let mut rng = SimRng::new(3);
             let check = |o: &[f32], at: &str| {
                 assert_eq!(o.len(), bounds.len());
@@ -322,13 +323,13 @@ mod tests {
                 }
             };
             for ep in 0..40 {
-                check(&env.reset(Some(ep)).unwrap(), "reset");
+                check(&gym.reset(Some(ep)).unwrap(), "reset");
                 // Half the episodes hold one action throughout, to reach the walls.
-                let hold = (ep % 2 == 0).then(|| rng.int_inclusive(0, env.n_actions() as i64 - 1));
+                let hold = (ep % 2 == 0).then(|| rng.int_inclusive(0, gym.n_actions() as i64 - 1));
                 loop {
                     let a =
-                        hold.unwrap_or_else(|| rng.int_inclusive(0, env.n_actions() as i64 - 1));
-                    let s = env.step(a).unwrap();
+                        hold.unwrap_or_else(|| rng.int_inclusive(0, gym.n_actions() as i64 - 1));
+                    let s = gym.step(a).unwrap();
                     check(&s.obs, "step");
                     if s.terminated || s.truncated {
                         break;
@@ -340,59 +341,62 @@ mod tests {
 
     #[test]
     fn a_seeded_reset_plays_the_golden_trajectory_of_that_seed() {
-        // The golden paper-lander hash plays seeds 11..15 with its own action stream; the
-        // same seeds and actions through a Bare env must give the same observations.
-        let mut env = bare(SceneId::Lander(Preset::Paper));
-        let mut plain = Lander::new(LanderConfig::default());
-        let mut rng = SimRng::new(4);
+        // What `golden::paper_lander` hashes (seeds 11..15, its action stream, every value's
+        // bits), played through a Bare env: the committed constant must come out.
+        let mut gym = bare(SceneId::Lander(Preset::Paper));
+        let mut h = TrajectoryHash::default();
+        let mut actions = SimRng::new(11 ^ 0xa5a5);
         for seed in 11..15 {
-            assert_eq!(env.reset(Some(seed)).unwrap(), plain.reset(seed));
-            loop {
-                let a = rng.int_inclusive(0, 5);
-                let s = env.step(a).unwrap();
-                let p = plain.step(a as usize);
-                assert_eq!(s.obs, p.obs);
-                assert_eq!(s.parts, p.reward);
-                if s.terminated || s.truncated {
+            h.f32s(&gym.reset(Some(seed)).unwrap());
+            h.f32s(&gym.goal());
+            let mut steps = 0;
+            for _ in 0..1000 {
+                let s = gym.step(actions.int_inclusive(0, 5)).unwrap();
+                steps += 1;
+                h.f32s(&s.obs);
+                h.f32s(&[s.parts.general, s.parts.feedback, s.parts.goal_shaping]);
+                if let Some(o) = s.outcome {
+                    h.bytes(o.name().as_bytes());
                     break;
                 }
             }
+            h.u32(steps);
         }
-        assert_eq!(golden::paper_lander(), golden::PAPER_LANDER);
+        assert_eq!(h.finish(), golden::PAPER_LANDER);
     }
 
     #[test]
     fn unseeded_resets_follow_the_last_seed_and_are_refused_before_any() {
-        let mut env = bare(SceneId::Quadrotor);
-        assert_eq!(env.reset(None), Err(GymError::Unseeded));
-        let a = env.reset(Some(5)).unwrap();
-        let b1 = env.reset(None).unwrap();
-        let b2 = env.reset(None).unwrap();
-        assert_eq!(env.reset(Some(5)).unwrap(), a);
-        assert_eq!(env.reset(None).unwrap(), b1);
-        assert_eq!(env.reset(None).unwrap(), b2);
+        let mut gym = bare(SceneId::Quadrotor);
+        assert_eq!(gym.reset(None), Err(GymError::Unseeded));
+        let a = gym.reset(Some(5)).unwrap();
+        let b1 = gym.reset(None).unwrap();
+        let b2 = gym.reset(None).unwrap();
+        assert_eq!(gym.reset(Some(5)).unwrap(), a);
+        assert_eq!(gym.reset(None).unwrap(), b1);
+        assert_eq!(gym.reset(None).unwrap(), b2);
         assert_ne!(b1, b2);
     }
 
     #[test]
     fn a_bad_action_or_a_step_after_the_end_is_refused_and_changes_nothing() {
-        let mut env = bare(SceneId::GymLander);
-        env.reset(Some(1)).unwrap();
+        let mut gym = bare(SceneId::GymLander);
+        gym.reset(Some(1)).unwrap();
         for bad in [-1, 4, i64::MAX] {
             assert_eq!(
-                env.step(bad),
+                gym.step(bad),
                 Err(GymError::InvalidAction { action: bad, n: 4 })
             );
         }
-        assert_eq!(env.env().steps(), 0);
+        assert_eq!(gym.env().steps(), 0);
         let end = loop {
-            let s = env.step(2).unwrap();
+            let s = gym.step(2).unwrap();
             if s.terminated || s.truncated {
                 break s;
             }
         };
-        assert_eq!(env.step(0), Err(GymError::ResetNeeded));
-        assert_eq!(env.env().steps(), end.steps);
+        assert_eq!(gym.step(0), Err(GymError::ResetNeeded));
+        assert_eq!(gym.env().steps(), end.steps);
     }
 
     #[test]
@@ -401,14 +405,14 @@ mod tests {
             max_episode_steps: Some(5),
             ..Default::default()
         };
-        let mut env = Bare::new(SceneId::Lander(Preset::Paper), &opts).unwrap();
-        env.reset(Some(2)).unwrap();
-        let last = (0..5).map(|_| env.step(1).unwrap()).last().unwrap();
+        let mut gym = Bare::new(SceneId::Lander(Preset::Paper), &opts).unwrap();
+        gym.reset(Some(2)).unwrap();
+        let last = (0..5).map(|_| gym.step(1).unwrap()).last().unwrap();
         assert_eq!((last.terminated, last.truncated), (false, true));
-        let mut env = bare(SceneId::Lander(Preset::Paper));
-        env.reset(Some(2)).unwrap();
+        let mut gym = bare(SceneId::Lander(Preset::Paper));
+        gym.reset(Some(2)).unwrap();
         let last = loop {
-            let s = env.step(1).unwrap();
+            let s = gym.step(1).unwrap();
             if s.terminated || s.truncated {
                 break s;
             }

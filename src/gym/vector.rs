@@ -62,9 +62,9 @@ struct Chunk {
 
 impl Chunk {
     fn step(&mut self, obs_dim: usize) -> Result<(), GymError> {
-        for (i, env) in self.envs.iter_mut().enumerate() {
+        for (i, gym) in self.envs.iter_mut().enumerate() {
             let obs = if self.done[i] {
-                let obs = env.reset(None)?;
+                let obs = gym.reset(None)?;
                 self.done[i] = false;
                 self.out.reward[i] = 0.0;
                 self.out.terminated[i] = false;
@@ -74,7 +74,7 @@ impl Chunk {
                 self.out.reset[i] = true;
                 obs
             } else {
-                let s: GymStep = env.step(self.actions[i] as i64)?;
+                let s: GymStep = gym.step(self.actions[i] as i64)?;
                 self.done[i] = s.terminated || s.truncated;
                 self.out.reward[i] = s.reward;
                 self.out.terminated[i] = s.terminated;
@@ -84,7 +84,7 @@ impl Chunk {
                 self.out.reset[i] = false;
                 s.obs
             };
-            self.out.pilot_action[i] = env.pilot_action().map_or(-1, |a| a as i64);
+            self.out.pilot_action[i] = gym.pilot_action().map_or(-1, |a| a as i64);
             self.out.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
         }
         Ok(())
