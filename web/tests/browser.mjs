@@ -25,29 +25,8 @@ const BACKENDS = [
 
 const state = (page) => page.evaluate(() => JSON.parse(window.saState()));
 
-/// Fraction of the canvas screenshot that is not the background colour.
-async function nonBlankFraction(browser, png) {
-  const p = await browser.newPage();
-  const frac = await p.evaluate(async (b64) => {
-    const img = new Image();
-    img.src = `data:image/png;base64,${b64}`;
-    await img.decode();
-    const c = document.createElement('canvas');
-    c.width = img.width; c.height = img.height;
-    const g = c.getContext('2d');
-    g.drawImage(img, 0, 0);
-    const d = g.getImageData(0, 0, c.width, c.height).data;
-    let lit = 0;
-    for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 120) lit++;
-    return lit / (d.length / 4);
-  }, png.toString('base64'));
-  await p.close();
-  return frac;
-}
-
-/// The lander's pixels (hull and legs, the only purple) in a canvas screenshot: how many, and
-/// the topmost row they reach.
-async function landerPixels(browser, png) {
+/// A PNG screenshot's RGBA pixels, decoded by the browser: { width, height, data }.
+async function decodePng(browser, png) {
   const p = await browser.newPage();
   const r = await p.evaluate(async (b64) => {
     const img = new Image();
@@ -58,18 +37,35 @@ async function landerPixels(browser, png) {
     const g = c.getContext('2d');
     g.drawImage(img, 0, 0);
     const d = g.getImageData(0, 0, c.width, c.height).data;
-    let count = 0, top = c.height;
-    for (let i = 0; i < d.length; i += 4) {
-      const [r, gr, b] = [d[i], d[i + 1], d[i + 2]];
-      if (b > 170 && b > r + 40 && r > gr + 10 && r > 60) {
-        count++;
-        top = Math.min(top, Math.floor(i / 4 / c.width));
-      }
-    }
-    return { count, top, height: c.height };
+    let bin = '';
+    for (let i = 0; i < d.length; i += 8192) bin += String.fromCharCode(...d.subarray(i, i + 8192));
+    return { width: c.width, height: c.height, b64: btoa(bin) };
   }, png.toString('base64'));
   await p.close();
-  return r;
+  return { width: r.width, height: r.height, data: Buffer.from(r.b64, 'base64') };
+}
+
+/// Fraction of the canvas screenshot that is not the background colour.
+async function nonBlankFraction(browser, png) {
+  const { data: d } = await decodePng(browser, png);
+  let lit = 0;
+  for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 120) lit++;
+  return lit / (d.length / 4);
+}
+
+/// The lander's pixels (hull and legs, the only purple) in a canvas screenshot: how many, and
+/// the topmost row they reach.
+async function landerPixels(browser, png) {
+  const { width, height, data: d } = await decodePng(browser, png);
+  let count = 0, top = height;
+  for (let i = 0; i < d.length; i += 4) {
+    const [r, g, b] = [d[i], d[i + 1], d[i + 2]];
+    if (b > 170 && b > r + 40 && r > g + 10 && r > 60) {
+      count++;
+      top = Math.min(top, Math.floor(i / 4 / width));
+    }
+  }
+  return { count, top, height };
 }
 
 async function runBackend(backend, base, figures) {
