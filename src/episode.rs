@@ -3,8 +3,8 @@
 //! Contract: the caller owns the loop. It asks its pilot (a simulated one, the keyboard, a
 //! script) for an action on [`Episode::obs`], hands it to [`Episode::step`] with the copilot
 //! (if any) and the alpha to share at, and reads back what happened. The experiments, the
-//! page's game, `sa render` and `sa play` all step scenes through here, so they cannot
-//! disagree about what a transition is:
+//! page's game, `sa render`, `sa play` and the Gymnasium layer (`gym`, the Python package)
+//! all step scenes through here, so they cannot disagree about what a transition is:
 //!
 //! - a stored transition pairs the next observation with the **next** tick's pilot action
 //!   (the pilot's input to the copilot at that state); it waits in `pending` until the next
