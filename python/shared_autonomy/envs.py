@@ -15,10 +15,11 @@ _FPS = {"gym-lander": 50, "lander": 50, "quadrotor": 15}
 
 
 def _scene_name(scene, preset):
-    if scene == "lander":
-        if preset not in ("paper", "authors"):
-            raise ValueError(f"preset must be 'paper' or 'authors', not {preset!r}")
-        return f"lander-{preset}"
+    if preset not in ("paper", "authors"):
+        raise ValueError(f"preset must be 'paper' or 'authors', not {preset!r}")
+    if scene in ("lander", "quadrotor"):
+        # The quadrotor's scene is the same under both; its pilots follow the preset.
+        return f"{scene}-{preset}"
     if preset != "paper":
         raise ValueError(f"the {scene} scene has no {preset!r} preset")
     return scene

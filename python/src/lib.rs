@@ -371,7 +371,7 @@ fn space_of(scene: &str) -> PyResult<&'static ActionSpace> {
     Ok(match id {
         SceneId::GymLander => shared_autonomy::sim::lander::GYM_SPEC.actions,
         SceneId::Lander(_) => SceneKind::Lander.spec().actions,
-        SceneId::Quadrotor => SceneKind::Quadrotor.spec().actions,
+        SceneId::Quadrotor(_) => SceneKind::Quadrotor.spec().actions,
     })
 }
 

@@ -311,3 +311,18 @@ def test_the_shipped_optimal_pilot_as_a_copilot_rescues_the_laggy_pilot():
     alone = shared_autonomy.evaluate_copilot(shipped, "laggy", alpha=1.0, episodes=40, seed=7)
     helped = shared_autonomy.evaluate_copilot(shipped, "laggy", alpha=0.3, episodes=40, seed=7)
     assert helped["success"] >= alone["success"] + 0.3, (alone, helped)
+
+
+def test_the_authors_preset_asks_the_quadrotors_pilot_twice_a_step():
+    env = gym.make("shared_autonomy/AssistedQuadrotor-v0", pilot="noisy", preset="authors")
+    obs, info = env.reset(seed=4)
+    differ = 0
+    for _ in range(100):
+        differ += int(np.argmax(obs[10:])) != info["pilot_action"]
+        obs, _, term, trunc, info = env.step(info["pilot_action"])
+        if term or trunc:
+            obs, info = env.reset()
+    assert differ > 5, "the one-hot and the shared action come from separate calls"
+    same = gym.make("shared_autonomy/AssistedQuadrotor-v0", pilot="noisy")
+    obs, info = same.reset(seed=4)
+    assert int(np.argmax(obs[10:])) == info["pilot_action"]

@@ -52,7 +52,7 @@ impl Assisted {
     ) -> Result<Self, GymError> {
         let kind = match id {
             SceneId::Lander(_) => SceneKind::Lander,
-            SceneId::Quadrotor => SceneKind::Quadrotor,
+            SceneId::Quadrotor(_) => SceneKind::Quadrotor,
             SceneId::GymLander => {
                 return Err(GymError::Config(
                     "the assisted environment runs the paper's tasks (lander-paper, \
@@ -292,10 +292,19 @@ mod tests {
         let opts = SceneOptions::default();
         let raw = DecoderKind::Raw;
         assert!(Assisted::new(SceneId::GymLander, &opts, PilotKind::Laggy, raw, 3.0).is_err());
-        assert!(Assisted::new(SceneId::Quadrotor, &opts, PilotKind::Sensor, raw, 3.0).is_err());
         assert!(
             Assisted::new(
-                SceneId::Quadrotor,
+                SceneId::Quadrotor(Preset::Paper),
+                &opts,
+                PilotKind::Sensor,
+                raw,
+                3.0
+            )
+            .is_err()
+        );
+        assert!(
+            Assisted::new(
+                SceneId::Quadrotor(Preset::Paper),
                 &opts,
                 PilotKind::Laggy,
                 DecoderKind::Bayes,

@@ -94,7 +94,8 @@ pub enum SceneId {
     Lander(Preset),
     /// Gymnasium's LunarLander-v3 task on our physics.
     GymLander,
-    Quadrotor,
+    /// The quadrotor; its scene is the same under both presets, its pilots follow the preset.
+    Quadrotor(Preset),
 }
 
 impl FromStr for SceneId {
@@ -104,10 +105,12 @@ impl FromStr for SceneId {
             "lander" | "lander-paper" => SceneId::Lander(Preset::Paper),
             "lander-authors" => SceneId::Lander(Preset::Authors),
             "gym-lander" => SceneId::GymLander,
-            "quadrotor" => SceneId::Quadrotor,
+            "quadrotor" | "quadrotor-paper" => SceneId::Quadrotor(Preset::Paper),
+            "quadrotor-authors" => SceneId::Quadrotor(Preset::Authors),
             other => {
                 return Err(GymError::Config(format!(
-                    "unknown scene '{}': expected lander-paper, lander-authors, gym-lander or quadrotor",
+                    "unknown scene '{}': expected lander-paper, lander-authors, gym-lander, \
+                     quadrotor-paper or quadrotor-authors",
                     cut(other)
                 )));
             }
@@ -138,8 +141,8 @@ pub(crate) fn cut(s: &str) -> String {
 impl SceneId {
     pub fn preset(self) -> Preset {
         match self {
-            SceneId::Lander(p) => p,
-            _ => Preset::Paper,
+            SceneId::Lander(p) | SceneId::Quadrotor(p) => p,
+            SceneId::GymLander => Preset::Paper,
         }
     }
 
@@ -173,7 +176,7 @@ impl SceneId {
                 cfg.check().map_err(GymError::Config)?;
                 Ok(Box::new(Lander::new(cfg)))
             }
-            SceneId::Quadrotor => {
+            SceneId::Quadrotor(_) => {
                 if windy {
                     return Err(GymError::Config(
                         "wind is an option of the Gymnasium lander only".into(),
@@ -305,7 +308,7 @@ mod tests {
             SceneId::Lander(Preset::Paper),
             SceneId::Lander(Preset::Authors),
             SceneId::GymLander,
-            SceneId::Quadrotor,
+            SceneId::Quadrotor(Preset::Paper),
         ] {
             let mut gym = bare(id);
             let bounds = gym.obs_bounds();
@@ -367,7 +370,7 @@ mod tests {
 
     #[test]
     fn unseeded_resets_follow_the_last_seed_and_are_refused_before_any() {
-        let mut gym = bare(SceneId::Quadrotor);
+        let mut gym = bare(SceneId::Quadrotor(Preset::Paper));
         assert_eq!(gym.reset(None), Err(GymError::Unseeded));
         let a = gym.reset(Some(5)).unwrap();
         let b1 = gym.reset(None).unwrap();
@@ -428,13 +431,13 @@ mod tests {
             ..Default::default()
         };
         assert!(Bare::new(SceneId::GymLander, &windy).is_ok());
-        assert!(Bare::new(SceneId::Quadrotor, &windy).is_err());
+        assert!(Bare::new(SceneId::Quadrotor(Preset::Paper), &windy).is_err());
         assert!(Bare::new(SceneId::Lander(Preset::Paper), &windy).is_err());
         let zero = SceneOptions {
             max_episode_steps: Some(0),
             ..Default::default()
         };
-        assert!(Bare::new(SceneId::Quadrotor, &zero).is_err());
+        assert!(Bare::new(SceneId::Quadrotor(Preset::Paper), &zero).is_err());
         let storm = SceneOptions {
             enable_wind: true,
             wind_power: Some(f32::NAN),
