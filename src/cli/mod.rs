@@ -4,6 +4,7 @@
 mod experiments;
 mod play;
 mod plot;
+mod receiver;
 mod render;
 mod study;
 mod train;
@@ -114,8 +115,9 @@ enum Command {
     /// Analyse exported study sessions: rates, RM-ANOVA, binomial tests, questionnaires,
     /// figures.
     Analyze(study::AnalyzeArgs),
-    /// Receive study uploads over HTTP (POST /upload) and store them as files.
-    Receive(study::ReceiveArgs),
+    /// Receive study uploads over HTTP (POST /upload, pieces to /piece, numbers from
+    /// /assign) and store them as files.
+    Receive(receiver::ReceiveArgs),
     /// Load a saved copilot and print its Q values for one input.
     CopilotQ {
         /// PATH of PATH.safetensors and PATH.json.
@@ -170,7 +172,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Analyze(a) => study::analyze(a),
-        Command::Receive(a) => study::receive(a),
+        Command::Receive(a) => receiver::receive(a),
         Command::Play {
             scene,
             preset,

@@ -117,31 +117,39 @@ pub struct SceneAnalysis {
     pub problems: Vec<String>,
 }
 
-/// Several files may hold the same session (an upload and a download): keep the most
-/// complete copy of each, and say which were dropped as duplicates.
+/// Several copies of one session (the pieces the receiver merged, a final upload, a
+/// download) become one: merged when they agree ([`super::merge`]), else the most complete
+/// copy is kept. Says what was done with each.
 pub fn dedupe(sessions: Vec<Session>) -> (Vec<Session>, Vec<String>) {
     let mut by_id: BTreeMap<String, Session> = BTreeMap::new();
     let mut notes = Vec::new();
     for s in sessions {
-        match by_id.get(&s.session_id) {
+        match by_id.get_mut(&s.session_id) {
             Some(prev) => {
-                let keep_new = (s.episodes.len(), s.answers.len(), s.completed_at.is_some())
-                    > (
-                        prev.episodes.len(),
-                        prev.answers.len(),
-                        prev.completed_at.is_some(),
-                    );
-                notes.push(format!(
-                    "{} appears more than once; kept the copy with {} episodes",
-                    s.session_id,
-                    if keep_new {
-                        s.episodes.len()
-                    } else {
-                        prev.episodes.len()
+                let size =
+                    |s: &Session| (s.episodes.len(), s.answers.len(), s.completed_at.is_some());
+                let mut merged = prev.clone();
+                match super::merge::merge(&mut merged, s.clone()) {
+                    Ok(m) => {
+                        notes.push(format!(
+                            "{} appears more than once; the copies agree and were merged ({} episodes, {} added by a later copy)",
+                            s.session_id,
+                            merged.episodes.len(),
+                            m.episodes_added
+                        ));
+                        *prev = merged;
                     }
-                ));
-                if keep_new {
-                    by_id.insert(s.session_id.clone(), s);
+                    Err(e) => {
+                        let keep_new = size(&s) > size(prev);
+                        notes.push(format!(
+                            "{} appears more than once and the copies disagree ({e}); kept the copy with {} episodes",
+                            s.session_id,
+                            if keep_new { s.episodes.len() } else { prev.episodes.len() }
+                        ));
+                        if keep_new {
+                            *prev = s;
+                        }
+                    }
                 }
             }
             None => {
@@ -150,6 +158,54 @@ pub fn dedupe(sessions: Vec<Session>) -> (Vec<Session>, Vec<String>) {
         }
     }
     (by_id.into_values().collect(), notes)
+}
+
+/// The sessions section of the report: who dropped out (with what they recorded against what
+/// their plan asked) and which sessions were pilot runs (`pilot=1`), left out of the analysis.
+pub fn sessions_section(sessions: &[Session]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let dropouts: Vec<&Session> = sessions
+        .iter()
+        .filter(|s| s.completed_at.is_none())
+        .collect();
+    let pilots: Vec<&Session> = sessions.iter().filter(|s| s.pilot_run).collect();
+    let _ = writeln!(
+        out,
+        "
+## Sessions
+"
+    );
+    let _ = writeln!(
+        out,
+        "{} sessions: {} complete, {} dropped out, {} pilot runs (not analysed).
+",
+        sessions.len(),
+        sessions.len() - dropouts.len(),
+        dropouts.len(),
+        pilots.len()
+    );
+    for s in dropouts {
+        let plan = super::plan::Plan::new(&s.study, s.participant_number);
+        let planned: u32 = plan.blocks.iter().map(|b| b.episodes).sum();
+        let _ = writeln!(
+            out,
+            "- {} dropped out (at {:?}): {} of {} episodes and {} questionnaires recorded (analysed as far as they go)",
+            s.session_id,
+            s.stage(&plan, !s.study.final_questions.is_empty()),
+            s.episodes.len(),
+            planned,
+            s.answers.len()
+        );
+    }
+    for s in pilots {
+        let _ = writeln!(
+            out,
+            "- {} is a pilot run (pilot=1 in its link): not analysed",
+            s.session_id
+        );
+    }
+    out
 }
 
 /// Rates over checked episodes, from their replayed outcomes.

@@ -137,6 +137,31 @@ pub struct Upload {
     /// Tries before the participant is offered the download instead (backoff 1 s, 2 s, 4 s...).
     #[serde(default = "default_attempts")]
     pub attempts: u32,
+    /// Send each finished episode, questionnaire and copilot snapshot as it is made, to the
+    /// receiver's `/piece` beside `url` (which must then end in `/upload`), so a participant
+    /// who drops out leaves everything they finished with the researcher. Off: one upload of
+    /// the whole session at the end.
+    #[serde(default = "default_pieces")]
+    pub pieces: bool,
+}
+
+fn default_pieces() -> bool {
+    true
+}
+
+impl Upload {
+    /// Where pieces go: `url` with its last path segment `upload` replaced by `piece`.
+    pub fn piece_url(&self) -> Option<String> {
+        let (base, query) = match self.url.split_once('?') {
+            Some((b, q)) => (b, Some(q)),
+            None => (self.url.as_str(), None),
+        };
+        let stem = base.strip_suffix("/upload")?;
+        Some(match query {
+            Some(q) => format!("{stem}/piece?{q}"),
+            None => format!("{stem}/piece"),
+        })
+    }
 }
 
 fn default_attempts() -> u32 {
@@ -208,6 +233,16 @@ pub struct StudyDef {
     pub completion_url: Option<String>,
     #[serde(default)]
     pub upload: Option<Upload>,
+    /// The receiver's `/assign` (`sa receive`): the page asks it for the participant's
+    /// counterbalancing number, handed out in turn so the orders fill evenly, and falls back
+    /// to the hash of the participant id (noted in the record) when it cannot be reached.
+    #[serde(default)]
+    pub assign_url: Option<String>,
+    /// The completion code is not in this (public) file: the receiver hands it out with its
+    /// answer to the upload that completes the session (`sa receive --completion-code
+    /// STUDY=CODE`), and the page shows it then. Needs `upload`.
+    #[serde(default)]
+    pub completion_code_from_receiver: bool,
     /// The fields a participant's link may change (by name or short name; `order` for the
     /// condition order; `*` for every field, for trying a study out, never for real
     /// participants). Empty, the default, locks the study: a link carries only the
@@ -340,13 +375,7 @@ impl StudyDef {
 
     pub fn validate(&self) -> Result<(), StudyError> {
         // The id names the receiver's folder for the study: `..` or `.` would be another one.
-        if self.id.is_empty()
-            || self.id.starts_with('.')
-            || !self
-                .id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
-        {
+        if !is_study_id(&self.id) {
             return Err(field(
                 "id",
                 format!(
@@ -459,9 +488,50 @@ impl StudyDef {
                     format!("attempts {} is outside 1..=20", up.attempts),
                 ));
             }
+            if up.pieces && up.piece_url().is_none() {
+                return Err(field(
+                    "upload",
+                    format!(
+                        "'{}' must end in /upload to send pieces beside it (or set \"pieces\": false)",
+                        up.url
+                    ),
+                ));
+            }
+        }
+        if let Some(url) = &self.assign_url
+            && !is_http(url)
+        {
+            return Err(field(
+                "assign_url",
+                format!("'{url}' is not an http(s) address"),
+            ));
+        }
+        if self.completion_code_from_receiver {
+            if self.upload.is_none() {
+                return Err(field(
+                    "completion_code_from_receiver",
+                    "needs an upload: the code comes with the receiver's answer",
+                ));
+            }
+            if self.completion_code.is_some() {
+                return Err(field(
+                    "completion_code_from_receiver",
+                    "the code is withheld from the page, so completion_code must be null",
+                ));
+            }
         }
         Ok(())
     }
+}
+
+/// Letters, digits, '-', '_' and '.', not starting with '.': an id that can name a folder
+/// and never names `.` or `..`.
+pub fn is_study_id(id: &str) -> bool {
+    !id.is_empty()
+        && !id.starts_with('.')
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
 }
 
 fn is_http(url: &str) -> bool {

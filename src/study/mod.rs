@@ -9,6 +9,7 @@
 pub mod analysis;
 pub mod cards;
 pub mod definition;
+pub mod merge;
 pub mod overrides;
 pub mod plan;
 pub mod progress;

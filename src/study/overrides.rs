@@ -12,8 +12,9 @@ use super::StudyError;
 use super::definition::{Condition, Counterbalance, StudyDef};
 
 /// URL parameters that recruitment platforms or the page itself use; never refused.
-pub const PASS_THROUGH_PARAMS: [&str; 7] = [
+pub const PASS_THROUGH_PARAMS: [&str; 8] = [
     "study",
+    "pilot",
     "participant",
     "number",
     "PROLIFIC_PID",

@@ -27,6 +27,21 @@ pub struct Platform {
     pub session_id: Option<String>,
 }
 
+/// Where a session's participant number (its counterbalancing order) came from.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NumberSource {
+    /// `number=` in the link.
+    Link,
+    /// The receiver's `/assign` counter (balanced over participants).
+    Receiver,
+    /// A hash of the participant id (no `assign_url`).
+    #[default]
+    Hash,
+    /// A hash, because the study's `assign_url` failed.
+    HashAfterAssignFailed { error: String },
+}
+
 /// The participant's browser, measured when the first block starts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Environment {
@@ -158,6 +173,13 @@ pub struct Session {
     pub completed_at: Option<String>,
     /// How many times the page was (re)opened on this session.
     pub visits: u32,
+    /// Where the participant number came from: the link, the receiver's balanced counter,
+    /// or a hash of the participant id (also when the receiver could not be reached).
+    #[serde(default)]
+    pub number_source: NumberSource,
+    /// The link said `pilot=1`: a researcher's try-out, reported apart by the analysis.
+    #[serde(default)]
+    pub pilot_run: bool,
     pub environment: Option<Environment>,
     pub episodes: Vec<EpisodeLog>,
     pub answers: Vec<Answers>,
@@ -192,6 +214,8 @@ impl Session {
             instructed_at: None,
             completed_at: None,
             visits: 1,
+            number_source: NumberSource::Hash,
+            pilot_run: false,
             environment: None,
             episodes: Vec::new(),
             answers: Vec::new(),
@@ -201,12 +225,12 @@ impl Session {
 
     /// Reads one exported session, refusing other schema versions and inconsistent records.
     pub fn parse(json: &str) -> Result<Session, StudyError> {
-        let value: serde_json::Value = serde_json::from_str(json).map_err(|e| {
-            StudyError::Record(format!(
-                "not JSON ({e}); a file cut short by an interrupted download looks like this"
-            ))
-        })?;
-        Session::from_value(value)
+        let version: VersionOnly = serde_json::from_str(json).map_err(not_json)?;
+        version.check()?;
+        let s: Session =
+            serde_json::from_str(json).map_err(|e| StudyError::Record(e.to_string()))?;
+        s.check()?;
+        Ok(s)
     }
 
     pub fn from_value(value: serde_json::Value) -> Result<Session, StudyError> {
@@ -324,21 +348,53 @@ fn csv_cell(s: &str) -> String {
 /// Reads an export file: one session, or a list of sessions (the researcher page's "export
 /// all"). Every session must parse; the error names the first that does not.
 pub fn parse_export(json: &str) -> Result<Vec<Session>, StudyError> {
-    let value: serde_json::Value = serde_json::from_str(json).map_err(|e| {
-        StudyError::Record(format!(
-            "not JSON ({e}); a file cut short by an interrupted download looks like this"
-        ))
-    })?;
-    match value {
-        serde_json::Value::Array(items) => items
-            .into_iter()
-            .enumerate()
-            .map(|(i, v)| {
-                Session::from_value(v)
-                    .map_err(|e| StudyError::Record(format!("session {}: {e}", i + 1)))
-            })
-            .collect(),
-        v => Ok(vec![Session::from_value(v)?]),
+    // Typed all the way: a 100 MiB upload once went through a `serde_json::Value` (1.75 GB).
+    if json.trim_start().starts_with('[') {
+        let versions: Vec<VersionOnly> = serde_json::from_str(json).map_err(not_json)?;
+        for (i, v) in versions.iter().enumerate() {
+            v.check()
+                .map_err(|e| StudyError::Record(format!("session {}: {e}", i + 1)))?;
+        }
+        let sessions: Vec<Session> =
+            serde_json::from_str(json).map_err(|e| StudyError::Record(e.to_string()))?;
+        for (i, s) in sessions.iter().enumerate() {
+            s.check()
+                .map_err(|e| StudyError::Record(format!("session {}: {e}", i + 1)))?;
+        }
+        Ok(sessions)
+    } else {
+        Ok(vec![Session::parse(json)?])
+    }
+}
+
+fn not_json(e: serde_json::Error) -> StudyError {
+    StudyError::Record(format!(
+        "not JSON ({e}); a file cut short by an interrupted download looks like this"
+    ))
+}
+
+/// A record's schema version alone; serde skips the rest without building it, so the
+/// version is known before the record is read for real (whose errors would otherwise name
+/// a field of another version).
+#[derive(Deserialize)]
+struct VersionOnly {
+    schema_version: Option<serde_json::Value>,
+}
+
+impl VersionOnly {
+    fn check(&self) -> Result<(), StudyError> {
+        let found = self
+            .schema_version
+            .as_ref()
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| StudyError::Record("no schema_version field".into()))?;
+        if found != u64::from(SCHEMA_VERSION) {
+            return Err(StudyError::SchemaVersion {
+                found: found as u32,
+                expected: SCHEMA_VERSION,
+            });
+        }
+        Ok(())
     }
 }
 

@@ -1,0 +1,258 @@
+//! Pieces of one session, sent as the study goes (the page's incremental upload), merged
+//! back into one record: by the receiver as they arrive, and by anyone holding several
+//! copies of a session.
+//!
+//! Contract: a piece is a session record holding any subset of the session's episodes,
+//! answers and copilot snapshots, with the session's header. Merging is idempotent (a piece
+//! sent twice, or an item already present with the same content, changes nothing) and never
+//! loses or replaces what is stored: a piece whose header names another session or other
+//! settings, or which holds an item whose key is already stored with other content, is
+//! refused whole and nothing of it is applied. Items are keyed by (block, episode) for
+//! episodes, the block a questionnaire followed for answers, and the block for snapshots;
+//! the merged record keeps them in plan order and passes [`Session::check`].
+
+use super::StudyError;
+use super::record::Session;
+
+/// What a merge added.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Merged {
+    pub episodes_added: usize,
+    pub answers_added: usize,
+    pub copilots_added: usize,
+    /// Items of the piece that were already stored, with the same content.
+    pub already_stored: usize,
+    /// A time, the browser's description or the visit count was new.
+    pub header_updated: bool,
+}
+
+impl Merged {
+    /// Whether the merged record differs from the one merged into.
+    pub fn changed(&self) -> bool {
+        self.header_updated || self.episodes_added + self.answers_added + self.copilots_added > 0
+    }
+}
+
+fn conflict(m: String) -> StudyError {
+    StudyError::Record(format!("the piece does not fit the stored session: {m}"))
+}
+
+/// Merges `piece` into `base` (see the module contract).
+pub fn merge(base: &mut Session, piece: Session) -> Result<Merged, StudyError> {
+    let same = |what: &str, equal: bool| {
+        if equal {
+            Ok(())
+        } else {
+            Err(conflict(format!("its {what} differs")))
+        }
+    };
+    same("session id", base.session_id == piece.session_id)?;
+    same("study settings", base.study == piece.study)?;
+    same("participant", base.participant == piece.participant)?;
+    same(
+        "participant number",
+        base.participant_number == piece.participant_number,
+    )?;
+    same("condition order", base.order == piece.order)?;
+    same("start time", base.started_at == piece.started_at)?;
+    let mut merged = Merged::default();
+    // Check every item first, so that a refused piece applies nothing.
+    let mut new_episodes = Vec::new();
+    for e in piece.episodes {
+        match base
+            .episodes
+            .iter()
+            .find(|b| (b.block, b.episode) == (e.block, e.episode))
+        {
+            Some(b) if *b == e => merged.already_stored += 1,
+            Some(_) => {
+                return Err(conflict(format!(
+                    "block {} episode {} is stored with other content",
+                    e.block, e.episode
+                )));
+            }
+            None if new_episodes
+                .iter()
+                .any(|n: &super::EpisodeLog| (n.block, n.episode) == (e.block, e.episode)) =>
+            {
+                return Err(conflict(format!(
+                    "block {} episode {} appears twice in it",
+                    e.block, e.episode
+                )));
+            }
+            None => new_episodes.push(e),
+        }
+    }
+    let mut new_answers = Vec::new();
+    for a in piece.answers {
+        match base.answers.iter().find(|b| b.after_block == a.after_block) {
+            Some(b) if *b == a => merged.already_stored += 1,
+            Some(_) => {
+                return Err(conflict(format!(
+                    "the answers after {} are stored with other content",
+                    a.after_block
+                        .map_or("the last block".to_string(), |b| format!("block {b}"))
+                )));
+            }
+            None if new_answers
+                .iter()
+                .any(|n: &super::record::Answers| n.after_block == a.after_block) =>
+            {
+                return Err(conflict("a questionnaire appears twice in it".into()));
+            }
+            None => new_answers.push(a),
+        }
+    }
+    let mut new_copilots = Vec::new();
+    for c in piece.copilots {
+        match base.copilots.iter().find(|b| b.block == c.block) {
+            Some(b) if *b == c => merged.already_stored += 1,
+            Some(_) => {
+                return Err(conflict(format!(
+                    "the copilot after block {} is stored with other weights",
+                    c.block
+                )));
+            }
+            None if new_copilots
+                .iter()
+                .any(|n: &super::record::CopilotSnapshot| n.block == c.block) =>
+            {
+                return Err(conflict("a copilot snapshot appears twice in it".into()));
+            }
+            None => new_copilots.push(c),
+        }
+    }
+    let mut out = base.clone();
+    merged.episodes_added = new_episodes.len();
+    merged.answers_added = new_answers.len();
+    merged.copilots_added = new_copilots.len();
+    out.episodes.extend(new_episodes);
+    out.answers.extend(new_answers);
+    out.copilots.extend(new_copilots);
+    out.episodes.sort_by_key(|e| (e.block, e.episode));
+    // The final questionnaire (no block) last.
+    out.answers
+        .sort_by_key(|a| a.after_block.map_or((1, 0), |b| (0, b)));
+    out.copilots.sort_by_key(|c| c.block);
+    // Times are set once; a later piece fills what an earlier one did not have yet.
+    for (mine, theirs) in [
+        (&mut out.consented_at, piece.consented_at),
+        (&mut out.instructed_at, piece.instructed_at),
+        (&mut out.completed_at, piece.completed_at),
+    ] {
+        if mine.is_none() && theirs.is_some() {
+            *mine = theirs;
+            merged.header_updated = true;
+        }
+    }
+    if out.environment.is_none() && piece.environment.is_some() {
+        out.environment = piece.environment;
+        merged.header_updated = true;
+    }
+    if piece.visits > out.visits {
+        out.visits = piece.visits;
+        merged.header_updated = true;
+    }
+    out.check()?;
+    *base = out;
+    Ok(merged)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::record::Answers;
+    use crate::study::record::tests::session;
+
+    /// A finished session: real episodes, a questionnaire after a block and at the end.
+    fn session_with(n: u32) -> Session {
+        let mut s = session("M1", 1, n);
+        for after_block in [Some(1), None] {
+            s.answers.push(Answers {
+                after_block,
+                condition: None,
+                at: "2026-12-13T10:05:00Z".into(),
+                likert: [("helpful".to_string(), 5)].into_iter().collect(),
+                text: Default::default(),
+            });
+        }
+        s.completed_at = Some("2026-12-13T10:30:00Z".into());
+        s
+    }
+
+    fn pieces_of(s: &Session) -> Vec<Session> {
+        let mut head = s.header();
+        head.answers.clear();
+        head.completed_at = None;
+        let mut out = vec![head.clone()];
+        for e in &s.episodes {
+            let mut p = head.clone();
+            p.episodes.push(e.clone());
+            out.push(p);
+        }
+        for a in &s.answers {
+            let mut p = head.clone();
+            p.answers.push(a.clone());
+            out.push(p);
+        }
+        for c in &s.copilots {
+            let mut p = head.clone();
+            p.copilots.push(c.clone());
+            out.push(p);
+        }
+        let mut last = head;
+        last.completed_at = s.completed_at.clone();
+        out.push(last);
+        out
+    }
+
+    #[test]
+    fn pieces_in_any_order_and_twice_merge_back_into_the_session() {
+        let whole = session_with(2);
+        let mut pieces = pieces_of(&whole);
+        pieces.reverse();
+        let mut base = pieces[0].clone();
+        base.episodes.clear();
+        for p in pieces.iter().chain(pieces.iter()) {
+            merge(&mut base, p.clone()).unwrap();
+        }
+        assert_eq!(base.episodes, whole.episodes);
+        assert_eq!(base.answers, whole.answers);
+        assert_eq!(base.completed_at, whole.completed_at);
+        let again = merge(&mut base, whole.clone()).unwrap();
+        assert_eq!(
+            again.already_stored,
+            whole.episodes.len() + whole.answers.len() + whole.copilots.len()
+        );
+        assert_eq!(again.episodes_added, 0);
+    }
+
+    #[test]
+    fn a_piece_with_a_changed_episode_is_refused_whole() {
+        let whole = session_with(2);
+        let mut base = whole.header();
+        base.episodes.push(whole.episodes[0].clone());
+        let before = base.clone();
+        let mut piece = whole.header();
+        piece.episodes.push(whole.episodes[1].clone());
+        let mut changed = whole.episodes[0].clone();
+        changed.success = !changed.success;
+        piece.episodes.push(changed);
+        let e = merge(&mut base, piece).unwrap_err().to_string();
+        assert!(e.contains("other content"), "{e}");
+        assert!(base == before, "a refused piece changed the stored session");
+    }
+
+    #[test]
+    fn a_piece_of_another_session_or_other_settings_is_refused() {
+        let whole = session_with(1);
+        let mut base = whole.header();
+        let mut other = whole.header();
+        other.study.alpha = 0.9;
+        assert!(merge(&mut base, other).is_err());
+        let mut other = whole.header();
+        other.participant_number += 1;
+        assert!(merge(&mut base, other).is_err());
+        assert!(base == whole.header());
+    }
+}

@@ -1,0 +1,108 @@
+//! Helpers shared by the study's integration tests: the shipped study made small, a
+//! participant recorded exactly as the page records one, scratch folders and the CLI.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use shared_autonomy::game::{Game, Keys, shipped_copilot};
+use shared_autonomy::sim::make_env_limited;
+use shared_autonomy::study::record::{Answers, EpisodeLog, Platform};
+use shared_autonomy::study::{Plan, Session, Stage, StudyDef};
+
+pub fn study(practice: u32, episodes: u32) -> StudyDef {
+    let mut d =
+        StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).expect("shipped");
+    d.practice_episodes = practice;
+    d.episodes_per_condition = episodes;
+    d.max_episode_steps = Some(80);
+    d
+}
+
+/// A participant flying with a fixed key pattern; the session is built exactly as the page
+/// builds it, stage by stage.
+pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
+    let n = shared_autonomy::study::plan::participant_number(id, None);
+    let mut s = Session::new(
+        def.clone(),
+        id.into(),
+        n,
+        Platform::default(),
+        "2026-12-13T10:00:00Z".into(),
+    );
+    let plan = Plan::new(def, n);
+    s.consented_at = Some("t".into());
+    s.instructed_at = Some("t".into());
+    let mut copilot = Some(shipped_copilot(def.scene));
+    loop {
+        match s.stage(&plan, true) {
+            Stage::Block { block, episode } => {
+                let b = plan.blocks[block].clone();
+                let env = make_env_limited(def.scene, def.max_episode_steps);
+                let mut g = Game::with_env(
+                    env,
+                    b.condition.into(),
+                    def.alpha,
+                    copilot.take().unwrap(),
+                    plan.block_seed(&b),
+                )
+                .unwrap();
+                g.record_steps = true;
+                g.restart_at(episode);
+                for frame in 0u32.. {
+                    let keys = Keys {
+                        up: frame % thrust_every == 0,
+                        ..Keys::default()
+                    };
+                    let r = g.frame(0.02, keys, 1_000);
+                    if let Some(r) = r.finished {
+                        // Train to the end before the next episode, as the page does.
+                        while g.frame(0.0, Keys::default(), 1_000).updates > 0 {}
+                        s.episodes.push(EpisodeLog::new(
+                            def,
+                            id,
+                            &b,
+                            episode,
+                            &r,
+                            std::mem::take(&mut g.steps),
+                            0.0,
+                            0.0,
+                        ));
+                        break;
+                    }
+                }
+                copilot = Some(g.copilot);
+            }
+            Stage::Questionnaire { after_block } => s.answers.push(Answers {
+                after_block,
+                condition: after_block.map(|b| plan.blocks[b].condition),
+                at: "t".into(),
+                likert: [
+                    ("helpful".to_string(), 5),
+                    ("prefer_assisted".to_string(), 6),
+                ]
+                .into_iter()
+                .collect(),
+                text: Default::default(),
+            }),
+            Stage::Complete => break,
+            other => panic!("unexpected stage {other:?}"),
+        }
+    }
+    s.completed_at = Some("t".into());
+    s
+}
+
+pub fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sa-study-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn sa(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sa"))
+        .args(args)
+        .output()
+        .expect("run sa")
+}
