@@ -106,16 +106,15 @@ pub fn card(
         }
         Stage::Questionnaire { after_block } => html(questionnaire(session, after_block, &note)),
         Stage::Complete => {
-            let code = def
-                .completion_code
-                .as_ref()
-                .map(|c| {
-                    format!(
-                        "<p>Your completion code: <strong id=\"study-code\">{}</strong></p>",
-                        esc(c)
-                    )
-                })
-                .unwrap_or_default();
+            let code = match (&def.completion_code, def.completion_code_from_receiver) {
+                (Some(c), _) => format!(
+                    "<p>Your completion code: <strong id=\"study-code\">{}</strong></p>",
+                    esc(c)
+                ),
+                // The receiver sends it with its answer to the final upload.
+                (None, true) => "<p id=\"study-code\">Your completion code comes once your data has reached the researcher…</p>".into(),
+                (None, false) => String::new(),
+            };
             html(format!(
                 "<h2>Thank you!</h2>{note}<p>The study is complete.</p>{code}\
                  <p id=\"study-upload\"></p>\

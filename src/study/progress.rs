@@ -51,6 +51,11 @@ pub struct SaveState {
     pub pending: u32,
     pub saved: u32,
     pub failed: Option<String>,
+    /// With an incremental upload: the pieces the receiver has not confirmed yet (`None`:
+    /// nothing is sent as the study goes).
+    pub unsent: Option<u32>,
+    /// The browser has no storage for the study (only allowed when it is sent as it goes).
+    pub no_local_store: bool,
 }
 
 impl SaveState {
@@ -59,8 +64,17 @@ impl SaveState {
             " · NOT SAVED"
         } else if self.pending > 0 {
             " · saving…"
+        } else if self.no_local_store {
+            match self.unsent {
+                Some(0) => " · sent",
+                _ => " · NOT SAVED yet, sending…",
+            }
         } else {
-            " · saved"
+            match self.unsent {
+                None => " · saved",
+                Some(0) => " · saved and sent",
+                Some(_) => " · saved here, sending…",
+            }
         }
     }
 }
@@ -228,6 +242,23 @@ mod tests {
         assert_eq!(
             progress_text(&plan, Stage::Complete, &failed),
             "Done · NOT SAVED"
+        );
+        // With pieces sent as the study goes, "sent" only once the receiver confirmed them.
+        let sending = SaveState {
+            unsent: Some(2),
+            ..SaveState::default()
+        };
+        assert_eq!(
+            progress_text(&plan, Stage::Complete, &sending),
+            "Done · saved here, sending…"
+        );
+        let sent = SaveState {
+            unsent: Some(0),
+            ..SaveState::default()
+        };
+        assert_eq!(
+            progress_text(&plan, Stage::Complete, &sent),
+            "Done · saved and sent"
         );
         assert_eq!(
             progress_text(&plan, Stage::Consent, &SaveState::default()),

@@ -135,8 +135,11 @@ async fn run() -> Result<(), String> {
         return study::researcher::show().await;
     }
     let prepared = if has("study") {
-        Some(study::prepare(&search).await.map_err(|e| {
-            format!("This study link cannot start (a message for the researcher): {e}")
+        Some(study::prepare(&search).await.map_err(|e| match e {
+            study::PrepareError::Researcher(e) => {
+                format!("This study link cannot start (a message for the researcher): {e}")
+            }
+            study::PrepareError::Participant(e) => e,
         })?)
     } else {
         None

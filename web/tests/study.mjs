@@ -31,11 +31,13 @@ function startReceiver(dir) {
 }
 
 /// Plays through whatever stage the page is at until the study is complete. `onState` may
-/// act on a state (the reload) and returns a new page to continue with, or nothing.
+/// act on a state (the reload) and returns a new page to continue with, 'stop' to end the
+/// walk there, or nothing.
 async function walk(page, who, onState) {
   for (let guard = 0; guard < 400; guard++) {
     const s = await study(page);
     const next = onState ? await onState(page, s) : null;
+    if (next === 'stop') return page;
     if (next) { page = next; continue; }
     const stage = s.stage.stage;
     if (stage === 'complete') return page;
@@ -186,6 +188,58 @@ try {
     'every recorded lander episode replays natively to the same observations');
   check(/# quadrotor \(1 participants/.test(out) && /Replayed 3 test episodes through the simulator: 0 did not reproduce/.test(out),
     'the quadrotor session is analysed on its own and replays too');
+  console.log('\n== sent as the study goes: the receiver\'s numbers, a second tab, a dropout');
+  const sessionsDir = join(uploads, 'lander-paper', 'sessions');
+  const merged = async (who) => {
+    const files = (await readdir(sessionsDir).catch(() => [])).filter((f) => f.startsWith(`${who}-`));
+    return files.length === 1 ? JSON.parse(await readFile(join(sessionsDir, files[0]), 'utf8')) : null;
+  };
+  for (const who of [1, 2, 3]) {
+    const m = await merged(`P${who}`);
+    check(m && m.episodes.length === 7 && m.answers.length === 2 && m.completed_at,
+      `P${who}'s pieces merged into one complete session on the receiver (${m?.episodes.length} episodes)`);
+  }
+  const ctx2 = await browser.newContext({ viewport: { width: 1000, height: 600 } });
+  const assign = receiver.url.replace(/\/upload$/, '/assign');
+  const going = `${base}?study=lander-paper&practice=1&episodes=2&max_steps=60&pause_blocks=0.3&pause_episodes=0.2` +
+    `&upload_url=${encodeURIComponent(receiver.url)}&assign_url=${encodeURIComponent(assign)}`;
+  let drop = await open(ctx2, `${going}&participant=D1`, errors);
+  const d1 = await study(drop);
+  check(d1.number_source === 'receiver', `the participant number came from the receiver's /assign (${JSON.stringify(d1.number_source)}, number ${d1.participant_number})`);
+  const twin = await ctx2.newPage();
+  await twin.goto(`${going}&participant=D1`);
+  await waitFor(twin, () => document.querySelector('#loading.fatal'), 'the second tab to be refused');
+  check(/already open in another tab/.test(await twin.textContent('#loading')), 'a second tab on the same session says it is open in another tab');
+  await twin.close();
+  drop = await walk(drop, 5, async (p, s) => (s.episodes >= 3 ? 'stop' : null));
+  const finished = (await study(drop)).episodes;
+  // Closed at once, mid-block, without waiting for anything.
+  await drop.close();
+  let kept = null;
+  for (let i = 0; i < 50; i++) {
+    kept = await merged('D1');
+    if (kept && kept.episodes.length >= finished) break;
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  check(kept && kept.episodes.length === finished && !kept.completed_at,
+    `the receiver has every finished episode of the participant who closed the tab (${kept?.episodes.length} of ${finished}), marked unfinished`);
+  const dropout = execFileSync(SA, ['analyze', sessionsDir, '--out', join(work, 'analysis-dropout')]).toString();
+  check(/lander-paper\/D1 dropped out/.test(dropout), 'sa analyze names the dropout');
+  await ctx2.close();
+
+  console.log('\n== a browser that cannot store the study');
+  const ctx3 = await browser.newContext();
+  await ctx3.addInitScript(() => Object.defineProperty(window, 'indexedDB', { get: () => undefined }));
+  const noStore = await ctx3.newPage();
+  await noStore.goto(`${base}?study=lander-paper&participant=N1`);
+  await waitFor(noStore, () => document.querySelector('#loading.fatal'), 'the refusal');
+  check(/cannot store the study/.test(await noStore.textContent('#loading')),
+    'without IndexedDB and without an upload the study refuses to start');
+  const sending = await open(ctx3, `${going}&participant=N2`, errors);
+  check(/sent to the researcher as you go/.test(await sending.textContent('#study-card')),
+    'without IndexedDB but with an upload it starts and says where the data goes');
+  await ctx3.close();
+
   const unexpected = errors.filter((e) => !/upload|Failed to load resource|net::ERR|no-such-study|episodes|alhpa/.test(e));
   check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
 } catch (e) {

@@ -32,7 +32,7 @@ use crate::study::record::{CopilotSnapshot, Environment, EpisodeLog, Session, fi
 use crate::study::{Plan, Stage};
 
 use cards::render_stage;
-pub use persistence::prepare;
+pub use persistence::{PrepareError, prepare};
 use persistence::{Store, iso_now};
 
 /// What a card's button asks for.
@@ -49,6 +49,10 @@ pub struct StudyRun {
     pub plan: Plan,
     pub session: Session,
     store: Store,
+    /// The receiver's queue when the study is sent as it goes.
+    pieces: Option<upload::Pieces>,
+    /// Whether the browser agreed to keep the study's storage (`None`: not answered).
+    persisted: Rc<RefCell<Option<bool>>>,
     pub stage: Stage,
     /// The scene steps only while a block is being played.
     pub playing: bool,
@@ -68,10 +72,33 @@ impl StudyRun {
         self.session.session_id.clone()
     }
 
-    /// The session without its episodes and weights (those are stored one per record).
+    /// The session without its episodes and weights (those are stored one per record); sent
+    /// as a piece too, with the answers so far.
     fn save_meta(&self) {
         let meta = serde_json::to_string(&self.session.header()).expect("a session serializes");
+        if let Some(p) = &self.pieces {
+            p.push(meta.clone());
+        }
         self.store.write(meta_key(&self.sid()), meta);
+    }
+
+    /// Sends an episode or a copilot snapshot as a piece: the header with that item.
+    fn send_piece(&self, episode: Option<&EpisodeLog>, copilot: Option<&CopilotSnapshot>) {
+        let Some(p) = &self.pieces else { return };
+        let mut piece = self.session.header();
+        piece.episodes.extend(episode.cloned());
+        piece.copilots.extend(copilot.cloned());
+        p.push(serde_json::to_string(&piece).expect("a session serializes"));
+    }
+
+    /// Queues every part of the session (after a reload: what was queued then is gone).
+    fn resend_everything(&self) {
+        for e in &self.session.episodes {
+            self.send_piece(Some(e), None);
+        }
+        for c in &self.session.copilots {
+            self.send_piece(None, Some(c));
+        }
     }
 
     fn advance(&mut self) {
@@ -258,6 +285,7 @@ impl Driver for StudyRun {
             episode_key(&self.sid(), &log),
             serde_json::to_string(&log).expect("an episode serializes"),
         );
+        self.send_piece(Some(&log), None);
         self.session.episodes.push(log);
         self.episode_started_ms = clock;
         if b.condition.assisted() && ctx.game.learning {
@@ -297,6 +325,7 @@ impl Driver for StudyRun {
                     snapshot_key(&self.sid(), block),
                     serde_json::to_string(&snap).expect("a snapshot serializes"),
                 );
+                self.send_piece(None, Some(&snap));
                 self.session.copilots.push(snap);
             }
         }
@@ -327,6 +356,12 @@ impl Driver for StudyRun {
             "saved_writes": s.saved,
             "save_failed": s.failed,
             "upload": *self.upload.borrow(),
+            "pieces_unsent": self.pieces.as_ref().map(|p| p.unsent()),
+            "pieces_sent": self.pieces.as_ref().map(|p| *p.sent.borrow()),
+            "pieces_refused": self.pieces.as_ref().map(|p| p.refused.borrow().clone()),
+            "storage_persisted": *self.persisted.borrow(),
+            "number_source": self.session.number_source,
+            "pilot_run": self.session.pilot_run,
             "completed": self.session.completed_at.is_some(),
         })
         .to_string()

@@ -17,12 +17,13 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 
 use super::StudyRun;
+use super::upload::Pieces;
 use crate::game::{load_copilot, shipped_copilot};
 use crate::study::plan::participant_number;
 use crate::study::progress::{
     SaveState, copilot_key, episodes_prefix, meta_key, session_of_meta_key, snapshots_prefix,
 };
-use crate::study::record::{Platform, Session};
+use crate::study::record::{NumberSource, Platform, Session};
 use crate::study::{Plan, StudyDef, query_pairs};
 use crate::web::dom;
 use crate::web::idb::Db;
@@ -36,10 +37,9 @@ pub struct Store {
 
 impl Store {
     fn new(db: Option<Db>) -> Store {
-        Store {
-            db,
-            save: Rc::default(),
-        }
+        let save: Rc<RefCell<SaveState>> = Rc::default();
+        save.borrow_mut().no_local_store = db.is_none();
+        Store { db, save }
     }
 
     /// Writes `value` under `key` in the background; the save state follows the commit.
@@ -62,6 +62,132 @@ impl Store {
             }
         });
     }
+}
+
+/// Why a study page cannot start: a link or file the researcher must fix, or something the
+/// participant can act on (another tab, a browser that cannot store the study).
+pub enum PrepareError {
+    Researcher(String),
+    Participant(String),
+}
+
+impl From<String> for PrepareError {
+    fn from(e: String) -> PrepareError {
+        PrepareError::Researcher(e)
+    }
+}
+
+impl From<&str> for PrepareError {
+    fn from(e: &str) -> PrepareError {
+        PrepareError::Researcher(e.to_string())
+    }
+}
+
+/// Holds the Web Lock named `name` for as long as the page lives, if no other tab holds it:
+/// `Some(false)` when another does, `None` where the browser has no Web Locks.
+async fn hold_lock(name: &str) -> Option<bool> {
+    use js_sys::{Function, Object, Promise, Reflect};
+    use wasm_bindgen::JsValue;
+    let locks = Reflect::get(&window().navigator(), &"locks".into()).ok()?;
+    if locks.is_undefined() || locks.is_null() {
+        return None;
+    }
+    let request: Function = Reflect::get(&locks, &"request".into())
+        .ok()?
+        .dyn_into()
+        .ok()?;
+    let opts = Object::new();
+    let _ = Reflect::set(&opts, &"ifAvailable".into(), &JsValue::TRUE);
+    let name = JsValue::from_str(name);
+    let granted = Promise::new(&mut |resolve, _| {
+        let cb = wasm_bindgen::closure::Closure::once_into_js(move |lock: JsValue| -> JsValue {
+            let got = !lock.is_null() && !lock.is_undefined();
+            let _ = resolve.call1(&JsValue::NULL, &JsValue::from_bool(got));
+            if got {
+                // Never settles: the lock is held until the page goes.
+                Promise::new(&mut |_, _| {}).into()
+            } else {
+                JsValue::UNDEFINED
+            }
+        });
+        let _ = request.call3(&locks, &name, &opts, &cb);
+    });
+    wasm_bindgen_futures::JsFuture::from(granted)
+        .await
+        .ok()
+        .and_then(|v| v.as_bool())
+}
+
+/// Asks the browser to keep this site's storage under pressure (`navigator.storage.persist`),
+/// in the background; the answer lands in `out`.
+fn ask_persistence(out: Rc<RefCell<Option<bool>>>) {
+    use js_sys::{Function, Promise, Reflect};
+    wasm_bindgen_futures::spawn_local(async move {
+        let Ok(storage) = Reflect::get(&window().navigator(), &"storage".into()) else {
+            return;
+        };
+        let Some(f) = Reflect::get(&storage, &"persist".into())
+            .ok()
+            .and_then(|f| f.dyn_into::<Function>().ok())
+        else {
+            return;
+        };
+        let Some(p) = f
+            .call0(&storage)
+            .ok()
+            .and_then(|p| p.dyn_into::<Promise>().ok())
+        else {
+            return;
+        };
+        if let Ok(v) = wasm_bindgen_futures::JsFuture::from(p).await {
+            *out.borrow_mut() = v.as_bool();
+        }
+    });
+}
+
+/// The receiver's counterbalancing number for a participant, or why there is none (within
+/// five seconds).
+async fn assigned_number(url: &str, study: &str, participant: &str) -> Result<u64, String> {
+    let enc = |s: &str| String::from(js_sys::encode_uri_component(s));
+    let sep = if url.contains('?') { '&' } else { '?' };
+    let full = format!(
+        "{url}{sep}study={}&participant={}",
+        enc(study),
+        enc(participant)
+    );
+    let fetch = window().fetch_with_str(&full);
+    let timeout = js_sys::Promise::new(&mut |resolve, _| {
+        let _ = window().set_timeout_with_callback_and_timeout_and_arguments_1(
+            &resolve,
+            5000,
+            &"timeout".into(),
+        );
+    });
+    let first = wasm_bindgen_futures::JsFuture::from(js_sys::Promise::race(&js_sys::Array::of2(
+        &fetch, &timeout,
+    )))
+    .await
+    .map_err(|_| format!("{full} could not be reached"))?;
+    if first.as_string().as_deref() == Some("timeout") {
+        return Err(format!("{full} did not answer within 5 s"));
+    }
+    let resp: web_sys::Response = first.unchecked_into();
+    let text = wasm_bindgen_futures::JsFuture::from(resp.text().map_err(|_| "no body")?)
+        .await
+        .ok()
+        .and_then(|t| t.as_string())
+        .unwrap_or_default();
+    if !resp.ok() {
+        return Err(format!(
+            "{full} answered {}: {}",
+            resp.status(),
+            text.chars().take(200).collect::<String>()
+        ));
+    }
+    serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| v.get("number").and_then(|n| n.as_u64()))
+        .ok_or_else(|| format!("{full} answered without a number"))
 }
 
 /// Everything a study page needs before the first frame: the checked definition, the
@@ -99,7 +225,7 @@ fn random_id() -> String {
 }
 
 /// Reads the study, the URL and the stored session. Errors are for the researcher.
-pub async fn prepare(search: &str) -> Result<Prepared, String> {
+pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     let params = query_pairs(search);
     let get = |k: &str| {
         params
@@ -114,9 +240,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
         .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
         || name.starts_with('.')
     {
-        return Err(format!(
-            "URL parameter 'study': '{name}' is not a study file name"
-        ));
+        return Err(format!("URL parameter 'study': '{name}' is not a study file name").into());
     }
     let url = format!("studies/{name}.json");
     let text = fetch_bytes(&url)
@@ -144,13 +268,24 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
             stored.unwrap_or_else(random_id)
         }
     };
-    if participant.len() > 128 || participant.chars().any(|c| c.is_control()) {
-        return Err("URL parameter 'participant': too long or has control characters".into());
+    if participant.is_empty()
+        || participant.len() > 128
+        || participant.chars().any(|c| c.is_control())
+    {
+        return Err(
+            "URL parameter 'participant': empty, too long or has control characters".into(),
+        );
     }
     if let Some(s) = &storage {
         let _ = s.set_item(&remembered_key, &participant);
     }
     let sid = Session::id_for(&def.id, &participant);
+    // One tab per session: a second one would write over the first's records.
+    if hold_lock(&format!("shared-autonomy-study:{sid}")).await == Some(false) {
+        return Err(PrepareError::Participant(
+            "This study is already open in another tab or window of this browser. Please close this one and continue in the other.".into(),
+        ));
+    }
     let db = Db::open().await;
     let mut note = None;
     let (db, stored) = match db {
@@ -158,9 +293,15 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
             let stored = load_session(&db, &sid).await?;
             (Some(db), stored)
         }
+        Err(e) if def.upload.is_none() => {
+            // Nothing would keep the participant's data: refuse before they start.
+            return Err(PrepareError::Participant(format!(
+                "This browser cannot store the study's data ({e}), and the study does not send it anywhere. Please open the link in a normal (not private) window, or in another browser."
+            )));
+        }
         Err(e) => {
             note = Some(format!(
-                "This browser cannot store the study ({e}); please keep the page open until the end and download your data there."
+                "This browser cannot store the study ({e}); your data is sent to the researcher as you go. Please keep the page open until the end."
             ));
             (None, None)
         }
@@ -177,17 +318,36 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
             }
             s
         }
-        None => Session::new(
-            def.clone(),
-            participant.clone(),
-            participant_number(&participant, number),
-            Platform {
-                prolific_pid: get("PROLIFIC_PID"),
-                study_id: get("STUDY_ID"),
-                session_id: get("SESSION_ID"),
-            },
-            iso_now(),
-        ),
+        None => {
+            let (number, source) = match (number, &def.assign_url) {
+                (Some(n), _) => (n, NumberSource::Link),
+                (None, Some(url)) => match assigned_number(url, &def.id, &participant).await {
+                    Ok(n) => (n, NumberSource::Receiver),
+                    Err(error) => {
+                        web_sys::console::warn_1(&format!("assign: {error}").into());
+                        (
+                            participant_number(&participant, None),
+                            NumberSource::HashAfterAssignFailed { error },
+                        )
+                    }
+                },
+                (None, None) => (participant_number(&participant, None), NumberSource::Hash),
+            };
+            let mut s = Session::new(
+                def.clone(),
+                participant.clone(),
+                number,
+                Platform {
+                    prolific_pid: get("PROLIFIC_PID"),
+                    study_id: get("STUDY_ID"),
+                    session_id: get("SESSION_ID"),
+                },
+                iso_now(),
+            );
+            s.number_source = source;
+            s.pilot_run = get("pilot").is_some_and(|v| v != "0");
+            s
+        }
     };
     session.study.validate().map_err(|e| e.to_string())?;
     let def = session.study.clone();
@@ -242,10 +402,21 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
         }
     };
     let stage = session.stage(&plan, !def.final_questions.is_empty());
+    let store = Store::new(db);
+    let pieces = def
+        .upload
+        .as_ref()
+        .filter(|u| u.pieces)
+        .and_then(|u| u.piece_url())
+        .map(|url| Pieces::new(url, store.save.clone()));
+    let persisted = Rc::new(RefCell::new(None));
+    ask_persistence(persisted.clone());
     let run = StudyRun {
         plan,
         session,
-        store: Store::new(db),
+        store,
+        pieces,
+        persisted,
         stage,
         playing: false,
         block_ending: None,
@@ -256,6 +427,11 @@ pub async fn prepare(search: &str) -> Result<Prepared, String> {
         events: Rc::default(),
     };
     run.save_meta();
+    if resumed {
+        // What an earlier visit sent may not all have arrived: send it all again (the
+        // receiver keeps one copy of each item).
+        run.resend_everything();
+    }
     Ok(Prepared { run, copilot, note })
 }
 
@@ -285,16 +461,21 @@ async fn assemble(db: &Db, sid: &str, meta: &str) -> Result<Session, String> {
     Ok(s)
 }
 
-/// Every session stored in this browser (the researcher page).
-pub async fn all_sessions(db: &Db) -> Result<Vec<Session>, String> {
+/// Every session stored in this browser that can be read back, and for each one that
+/// cannot, its id and why (the researcher page lists both: one damaged session never hides
+/// the others).
+pub async fn all_sessions(db: &Db) -> Result<(Vec<Session>, Vec<(String, String)>), String> {
     let all = db.with_prefix("").await?;
-    let mut out = Vec::new();
+    let (mut out, mut damaged) = (Vec::new(), Vec::new());
     for (k, v) in &all {
         if let Some(sid) = session_of_meta_key(k) {
-            out.push(assemble(db, sid, v).await?);
+            match assemble(db, sid, v).await {
+                Ok(s) => out.push(s),
+                Err(e) => damaged.push((sid.to_string(), e)),
+            }
         }
     }
-    Ok(out)
+    Ok((out, damaged))
 }
 
 /// A loaded copilot made ready for the study's decoder (refused if it reads another input).

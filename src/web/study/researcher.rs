@@ -13,7 +13,7 @@ use crate::web::idb::Db;
 /// The researcher page (`?researcher`): the sessions stored in this browser, with exports.
 pub async fn show() -> Result<(), String> {
     let db = Db::open().await?;
-    let sessions = all_sessions(&db).await?;
+    let (sessions, damaged) = all_sessions(&db).await?;
     let Ok(root) = by_id("researcher") else {
         return Err("the page has no #researcher element".into());
     };
@@ -35,6 +35,16 @@ pub async fn show() -> Result<(), String> {
         ));
     }
     html.push_str("</table>");
+    if !damaged.is_empty() {
+        html.push_str(&format!(
+            "<h3 class=\"error\">{} stored sessions could not be read</h3><ul id=\"damaged\">",
+            damaged.len()
+        ));
+        for (sid, why) in &damaged {
+            html.push_str(&format!("<li>{}: {}</li>", esc(sid), esc(why)));
+        }
+        html.push_str("</ul>");
+    }
     root.set_inner_html(&html);
     let _ = root.class_list().remove_1("hidden");
     let sessions = Rc::new(sessions);
