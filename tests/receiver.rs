@@ -670,3 +670,46 @@ fn the_receiver_hands_out_a_withheld_completion_code_on_completion_only() {
     );
     assert_eq!(v["completion_code"].as_str(), Some("C0DE-42"));
 }
+
+/// A participant can forge what their page uploads; the receiver stores any record that
+/// parses, and the analysis catches the forgery: a success flag flipped on a crash, an
+/// episode sent three times and a Likert answer of 255 are named in the report and not
+/// counted.
+#[test]
+fn a_forged_upload_is_stored_and_caught_by_the_analysis() {
+    let dir = temp("receive-forged");
+    let r = receiver(&dir);
+    let mut s = participant(&study(0, 2), "F1", 1_000);
+    let test = s
+        .episodes
+        .iter()
+        .position(|e| e.block > 0 && !e.success)
+        .expect("a test episode that did not land");
+    (s.episodes[test].success, s.episodes[test].crash) = (true, false);
+    let dup = s.episodes[test + 1].clone();
+    s.episodes.push(dup.clone());
+    s.episodes.push(dup);
+    let item = s.study.final_questions[0].id.clone();
+    s.answers
+        .last_mut()
+        .expect("a final questionnaire")
+        .likert
+        .insert(item, 255);
+    let (code, v) = send(&r.addr, "POST", "/upload", &serde_json::to_vec(&s).unwrap());
+    assert_eq!(code, 200, "{v}");
+    let out = dir.join("analysis");
+    let o = sa(&[
+        "analyze",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in ["flags", "more than once", "255"] {
+        assert!(
+            report.contains(needle),
+            "'{needle}' not in the report:\n{report}"
+        );
+    }
+}

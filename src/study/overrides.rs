@@ -135,15 +135,17 @@ fn param_value(key: &str, raw: &str) -> Result<Value, String> {
         "block_questions" | "final_questions" => {
             serde_json::from_str(raw).map_err(|e| format!("expects a JSON list of items: {e}"))?
         }
-        "completion_code" | "completion_url" | "id" | "title" | "copilot" | "consent"
-        | "instructions" | "scene" | "counterbalance" | "practice_condition" | "decoder" => {
-            if raw.is_empty() && matches!(key, "completion_code" | "completion_url") {
+        "completion_code" | "completion_url" | "assign_url" | "id" | "title" | "copilot"
+        | "consent" | "instructions" | "scene" | "counterbalance" | "practice_condition"
+        | "decoder" => {
+            if raw.is_empty() && matches!(key, "completion_code" | "completion_url" | "assign_url")
+            {
                 Value::Null
             } else {
                 Value::String(raw.to_string())
             }
         }
-        "learn_online" => match raw {
+        "learn_online" | "completion_code_from_receiver" => match raw {
             "true" | "1" | "yes" => Value::Bool(true),
             "false" | "0" | "no" => Value::Bool(false),
             _ => return Err(format!("'{raw}' is not true or false")),
@@ -198,6 +200,7 @@ mod tests {
                 ("conditions", "pilot,pilot-copilot"),
                 ("upload_url", "http://127.0.0.1:9000/upload"),
                 ("completion_code", "C0DE"),
+                ("assign_url", "http://127.0.0.1:9000/assign"),
                 ("PROLIFIC_PID", "abc"),
                 ("utm_source", "mail"),
             ]))
@@ -211,6 +214,11 @@ mod tests {
         );
         assert_eq!(d.upload.unwrap().attempts, 5);
         assert_eq!(d.completion_code.as_deref(), Some("C0DE"));
+        // An address once fell through to the number parser ("is not a number").
+        assert_eq!(
+            d.assign_url.as_deref(),
+            Some("http://127.0.0.1:9000/assign")
+        );
         let fixed = paper()
             .with_params(&p(&[("order", "copilot,pilot,pilot-copilot")]))
             .unwrap();

@@ -4,7 +4,11 @@
 // and uploads to the reference receiver (`sa receive`); a fourth upload fails and the page
 // offers the download; a short quadrotor study runs too; bad study links are refused; the
 // researcher page exports every session; and `sa analyze` reads the uploads and replays
-// every episode bit for bit.
+// every episode bit for bit. Then what is sent as the study goes: each participant's pieces
+// merged on the receiver, a number from its /assign, a second tab on one session refused, a
+// participant who closes the tab mid-block leaving every finished episode on the receiver
+// (and named a dropout by the analysis), and a browser without IndexedDB refused unless the
+// study uploads.
 //
 //   node web/tests/study.mjs            (SA_BIN: the native `sa`, default target/release/sa)
 
