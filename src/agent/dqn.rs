@@ -44,6 +44,11 @@ pub struct DqnConfig {
     /// random action is executed anyway, so that no action's value is left untested in the
     /// states the pilot flies through (0: the paper's).
     pub sharing_epsilon: f32,
+    /// Pulls the online weights toward the target network's, adding `anchor * (w - w_target)`
+    /// to each weight's gradient (L2-SP). With a target that never moves (fine-tuning a
+    /// network trained elsewhere) that is the network it started from: the copilot adapts
+    /// where its data says so and keeps the pretrained skill elsewhere. 0: off (the paper's).
+    pub anchor: f32,
 }
 
 impl Default for DqnConfig {
@@ -84,20 +89,24 @@ impl DqnConfig {
             eps_fraction: 0.1,
             total_steps: 500_000,
             sharing_epsilon: 0.0,
+            anchor: 0.0,
         }
     }
 
     /// The learner for fine-tuning a network trained elsewhere (a copilot warm-started from
     /// the optimal pilot): that network's own loss (Huber 1, as it was trained), a learning
-    /// rate ten times below the default, and a target that never moves from the starting
-    /// weights. Measured (docs/results.md, "Goal decoding"): fine-tuned with the defaults, or
-    /// with the paper's hyperparameters, a warm start loses most of its help within a few
-    /// hundred episodes.
+    /// rate ten times below the default, a target that never moves from the starting
+    /// weights, and an anchor of 1 toward them. Measured (docs/results.md, "Goal decoding"):
+    /// fine-tuned with the defaults, or with the paper's hyperparameters, a warm start loses
+    /// most of its help within a few hundred episodes; without the anchor it still ended
+    /// below the untrained warm start (laggy 0.728 success against 0.758, seeds 0-9); with
+    /// it, above (0.764; anchor chosen on seeds 1000-1003).
     pub fn fine_tuning() -> Self {
         DqnConfig {
             lr: 1e-5,
             huber_delta: 1.0,
             target_period: TargetPeriod::Never,
+            anchor: 1.0,
             ..DqnConfig::paper_hyperparameters()
         }
     }
@@ -435,6 +444,17 @@ impl Dqn {
         st.sum_grad += f64::from(norm);
         st.max_grad = st.max_grad.max(norm);
         st.clipped += u64::from(norm > self.cfg.grad_clip);
+        if self.cfg.anchor > 0.0 {
+            let k = self.cfg.anchor;
+            for ((g, w), w0) in s
+                .grad
+                .iter_mut()
+                .zip(self.q.params())
+                .zip(self.target.params())
+            {
+                *g += k * (w - w0);
+            }
+        }
         self.adam.step(self.q.params_mut(), &s.grad);
         self.updates += 1;
         if self.cfg.target_period == TargetPeriod::Updates
@@ -501,6 +521,38 @@ mod tests {
         );
         assert!((qb[0] - 1.0).abs() < 0.05 && qb[1].abs() < 0.05, "{qb:?}");
         assert_eq!(dqn.updates, 4000);
+    }
+
+    /// The anchor keeps a fine-tuned network near the weights its fixed target holds; off, the
+    /// same updates move it further.
+    #[test]
+    fn the_anchor_keeps_weights_near_a_fixed_target() {
+        let drift = |anchor: f32| {
+            let cfg = DqnConfig {
+                target_period: TargetPeriod::Never,
+                anchor,
+                ..small_cfg()
+            };
+            let mut dqn = Dqn::new(2, 2, cfg, 5);
+            let start = dqn.q.params().to_vec();
+            let mut rng = SimRng::new(4);
+            for _ in 0..300 {
+                dqn.observe(chain_transitions(&mut rng));
+            }
+            for _ in 0..10 {
+                dqn.train(100);
+            }
+            let d: f32 = dqn
+                .q
+                .params()
+                .iter()
+                .zip(&start)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum();
+            d.sqrt()
+        };
+        let (free, held) = (drift(0.0), drift(10.0));
+        assert!(held < 0.5 * free, "anchored {held}, free {free}");
     }
 
     #[test]

@@ -54,7 +54,7 @@ pub struct TrainArgs {
     beta: f32,
     /// Start the copilot from the optimal pilot's goal-conditioned network (needs a decoder
     /// other than raw), then fine-tune online (`DqnConfig::fine_tuning`: lr 1e-5, Huber 1,
-    /// the target fixed at the start; the learner flags still apply).
+    /// the target fixed at the start, anchor 1; the learner flags still apply).
     #[arg(long)]
     warm_start: bool,
     /// A decoded copilot learns without the shaping of the goal it believes in.
@@ -106,6 +106,10 @@ pub struct LearnerArgs {
     /// Share of assisted steps (alpha > 0) with a uniformly random action.
     #[arg(long)]
     pub sharing_epsilon: Option<f32>,
+    /// Pull toward the target network's weights (L2-SP; with a warm start's fixed target,
+    /// toward the starting weights): this times (w - w_target) is added to the gradient.
+    #[arg(long)]
+    pub anchor: Option<f32>,
 }
 
 impl LearnerArgs {
@@ -146,6 +150,12 @@ impl LearnerArgs {
                 bail!("--sharing-epsilon must be in [0, 1], got {v}");
             }
             cfg.sharing_epsilon = v;
+        }
+        if let Some(v) = self.anchor {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("--anchor must be a number >= 0, got {v}");
+            }
+            cfg.anchor = v;
         }
         if let Some(v) = self.buffer {
             if !(cfg.batch_size..=10_000_000).contains(&v) {
