@@ -123,3 +123,34 @@ fn quadrotor_from_above_matches_its_reference() {
     let px = gpu(w, h).draw(&draw(&env.view(), None, w, h)).unwrap();
     check("quadrotor", w, h, &px);
 }
+
+/// The drone's own camera at three fixed poses: high in the middle facing the red chair,
+/// low in a corner looking across the room, and just above the pad looking down at it.
+#[test]
+fn quadrotor_first_person_views_match_their_references() {
+    use shared_autonomy::render::fpv;
+    use shared_autonomy::sim::SceneView;
+    let mut env = Quadrotor::new(QuadrotorConfig::default());
+    env.reset(5);
+    let SceneView::Quadrotor(base) = env.view() else {
+        unreachable!("a quadrotor's view")
+    };
+    let (w, h) = (480, 320);
+    let poses = [
+        ("quadrotor-fpv-centre", [0.0, 0.0, 2.0], 0.0),
+        ("quadrotor-fpv-corner", [-1.8, -1.8, 0.8], 0.8),
+        (
+            "quadrotor-fpv-over-pad",
+            [base.pad[0] - 0.9, base.pad[1], 1.0],
+            0.0,
+        ),
+    ];
+    let mut off = gpu(w, h);
+    for (name, pos, yaw) in poses {
+        let mut v = base.clone();
+        v.pos = pos;
+        v.yaw = yaw;
+        let px = off.draw(&fpv::draw(&v, w, h)).unwrap();
+        check(name, w, h, &px);
+    }
+}

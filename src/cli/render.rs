@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use shared_autonomy::episode::{Assist, Episode};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::render::offscreen::Offscreen;
-use shared_autonomy::render::{Exhaust, draw};
+use shared_autonomy::render::{Camera, Exhaust, draw_through};
 use shared_autonomy::sim::{SceneKind, make_env};
 
 #[derive(clap::Args)]
@@ -36,6 +36,10 @@ pub struct RenderArgs {
     height: u32,
     #[arg(long, default_value = "out/frames")]
     out: PathBuf,
+    /// top (the map) or fpv (the quadrotor's own camera); default: the scene's (fpv for
+    /// the quadrotor, as the paper's participants saw it).
+    #[arg(long)]
+    view: Option<Camera>,
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
@@ -51,6 +55,14 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let alpha = a.alpha.unwrap_or(a.pilot.paper_alpha());
     if !(0.0..=1.0).contains(&alpha) {
         bail!("--alpha must be in [0, 1], got {alpha}");
+    }
+    let camera = a.view.unwrap_or(Camera::default_for(a.scene));
+    if !camera.fits(a.scene) {
+        bail!(
+            "--view {}: the {} has no such camera",
+            camera.name(),
+            a.scene.name()
+        );
     }
     let mut gpu = Offscreen::new(a.width, a.height)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -72,7 +84,13 @@ pub fn render(a: RenderArgs) -> Result<()> {
         exhaust.update(&view, dt);
         let last = step.outcome.is_some();
         if env.steps().is_multiple_of(a.every) || last {
-            let pixels = gpu.draw(&draw(&view, Some(&exhaust), a.width, a.height))?;
+            let pixels = gpu.draw(&draw_through(
+                camera,
+                &view,
+                Some(&exhaust),
+                a.width,
+                a.height,
+            ))?;
             save_png(
                 &a.out.join(format!("frame-{:05}.png", env.steps())),
                 a.width,

@@ -238,6 +238,10 @@ pub struct StudyDef {
     /// to the hash of the participant id (noted in the record) when it cannot be reached.
     #[serde(default)]
     pub assign_url: Option<String>,
+    /// `top` (the map) or `fpv` (the quadrotor's own camera, as the paper's participants saw
+    /// it); absent: the scene's default (fpv for the quadrotor).
+    #[serde(default)]
+    pub view: Option<crate::render::Camera>,
     /// The completion code is not in this (public) file: the receiver hands it out with its
     /// answer to the upload that completes the session (`sa receive --completion-code
     /// STUDY=CODE`), and the page shows it then. Needs `upload`.
@@ -373,6 +377,12 @@ impl StudyDef {
             .collect()
     }
 
+    /// The camera the participant sees the scene through.
+    pub fn camera(&self) -> crate::render::Camera {
+        self.view
+            .unwrap_or_else(|| crate::render::Camera::default_for(self.scene))
+    }
+
     pub fn validate(&self) -> Result<(), StudyError> {
         // The id names the receiver's folder for the study: `..` or `.` would be another one.
         if !is_study_id(&self.id) {
@@ -498,6 +508,16 @@ impl StudyDef {
                 ));
             }
         }
+        if !self.camera().fits(self.scene) {
+            return Err(field(
+                "view",
+                format!(
+                    "the {} has no '{}' view",
+                    self.scene.name(),
+                    self.camera().name()
+                ),
+            ));
+        }
         if let Some(url) = &self.assign_url
             && !is_http(url)
         {
@@ -620,6 +640,20 @@ mod tests {
             StudyDef::parse("{\"id\": \"x\""),
             Err(StudyError::StudyJson(_))
         ));
+    }
+
+    /// The paper's quadrotor participants saw only the drone's camera.
+    #[test]
+    fn the_quadrotor_study_flies_first_person_and_the_lander_has_no_such_view() {
+        use crate::render::Camera;
+        let q = StudyDef::parse(include_str!("../../assets/studies/quadrotor-paper.json")).unwrap();
+        assert_eq!(q.camera(), Camera::Fpv);
+        let mut l =
+            StudyDef::parse(include_str!("../../assets/studies/lander-paper.json")).unwrap();
+        assert_eq!(l.camera(), Camera::Top);
+        l.view = Some(Camera::Fpv);
+        let e = l.validate().unwrap_err().to_string();
+        assert!(e.contains("view"), "{e}");
     }
 
     #[test]

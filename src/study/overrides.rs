@@ -137,7 +137,7 @@ fn param_value(key: &str, raw: &str) -> Result<Value, String> {
         }
         "completion_code" | "completion_url" | "assign_url" | "id" | "title" | "copilot"
         | "consent" | "instructions" | "scene" | "counterbalance" | "practice_condition"
-        | "decoder" => {
+        | "decoder" | "view" => {
             if raw.is_empty() && matches!(key, "completion_code" | "completion_url" | "assign_url")
             {
                 Value::Null

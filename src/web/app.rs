@@ -17,7 +17,7 @@ use super::gpu::{self, Gpu};
 use super::{now, window};
 use crate::episode::EpisodeRecord;
 use crate::game::{Game, Keys};
-use crate::render::{Exhaust, draw, draw_belief};
+use crate::render::{Camera, Exhaust, draw_belief, draw_through};
 
 /// Milliseconds of training per frame at most: with the frame's own work this stays well
 /// under the 20 ms frame target.
@@ -127,6 +127,8 @@ pub struct Ctx {
     pub gpu: Gpu,
     pub canvas: web_sys::HtmlCanvasElement,
     pub exhaust: Exhaust,
+    /// The map or the quadrotor's own camera.
+    pub camera: Camera,
     pub keys: Keys,
     pub stats: FrameStats,
     last_time: Option<f64>,
@@ -149,6 +151,7 @@ impl App {
         gpu: Gpu,
         canvas: web_sys::HtmlCanvasElement,
         seed: u64,
+        camera: Camera,
         driver: Box<dyn Driver>,
     ) -> App {
         let alpha_now = game.alpha;
@@ -158,6 +161,7 @@ impl App {
                 gpu,
                 canvas,
                 exhaust: Exhaust::new(seed),
+                camera,
                 keys: Keys::default(),
                 last_time: None,
                 stats: FrameStats::default(),
@@ -216,7 +220,7 @@ impl App {
             c.exhaust.update(&view, dt as f32);
         }
         let (w, h) = c.gpu.size();
-        let mut drawn = draw(&view, Some(&c.exhaust), w, h);
+        let mut drawn = draw_through(c.camera, &view, Some(&c.exhaust), w, h);
         if let Some(belief) = c.game.belief().filter(|_| self.driver.shows_belief()) {
             draw_belief(&mut drawn, &view, &belief, w, h);
         }
@@ -333,7 +337,9 @@ pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
                 let app = a.borrow();
                 let c = &app.ctx;
                 let view = c.game.env().view();
-                gpu::pixel_check(&c.gpu, |w, h| draw(&view, Some(&c.exhaust), w, h))
+                gpu::pixel_check(&c.gpu, |w, h| {
+                    draw_through(c.camera, &view, Some(&c.exhaust), w, h)
+                })
             };
             // Awaited with the app released: the frame loop goes on meanwhile.
             let r = check.await;

@@ -23,6 +23,7 @@ use wasm_bindgen::JsCast;
 
 use crate::game::{Game, Mode};
 use crate::pilots::decoding::{DecoderKind, goal_candidates};
+use crate::render::Camera;
 use crate::sim::{Preset, SceneKind};
 
 use app::{App, Driver};
@@ -63,6 +64,8 @@ struct Settings {
     /// What the copilot is told of the pilot (`decoder=raw|bayes|lstm`, default raw as in
     /// the paper's user study).
     decoder: DecoderKind,
+    /// `view=top|fpv` (default: the scene's; the quadrotor's own camera, as in the paper).
+    camera: Camera,
 }
 
 fn settings(params: &[(String, String)]) -> Result<Settings, String> {
@@ -114,6 +117,19 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
         }
         None => DecoderKind::Raw,
     };
+    let camera = match get("view") {
+        Some(v) => v
+            .parse::<Camera>()
+            .map_err(|e| format!("URL parameter view: {e}"))?,
+        None => Camera::default_for(scene),
+    };
+    if !camera.fits(scene) {
+        return Err(format!(
+            "URL parameter view: the {} has no '{}' view (only top)",
+            scene.name(),
+            camera.name()
+        ));
+    }
     Ok(Settings {
         scene,
         preset,
@@ -121,6 +137,7 @@ fn settings(params: &[(String, String)]) -> Result<Settings, String> {
         alpha,
         seed,
         decoder,
+        camera,
     })
 }
 
@@ -154,6 +171,7 @@ async fn run() -> Result<(), String> {
                 alpha: def.alpha,
                 seed: def.seed,
                 decoder: DecoderKind::Raw,
+                camera: def.camera(),
             }
         }
         None => settings(&params)?,
@@ -176,7 +194,9 @@ async fn run() -> Result<(), String> {
     let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)?;
     dom::init_controls(s.scene, s.preset, &s.mode.name(), s.alpha, s.seed)?;
     set_text("hud-copilot", source);
-    let app = Rc::new(RefCell::new(App::new(game, gpu, canvas, s.seed, driver)));
+    let app = Rc::new(RefCell::new(App::new(
+        game, gpu, canvas, s.seed, s.camera, driver,
+    )));
     input::install(&app)?;
     app::install_test_hooks(&app)?;
     dom::loaded();

@@ -220,6 +220,35 @@ async function runBackend(backend, base, figures) {
     check(/Landed|Flew|Out of time/.test(why), `the banner says why the episode ended ("${why}")`);
     await quad.close();
 
+    // 12. The quadrotor through its own camera (its default view, as in the paper): holding
+    // the yaw key turns the room in the picture far more than the same time without it.
+    if (backend.pixels) {
+      const fpv = await open(browser, `${base}?scene=quadrotor&mode=human&seed=3`, errors);
+      await fpv.locator('#game').focus();
+      const shot = async () => decodePng(browser, await fpv.locator('#game').screenshot());
+      const changed = (a, b) => {
+        let n = 0;
+        for (let i = 0; i < a.data.length; i += 4) {
+          if (Math.abs(a.data[i] - b.data[i]) + Math.abs(a.data[i + 1] - b.data[i + 1]) + Math.abs(a.data[i + 2] - b.data[i + 2]) > 24) n++;
+        }
+        return n / (a.data.length / 4);
+      };
+      const still0 = await shot();
+      await fpv.waitForTimeout(700);
+      const still1 = await shot();
+      await fpv.keyboard.down('KeyQ');
+      await fpv.waitForTimeout(700);
+      await fpv.keyboard.up('KeyQ');
+      const turned = await shot();
+      const [idle, yawed] = [changed(still0, still1), changed(still1, turned)];
+      check(yawed > idle + 0.1, `yawing turns the first-person view (${(yawed * 100).toFixed(1)}% of pixels changed, ${(idle * 100).toFixed(1)}% without a key)`);
+      const top = await open(browser, `${base}?scene=quadrotor&mode=human&seed=3&view=top`, errors);
+      const map = await decodePng(browser, await top.locator('#game').screenshot());
+      check(changed(map, still0) > 0.3, 'view=top shows the map instead');
+      await top.close();
+      await fpv.close();
+    }
+
     // 10. The game's wasm cannot be fetched: the loading text says so and what to try.
     const noWasm = await browser.newPage();
     await noWasm.route('**/*.wasm', (route) => route.abort());

@@ -140,6 +140,10 @@ pub fn finish(st: &StudyRun) {
             let s = save.borrow();
             match &s.failed {
                 Some(e) => format!("Your data could NOT be stored in this browser ({e})."),
+                None if s.no_local_store => {
+                    "This browser could not keep a copy of your data.".to_string()
+                }
+                None if s.pending > 0 => "Your data is being stored in this browser.".to_string(),
                 None => "A copy of your data is stored in this browser.".to_string(),
             }
         };
