@@ -4,10 +4,11 @@
 //! Contract: pure (scene view in, triangles out), so it is tested natively without a GPU.
 //! The room is flat-shaded meshes built here in world coordinates (metres, z up); the camera
 //! sits at the drone's position looking along its yaw, tilted down by [`CAMERA_TILT`]. The
-//! projection, the near-plane clipping and the hidden-surface order (far to near, the
-//! painter's order: the room is convex boxes on a floor, which it draws exactly) are done
-//! here, so the frame is the same coloured triangles the 2D views draw, on WebGPU, WebGL2 and
-//! offscreen alike. The target object is drawn like the others: which one it is, the HUD
+//! projection, the near-plane clipping, back-face culling and the hidden-surface order are
+//! done here, so the frame is the same coloured triangles the 2D views draw, on WebGPU, WebGL2
+//! and offscreen alike. The order is the painter's (floor first, then faces far to near by
+//! their farthest point): right for this room of separate boxes on a floor, not for meshes
+//! that pass through each other, which would need a depth buffer. The target object is drawn like the others: which one it is, the HUD
 //! says, never the picture.
 
 use glam::{Mat4, Vec3, Vec4};
