@@ -234,16 +234,10 @@ impl Session {
     }
 
     pub fn from_value(value: serde_json::Value) -> Result<Session, StudyError> {
-        let found = value
-            .get("schema_version")
-            .and_then(serde_json::Value::as_u64)
-            .ok_or_else(|| StudyError::Record("no schema_version field".into()))?;
-        if found != u64::from(SCHEMA_VERSION) {
-            return Err(StudyError::SchemaVersion {
-                found: found as u32,
-                expected: SCHEMA_VERSION,
-            });
+        VersionOnly {
+            schema_version: value.get("schema_version").cloned(),
         }
+        .check()?;
         let s: Session =
             serde_json::from_value(value).map_err(|e| StudyError::Record(e.to_string()))?;
         s.check()?;
