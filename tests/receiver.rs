@@ -246,6 +246,19 @@ fn the_receiver_answers_hostile_requests_with_a_status() {
     assert!(http(&r.addr, "GET /health HTTP/1.1\r\n\r\n", b"").starts_with("HTTP/1.1 200"));
 }
 
+/// `sa analyze` over a receiver's folder: the report it wrote.
+fn analyze_report(dir: &Path) -> String {
+    let out = dir.join("analysis");
+    let o = sa(&[
+        "analyze",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read_to_string(out.join("report.md")).unwrap()
+}
+
 /// The status code and JSON body of an answer.
 fn parse_answer(resp: &str) -> (u16, serde_json::Value) {
     let code = resp
@@ -560,15 +573,7 @@ fn pieces_merge_into_one_session_and_a_dropout_keeps_what_it_sent() {
             200
         );
     }
-    let out = dir.join("analysis");
-    let o = sa(&[
-        "analyze",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let report = analyze_report(&dir);
     assert!(
         report.contains("lander-paper/D2") && report.contains("dropped out"),
         "{report}"
@@ -697,15 +702,7 @@ fn a_forged_upload_is_stored_and_caught_by_the_analysis() {
         .insert(item, 255);
     let (code, v) = send(&r.addr, "POST", "/upload", &serde_json::to_vec(&s).unwrap());
     assert_eq!(code, 200, "{v}");
-    let out = dir.join("analysis");
-    let o = sa(&[
-        "analyze",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let report = analyze_report(&dir);
     for needle in ["flags", "more than once", "255"] {
         assert!(
             report.contains(needle),

@@ -37,6 +37,36 @@ fn conflict(m: String) -> StudyError {
     StudyError::Record(format!("the piece does not fit the stored session: {m}"))
 }
 
+/// The items of a piece that `stored` lacks, keyed by `key`; an item stored (or repeated in
+/// the piece) under its key with other content refuses the piece, one stored alike counts in
+/// `already_stored`.
+fn new_items<T: PartialEq, K: PartialEq + Copy>(
+    stored: &[T],
+    piece: Vec<T>,
+    key: impl Fn(&T) -> K,
+    name: impl Fn(K) -> String,
+    merged: &mut Merged,
+) -> Result<Vec<T>, StudyError> {
+    let mut fresh: Vec<T> = Vec::new();
+    for item in piece {
+        let k = key(&item);
+        match stored.iter().find(|s| key(s) == k) {
+            Some(s) if *s == item => merged.already_stored += 1,
+            Some(_) => {
+                return Err(conflict(format!(
+                    "{} is stored with other content",
+                    name(k)
+                )));
+            }
+            None if fresh.iter().any(|n| key(n) == k) => {
+                return Err(conflict(format!("{} appears twice in it", name(k))));
+            }
+            None => fresh.push(item),
+        }
+    }
+    Ok(fresh)
+}
+
 /// Merges `piece` into `base` (see the module contract).
 pub fn merge(base: &mut Session, piece: Session) -> Result<Merged, StudyError> {
     let same = |what: &str, equal: bool| {
@@ -57,71 +87,30 @@ pub fn merge(base: &mut Session, piece: Session) -> Result<Merged, StudyError> {
     same("start time", base.started_at == piece.started_at)?;
     let mut merged = Merged::default();
     // Check every item first, so that a refused piece applies nothing.
-    let mut new_episodes = Vec::new();
-    for e in piece.episodes {
-        match base
-            .episodes
-            .iter()
-            .find(|b| (b.block, b.episode) == (e.block, e.episode))
-        {
-            Some(b) if *b == e => merged.already_stored += 1,
-            Some(_) => {
-                return Err(conflict(format!(
-                    "block {} episode {} is stored with other content",
-                    e.block, e.episode
-                )));
-            }
-            None if new_episodes
-                .iter()
-                .any(|n: &super::EpisodeLog| (n.block, n.episode) == (e.block, e.episode)) =>
-            {
-                return Err(conflict(format!(
-                    "block {} episode {} appears twice in it",
-                    e.block, e.episode
-                )));
-            }
-            None => new_episodes.push(e),
-        }
-    }
-    let mut new_answers = Vec::new();
-    for a in piece.answers {
-        match base.answers.iter().find(|b| b.after_block == a.after_block) {
-            Some(b) if *b == a => merged.already_stored += 1,
-            Some(_) => {
-                return Err(conflict(format!(
-                    "the answers after {} are stored with other content",
-                    a.after_block
-                        .map_or("the last block".to_string(), |b| format!("block {b}"))
-                )));
-            }
-            None if new_answers
-                .iter()
-                .any(|n: &super::record::Answers| n.after_block == a.after_block) =>
-            {
-                return Err(conflict("a questionnaire appears twice in it".into()));
-            }
-            None => new_answers.push(a),
-        }
-    }
-    let mut new_copilots = Vec::new();
-    for c in piece.copilots {
-        match base.copilots.iter().find(|b| b.block == c.block) {
-            Some(b) if *b == c => merged.already_stored += 1,
-            Some(_) => {
-                return Err(conflict(format!(
-                    "the copilot after block {} is stored with other weights",
-                    c.block
-                )));
-            }
-            None if new_copilots
-                .iter()
-                .any(|n: &super::record::CopilotSnapshot| n.block == c.block) =>
-            {
-                return Err(conflict("a copilot snapshot appears twice in it".into()));
-            }
-            None => new_copilots.push(c),
-        }
-    }
+    let new_episodes = new_items(
+        &base.episodes,
+        piece.episodes,
+        |e| (e.block, e.episode),
+        |(b, e)| format!("block {b} episode {e}"),
+        &mut merged,
+    )?;
+    let new_answers = new_items(
+        &base.answers,
+        piece.answers,
+        |a| a.after_block,
+        |b| match b {
+            Some(b) => format!("the answers after block {b}"),
+            None => "the answers after the last block".into(),
+        },
+        &mut merged,
+    )?;
+    let new_copilots = new_items(
+        &base.copilots,
+        piece.copilots,
+        |c| c.block,
+        |b| format!("the copilot after block {b}"),
+        &mut merged,
+    )?;
     let mut out = base.clone();
     merged.episodes_added = new_episodes.len();
     merged.answers_added = new_answers.len();
