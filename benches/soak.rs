@@ -14,16 +14,19 @@
 //!   in have a value above their own ceiling by more than the margin: divergence lifts values
 //!   everywhere (the paper's hyperparameters: see `SOAK_PAPER_HYPERPARAMETERS`), while a
 //!   network fitting values that span thousands can miss by a hundred or so in a few states
-//!   it rarely sees (measured: +133 in a lander shooting upward, laggy seed 7). Below there is no such bound (a tumbling lander's potential falls without
+//!   it rarely sees (measured before the learning rate decayed: +133 in a lander shooting
+//!   upward, laggy seed 7, in 0.35% of its states). Below there is no such bound (a tumbling lander's potential falls without
 //!   limit: table runs have episodes returning -5,900), so a Q value fails when it is more
 //!   than a margin below the lowest return-to-go any state of the run has actually had;
 //! - the crash rate of the last 500 episodes more than 0.15 above the best 500-episode
 //!   window of the run;
 //! - resident memory growing more than 10% after every run's replay is full.
 //!
-//! `cargo bench --bench soak` (about 6 minutes on two cores; `SOAK_EPISODES=1000` for a
+//! `cargo bench --bench soak` (about 7 minutes on two cores; `SOAK_EPISODES=1000` for a
 //! shorter one, `SOAK_PILOTS=laggy` for one pilot, `SOAK_PAPER_HYPERPARAMETERS=1` for the
-//! paper's learner, which fails). Memory is read from /proc/self/statm (Linux only; skipped elsewhere).
+//! paper's learner, which fails; `SOAK_LR_END`, `SOAK_TOTAL_STEPS`, `SOAK_TARGET_UPDATE` and
+//! `SOAK_HUBER` change one knob of the learner). Memory is read from /proc/self/statm (Linux
+//! only; skipped elsewhere).
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -61,6 +64,38 @@ fn learner(preset: Preset) -> DqnConfig {
             ..DqnConfig::paper_hyperparameters()
         },
         _ => DqnConfig::for_preset(preset),
+    }
+    .with_env_overrides()
+}
+
+/// Learner knobs for trying a fix without a rebuild: `SOAK_LR_END` (the learning rate reached
+/// linearly at `total_steps`), `SOAK_TOTAL_STEPS`, `SOAK_TARGET_UPDATE`, `SOAK_HUBER`.
+trait EnvOverrides {
+    fn with_env_overrides(self) -> Self;
+}
+
+impl EnvOverrides for DqnConfig {
+    fn with_env_overrides(mut self) -> Self {
+        fn var<T: std::str::FromStr>(name: &str) -> Option<T> {
+            let v = std::env::var(name).ok()?;
+            Some(
+                v.parse()
+                    .unwrap_or_else(|_| panic!("{name}: not a number: {v}")),
+            )
+        }
+        if let Some(v) = var("SOAK_LR_END") {
+            self.lr_end = Some(v);
+        }
+        if let Some(v) = var("SOAK_TOTAL_STEPS") {
+            self.total_steps = v;
+        }
+        if let Some(v) = var("SOAK_TARGET_UPDATE") {
+            self.target_update = v;
+        }
+        if let Some(v) = var("SOAK_HUBER") {
+            self.huber_delta = v;
+        }
+        self
     }
 }
 

@@ -59,10 +59,18 @@ impl Default for DqnConfig {
     /// 100, not 1 (with +-100 terminal rewards a threshold of 1 makes the loss an absolute
     /// error, which fits the median return rather than the mean: a crash that happens less
     /// than half the time from a state does not lower its value, and with the laggy pilot the
-    /// TD error grows all run long). [`DqnConfig::paper_hyperparameters`] has the paper's.
+    /// TD error grows all run long). The learning rate then falls linearly to 1e-5 over the
+    /// first `total_steps` (500,000) environment steps and stays there: at a constant 1e-4 a
+    /// laggy-pilot copilot run for 3,000 episodes kept fitting rare states (a lander shooting
+    /// upward) to values 133 above the most any return from them can be, in 0.35% of the
+    /// states it acted in, and its crash rate drifted up by 0.14; with the decay the largest
+    /// excess was +4 and the drift 0.02 (`cargo bench --bench soak`). A 500-episode run sees
+    /// 150,000-350,000 steps, so its rate ends at 4e-5 to 7e-5.
+    /// [`DqnConfig::paper_hyperparameters`] has the paper's.
     fn default() -> Self {
         DqnConfig {
             lr: 1e-4,
+            lr_end: Some(1e-5),
             huber_delta: 100.0,
             ..DqnConfig::paper_hyperparameters()
         }

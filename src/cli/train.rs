@@ -85,7 +85,8 @@ pub struct LearnerArgs {
     /// Adam's learning rate.
     #[arg(long)]
     pub lr: Option<f32>,
-    /// Decay the learning rate linearly to this by the step budget's end.
+    /// Decay the learning rate linearly to this by the step budget's end (the paper preset's
+    /// default decays to 1e-5 over 500,000 steps; the same value as --lr keeps it constant).
     #[arg(long)]
     pub lr_end: Option<f32>,
     /// Target-network period.
