@@ -48,13 +48,20 @@ PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
   .venv/bin/pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
 SA_REQUIRE_RENDER=1 .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 
-step "release build of the page (trunk build --release, wasm-opt -O1)"
+step "release build of the page (trunk build --release: the web profile, wasm-opt -O1)"
 trunk build --release --locked
-printf 'wasm bundle: %s bytes, %s bytes gzipped\n' "$(stat -c %s dist/*.wasm)" "$(gzip -9c dist/*.wasm | wc -c)"
+wasm_gz=$(gzip -9c dist/*.wasm | wc -c)
+printf 'wasm bundle: %s bytes, %s bytes gzipped (budget 1500000)\n' "$(stat -c %s dist/*.wasm)" "$wasm_gz"
+# The size is deterministic for a given lock file and toolchain, so the budget is a check.
+if [ "$wasm_gz" -gt 1500000 ]; then
+  echo "the page's wasm is over its 1.5 MB gzipped budget: see README, 'The page'" >&2
+  exit 1
+fi
 
-# In release, so it reuses the page's wasm32 build instead of compiling everything again.
+# In the page's profile, so it reuses the page's wasm32 build instead of compiling everything
+# again (and checks the hashes with the dependencies optimised for size, as the page runs them).
 step "wasm32 tests (Node): golden trajectory and learner hashes"
-cargo test --release --target wasm32-unknown-unknown --test golden --locked
+cargo test --profile web --target wasm32-unknown-unknown --test golden --locked
 
 # The native `sa` is the test build above: one native build for the whole script.
 step "browser tests (Playwright, headless Chromium, WebGPU and WebGL2)"

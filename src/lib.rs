@@ -1,6 +1,7 @@
 //! Model-free shared autonomy via deep reinforcement learning (Reddy, Dragan, Levine).
 //!
-//! Layers, each using only those above it in this list: `sim` (the scenes), `agent` (the
+//! Layers, each using only those above it in this list: `sim` (the scenes), `shipped` (the
+//! trained networks in `assets/`), `agent` (the
 //! copilot's learning), `pilots`, `episode` (the one step every caller uses), `gym`
 //! (Gymnasium's semantics over it, for the Python package), `stats`,
 //! `study` (protocol, records, analysis), `experiments`, `render`, `game` (the page's game
@@ -15,6 +16,7 @@ pub mod golden;
 pub mod gym;
 pub mod pilots;
 pub mod render;
+pub mod shipped;
 pub mod sim;
 pub mod stats;
 pub mod study;

@@ -25,16 +25,10 @@ use crate::sim::{Env, Outcome, Preset, SceneKind, make_env_for};
 pub use input::{Keys, human_action};
 pub use mode::Mode;
 
-const LANDER_COPILOT: &[u8] = include_bytes!("../../assets/copilots/lander-noop.safetensors");
-const QUADROTOR_COPILOT: &[u8] = include_bytes!("../../assets/copilots/quadrotor-noop.safetensors");
-
 /// The copilot shipped for a scene: trained with the no-op pilot, as in the paper (500
 /// episodes, `sa train-copilot --pilot none --alpha 0`), ready to be fine-tuned online.
 pub fn shipped_copilot(scene: SceneKind) -> Copilot {
-    let body = match scene {
-        SceneKind::Lander => LANDER_COPILOT,
-        SceneKind::Quadrotor => QUADROTOR_COPILOT,
-    };
+    let body = crate::shipped::Shipped::copilot(scene).bytes();
     load_copilot(scene, body, None).expect("the shipped copilot loads (checked by a test)")
 }
 
@@ -439,6 +433,61 @@ mod tests {
         assert_eq!(finished, 3);
         assert!(trained > 0);
         assert_eq!(g.history.len(), 3);
+    }
+
+    /// The browser test flies the quadrotor page with the optimal pilot (it knows the
+    /// target) at seed 4 and expects the banner to report a landing facing the target: the
+    /// same episode, natively.
+    /// The browser test flies the quadrotor page with the optimal pilot (it knows the
+    /// target) at seed 4 and expects the banner to report a landing facing the target: the
+    /// same episode, natively.
+    #[test]
+    fn probe_seeds() {
+        for seed in 0..16u64 {
+            let mut g = Game::new_for(
+                SceneKind::Quadrotor,
+                Preset::Paper,
+                Mode::Simulated(PilotKind::Optimal),
+                0.0,
+                shipped_copilot(SceneKind::Quadrotor),
+                seed,
+            )
+            .unwrap();
+            let mut outcome = None;
+            let mut ticks = 0;
+            for i in 0..20_000 {
+                g.clock_ms = f64::from(i) * 16.0;
+                let r = g.frame(1.0 / 60.0, Keys::default(), 0);
+                ticks += r.ticks;
+                if let Some(f) = r.finished {
+                    outcome = Some(f.outcome);
+                    break;
+                }
+            }
+            eprintln!("PROBE seed {seed}: {outcome:?} after {ticks} ticks");
+        }
+    }
+
+    #[test]
+    fn the_optimal_pilot_lands_the_browser_tests_quadrotor_episode_facing_its_target() {
+        let mut g = Game::new_for(
+            SceneKind::Quadrotor,
+            Preset::Paper,
+            Mode::Simulated(PilotKind::Optimal),
+            0.0,
+            shipped_copilot(SceneKind::Quadrotor),
+            4,
+        )
+        .unwrap();
+        let mut outcome = None;
+        for i in 0..20_000 {
+            g.clock_ms = f64::from(i) * 16.0;
+            if let Some(f) = g.frame(1.0 / 60.0, Keys::default(), 0).finished {
+                outcome = Some(f.outcome);
+                break;
+            }
+        }
+        assert_eq!(outcome, Some(Outcome::Success));
     }
 
     #[test]

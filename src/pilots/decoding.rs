@@ -124,18 +124,9 @@ pub fn bayes_decoder(
     .ok_or_else(|| DecodingError::Network("the pilot network does not take [obs; goal]".into()))
 }
 
-const LSTM_LANDER: &[u8] = include_bytes!("../../assets/decoders/lander-laggy.safetensors");
-const LSTM_LANDER_AUTHORS: &[u8] =
-    include_bytes!("../../assets/decoders/lander-laggy-authors.safetensors");
-const LSTM_QUADROTOR: &[u8] = include_bytes!("../../assets/decoders/quadrotor-laggy.safetensors");
-
 /// The shipped LSTM goal decoder for a scene under a preset (trained on its laggy pilot).
 pub fn lstm_decoder(scene: SceneKind, preset: Preset) -> Result<LstmGoalDecoder, DecodingError> {
-    let body = match (scene, preset) {
-        (SceneKind::Lander, Preset::Paper) => LSTM_LANDER,
-        (SceneKind::Lander, Preset::Authors) => LSTM_LANDER_AUTHORS,
-        (SceneKind::Quadrotor, _) => LSTM_QUADROTOR,
-    };
+    let body = crate::shipped::Shipped::goal_decoder(scene, preset).bytes();
     let spec = scene.spec();
     let (net, _) = weights::load_goal_decoder(
         body,

@@ -3,22 +3,18 @@
 //!
 //! Contract: wraps a network with a [`PilotInput::Goal`] input; `act` is the argmax of its Q
 //! values and draws no randomness, so laggy and noisy pilots built on it stay seeded by their
-//! own generators. Trained weights for both scenes ship in `assets/pilots/` and are compiled
-//! in, so tests and the browser never retrain; `sa train-pilot` retrains them.
+//! own generators. Trained weights for both scenes ship in `assets/pilots/` ([`Shipped`]), so
+//! tests and the browser never retrain; `sa train-pilot` retrains them.
 
 use crate::agent::argmax;
 use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::weights::{self, WeightsError};
+use crate::shipped::Shipped;
 use crate::sim::{ActionSpace, Preset, SceneKind};
 
 pub struct OptimalPilot {
     net: Copilot,
 }
-
-const LANDER: &[u8] = include_bytes!("../../assets/pilots/lander-optimal.safetensors");
-const LANDER_AUTHORS: &[u8] =
-    include_bytes!("../../assets/pilots/lander-optimal-authors.safetensors");
-const QUADROTOR: &[u8] = include_bytes!("../../assets/pilots/quadrotor-optimal.safetensors");
 
 impl OptimalPilot {
     /// Wraps a trained network; refuses one that does not see the goal.
@@ -45,11 +41,7 @@ impl OptimalPilot {
     /// The pilot shipped for this scene under a preset: the authors' lander pilot was
     /// trained under their engines and rules; the quadrotor's scene is the same under both.
     pub fn shipped_for(scene: SceneKind, preset: Preset) -> Self {
-        let body = match (scene, preset) {
-            (SceneKind::Lander, Preset::Paper) => LANDER,
-            (SceneKind::Lander, Preset::Authors) => LANDER_AUTHORS,
-            (SceneKind::Quadrotor, _) => QUADROTOR,
-        };
+        let body = Shipped::optimal_pilot(scene, preset).bytes();
         // The assets are checked by this module's tests; a failure here is a build defect.
         Self::from_body(scene, body).expect("shipped optimal pilot loads")
     }

@@ -8,6 +8,7 @@
 
 mod app;
 mod dom;
+mod fetch;
 mod free_play;
 mod gpu;
 mod hud;
@@ -183,6 +184,11 @@ async fn run() -> Result<(), String> {
     canvas.set_width(((canvas.client_width().max(1) as f64) * ratio) as u32);
     canvas.set_height(((canvas.client_height().max(1) as f64) * ratio) as u32);
     let gpu = gpu::init(canvas.clone()).await?;
+    if prepared.is_none() {
+        fetch::shipped_for(s.scene, s.preset).await.map_err(|e| {
+            format!("the game's networks did not load ({e}); check the connection and reload")
+        })?;
+    }
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note)?)),
         None => {

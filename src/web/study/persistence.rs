@@ -202,22 +202,6 @@ pub fn iso_now() -> String {
     String::from(js_sys::Date::new_0().to_iso_string())
 }
 
-async fn fetch_bytes(url: &str) -> Result<Vec<u8>, String> {
-    let resp = wasm_bindgen_futures::JsFuture::from(window().fetch_with_str(url))
-        .await
-        .map_err(|_| format!("{url} could not be fetched"))?;
-    let resp: web_sys::Response = resp.unchecked_into();
-    if !resp.ok() {
-        return Err(format!("{url} answered {}", resp.status()));
-    }
-    let buf = wasm_bindgen_futures::JsFuture::from(
-        resp.array_buffer().map_err(|_| format!("{url}: no body"))?,
-    )
-    .await
-    .map_err(|_| format!("{url}: the body could not be read"))?;
-    Ok(js_sys::Uint8Array::new(&buf).to_vec())
-}
-
 fn random_id() -> String {
     let n = (js_sys::Math::random() * 4_294_967_296.0) as u64;
     let m = (js_sys::Math::random() * 65_536.0) as u64;
@@ -243,7 +227,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         return Err(format!("URL parameter 'study': '{name}' is not a study file name").into());
     }
     let url = format!("studies/{name}.json");
-    let text = fetch_bytes(&url)
+    let text = crate::web::fetch::bytes(&url)
         .await
         .map_err(|e| format!("The study '{name}' could not be loaded: {e}."))?;
     let def = StudyDef::parse(&String::from_utf8_lossy(&text))
@@ -351,6 +335,13 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     };
     session.study.validate().map_err(|e| e.to_string())?;
     let def = session.study.clone();
+    crate::web::fetch::shipped_for(def.scene, Preset::Paper)
+        .await
+        .map_err(|e| {
+            PrepareError::Participant(format!(
+                "The game's files did not all load ({e}). Check the connection and reload the page."
+            ))
+        })?;
     let plan = Plan::new(&def, session.participant_number);
     // The copilot: where the session left it, else the study's starting one.
     let mut copilot = None;
@@ -392,7 +383,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
             .map_err(|e| format!("The study's copilot cannot be built: {e}."))?
         }
         None => {
-            let body = fetch_bytes(&def.copilot)
+            let body = crate::web::fetch::bytes(&def.copilot)
                 .await
                 .map_err(|e| format!("The study's copilot could not be loaded: {e}."))?;
             load_copilot(def.scene, &body, None)

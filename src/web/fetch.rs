@@ -1,0 +1,44 @@
+//! Files the page reads from its own site: a study's file or copilot, and the shipped
+//! networks its scene needs ([`crate::shipped`]), which the wasm does not carry.
+//!
+//! Contract: every failure is a sentence naming the URL; nothing is handed over unless the
+//! whole file arrived.
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen_futures::JsFuture;
+
+use crate::shipped::{self, Shipped};
+use crate::sim::{Preset, SceneKind};
+use crate::web::window;
+
+async fn body(url: &str, request: js_sys::Promise) -> Result<Vec<u8>, String> {
+    let resp = JsFuture::from(request)
+        .await
+        .map_err(|_| format!("{url} could not be fetched"))?;
+    let resp: web_sys::Response = resp.unchecked_into();
+    if !resp.ok() {
+        return Err(format!("{url} answered {}", resp.status()));
+    }
+    let buf = JsFuture::from(resp.array_buffer().map_err(|_| format!("{url}: no body"))?)
+        .await
+        .map_err(|_| format!("{url}: the body could not be read"))?;
+    Ok(js_sys::Uint8Array::new(&buf).to_vec())
+}
+
+pub async fn bytes(url: &str) -> Result<Vec<u8>, String> {
+    body(url, window().fetch_with_str(url)).await
+}
+
+/// Fetches, all at once, the networks a page of `scene` under `preset` can ask for, and
+/// hands them to [`shipped::provide`].
+pub async fn shipped_for(scene: SceneKind, preset: Preset) -> Result<(), String> {
+    let assets = Shipped::for_scene(scene, preset);
+    let requests: Vec<_> = assets
+        .iter()
+        .map(|a| window().fetch_with_str(a.path()))
+        .collect();
+    for (a, request) in assets.into_iter().zip(requests) {
+        shipped::provide(a, body(a.path(), request).await?);
+    }
+    Ok(())
+}
