@@ -154,3 +154,43 @@ fn quadrotor_first_person_views_match_their_references() {
         check(name, w, h, &px);
     }
 }
+
+/// The depth buffer, not the drawing order, decides what is hidden: a near red triangle
+/// drawn first stays in front of a far blue one drawn over it; at equal depths (the flat
+/// views) the later one covers the earlier.
+#[test]
+fn a_nearer_triangle_drawn_first_stays_in_front() {
+    use shared_autonomy::render::Frame;
+    let tri = |z: f32, rgba: [f32; 4]| -> Vec<f32> {
+        [[-0.8f32, -0.8], [0.8, -0.8], [0.0, 0.8]]
+            .iter()
+            .flat_map(|p| [p[0], p[1], z, rgba[0], rgba[1], rgba[2], rgba[3]])
+            .collect()
+    };
+    let (red, blue) = ([1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]);
+    let centre = |px: &[u8]| {
+        let i = ((32 * 64 + 32) * 4) as usize;
+        [px[i], px[i + 1], px[i + 2]]
+    };
+    let mut off = gpu(64, 64);
+    let frame = |near_first: bool, z_red: f32, z_blue: f32| Frame {
+        vertices: if near_first {
+            [tri(z_red, red), tri(z_blue, blue)].concat()
+        } else {
+            [tri(z_blue, blue), tri(z_red, red)].concat()
+        },
+        clear: [0.0, 0.0, 0.0, 1.0],
+    };
+    assert_eq!(
+        centre(&off.draw(&frame(true, 0.2, 0.8)).unwrap()),
+        [255, 0, 0]
+    );
+    assert_eq!(
+        centre(&off.draw(&frame(false, 0.2, 0.8)).unwrap()),
+        [255, 0, 0]
+    );
+    assert_eq!(
+        centre(&off.draw(&frame(true, 0.0, 0.0)).unwrap()),
+        [0, 0, 255]
+    );
+}

@@ -10,8 +10,10 @@ use crate::sim::quadrotor::{BOUND_XY, LAND_Z, OBJECTS, PAD_RADIUS, QuadrotorView
 use crate::sim::rng::SimRng;
 use crate::sim::{Outcome, SceneView};
 
-/// Floats per vertex: x, y (clip space), r, g, b, a.
-pub const VERTEX_FLOATS: usize = 6;
+/// Floats per vertex: x, y, depth (clip space), r, g, b, a. The flat views draw everything
+/// at depth 0, in order (the depth test passes equal depths, so later triangles cover
+/// earlier ones); the first-person view gives each vertex its own.
+pub const VERTEX_FLOATS: usize = 7;
 
 pub type Rgba = [f32; 4];
 
@@ -103,7 +105,7 @@ impl Painter {
         for p in [a, b, c] {
             let q = self.m.map(p);
             self.out
-                .extend_from_slice(&[q[0], q[1], col[0], col[1], col[2], col[3]]);
+                .extend_from_slice(&[q[0], q[1], 0.0, col[0], col[1], col[2], col[3]]);
         }
     }
 
@@ -543,7 +545,7 @@ mod tests {
             .chunks_exact(VERTEX_FLOATS)
             .collect();
         assert_eq!(added.len(), 6, "two triangles");
-        let (likely, unlikely) = (added[0][5], added[3][5]);
+        let (likely, unlikely) = (added[0][6], added[3][6]);
         assert!(likely > unlikely, "{likely} {unlikely}");
         // The quadrotor has no candidate set: nothing is drawn.
         let mut q = Quadrotor::new(QuadrotorConfig::default());
@@ -563,7 +565,7 @@ mod tests {
         let SceneView::Lander(mut v) = env.view() else {
             unreachable!()
         };
-        let first = |v: &LanderView| lander(v, None, 600, 400).vertices[2..5].to_vec();
+        let first = |v: &LanderView| lander(v, None, 600, 400).vertices[3..6].to_vec();
         v.outcome = Some(Outcome::Success);
         let green = first(&v);
         v.outcome = Some(Outcome::Crash);

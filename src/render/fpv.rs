@@ -4,12 +4,13 @@
 //! Contract: pure (scene view in, triangles out), so it is tested natively without a GPU.
 //! The room is flat-shaded meshes built here in world coordinates (metres, z up); the camera
 //! sits at the drone's position looking along its yaw, tilted down by [`CAMERA_TILT`]. The
-//! projection, the near-plane clipping, back-face culling and the hidden-surface order are
-//! done here, so the frame is the same coloured triangles the 2D views draw, on WebGPU, WebGL2
-//! and offscreen alike. The order is the painter's (floor first, then faces far to near by
-//! their farthest point): right for this room of separate boxes on a floor, not for meshes
-//! that pass through each other, which would need a depth buffer. The target object is drawn like the others: which one it is, the HUD
-//! says, never the picture.
+//! projection, the near-plane clipping and back-face culling are done here, so the frame is
+//! the same coloured triangles the 2D views draw, on WebGPU, WebGL2 and offscreen alike, each
+//! vertex carrying its depth for the renderer's depth buffer (which decides what hides what,
+//! meshes that pass through each other included). The floor's marks lie in the floor's plane
+//! and go first, at the far depth, in the order listed; the other faces follow far to near.
+//! The target object is drawn like the others: which one it is, the HUD says, never the
+//! picture.
 
 use glam::{Mat4, Vec3, Vec4};
 
@@ -276,7 +277,7 @@ pub fn draw(v: &QuadrotorView, width: u32, height: u32) -> Frame {
     let aspect = width.max(1) as f32 / height.max(1) as f32;
     let m = camera(v, aspect);
     let light = Vec3::new(0.3, -0.5, 0.8).normalize();
-    let mut faces: Vec<(f32, Rgba, Vec<[f32; 2]>)> = Vec::new();
+    let mut faces: Vec<(f32, bool, Rgba, Vec<[f32; 3]>)> = Vec::new();
     let eye = Vec3::new(v.pos[0], v.pos[1], v.pos[2]);
     for t in room(v) {
         let n = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]);
@@ -289,7 +290,10 @@ pub fn draw(v: &QuadrotorView, width: u32, height: u32) -> Frame {
         if poly.len() < 3 {
             continue;
         }
-        let pts: Vec<[f32; 2]> = poly.iter().map(|q| [q.x / q.w, q.y / q.w]).collect();
+        let pts: Vec<[f32; 3]> = poly
+            .iter()
+            .map(|q| [q.x / q.w, q.y / q.w, q.z / q.w])
+            .collect();
         if pts.iter().all(|p| p[0] < -1.0)
             || pts.iter().all(|p| p[0] > 1.0)
             || pts.iter().all(|p| p[1] < -1.0)
@@ -315,20 +319,22 @@ pub fn draw(v: &QuadrotorView, width: u32, height: u32) -> Frame {
                 .map(|p| (*p - eye).length())
                 .fold(0.0f32, f32::max);
         let floorish = !t.lit;
-        // Floor marks go first of all (nothing is below the floor).
-        let key = if floorish && t.p.iter().all(|p| p.z <= 0.001) {
-            f32::INFINITY
-        } else {
-            depth
-        };
-        faces.push((key, colour, pts));
+        // Floor marks go first of all (nothing is below the floor), at the far plane's
+        // depth, so that they cover the floor in the order drawn and everything standing on
+        // it passes the depth test over them; coplanar faces at their own depths would fight.
+        let on_floor = floorish && t.p.iter().all(|p| p.z <= 0.001);
+        let key = if on_floor { f32::INFINITY } else { depth };
+        faces.push((key, on_floor, colour, pts));
     }
+    // Far to near: the depth buffer decides what is hidden; the order keeps equal depths (the
+    // floor's marks) drawn as listed and lets a face be checked against the painter's rule.
     faces.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut vertices = Vec::with_capacity(faces.len() * 3 * VERTEX_FLOATS);
-    for (_, colour, pts) in &faces {
+    for (_, on_floor, colour, pts) in &faces {
         for k in 1..pts.len() - 1 {
             for p in [pts[0], pts[k], pts[k + 1]] {
-                vertices.extend_from_slice(&[p[0], p[1]]);
+                let z = if *on_floor { 1.0 } else { p[2].clamp(0.0, 1.0) };
+                vertices.extend_from_slice(&[p[0], p[1], z]);
                 vertices.extend_from_slice(colour);
             }
         }
@@ -365,7 +371,7 @@ mod tests {
             .chunks(VERTEX_FLOATS)
             .filter(|c| {
                 // Lighting scales the colour; compare its direction.
-                let (r, g, b) = (c[2], c[3], c[4]);
+                let (r, g, b) = (c[3], c[4], c[5]);
                 let k = r.max(g).max(b) / colour[0].max(colour[1]).max(colour[2]);
                 (r - colour[0] * k).abs() < 0.02
                     && (g - colour[1] * k).abs() < 0.02
@@ -426,7 +432,7 @@ mod tests {
         let ys: Vec<f32> = f
             .vertices
             .chunks(VERTEX_FLOATS)
-            .filter(|c| (c[2] - green[0]).abs() < 1e-4 && (c[3] - green[1]).abs() < 1e-4)
+            .filter(|c| (c[3] - green[0]).abs() < 1e-4 && (c[4] - green[1]).abs() < 1e-4)
             .map(|c| c[1])
             .collect();
         assert!(!ys.is_empty(), "the pad is not in view");

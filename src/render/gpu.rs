@@ -1,9 +1,10 @@
-//! The wgpu side: one pipeline that fills coloured triangles, drawing a [`Frame`] into any
-//! texture view (a canvas's surface texture or a native offscreen texture).
+//! The wgpu side: one pipeline that fills coloured triangles with a depth test, drawing a
+//! [`Frame`] into any texture view (a canvas's surface texture or a native offscreen texture).
 //!
 //! Contract: `new` (init) builds the pipeline for the target's format, `resize` records the
-//! target's size in pixels (the geometry is letterboxed for it), `render` clears and draws one
-//! frame. The renderer reads the scene state it is given and nothing else.
+//! target's size in pixels (the geometry is letterboxed for it; the depth buffer follows it),
+//! `render` clears and draws one frame. The renderer reads the scene state it is given and
+//! nothing else.
 
 use wgpu::util::DeviceExt;
 
@@ -16,9 +17,9 @@ struct VOut {
 };
 
 @vertex
-fn vs(@location(0) p: vec2<f32>, @location(1) c: vec4<f32>) -> VOut {
+fn vs(@location(0) p: vec3<f32>, @location(1) c: vec4<f32>) -> VOut {
     var o: VOut;
-    o.pos = vec4<f32>(p, 0.0, 1.0);
+    o.pos = vec4<f32>(p, 1.0);
     o.color = c;
     return o;
 }
@@ -29,11 +30,16 @@ fn fs(v: VOut) -> @location(0) vec4<f32> {
 }
 "#;
 
+/// Depth32Float: in WebGPU and in WebGL2 (DEPTH_COMPONENT32F) alike.
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
 pub struct Renderer {
     pipeline: wgpu::RenderPipeline,
     buffer: wgpu::Buffer,
     capacity: u64,
     size: (u32, u32),
+    /// The depth buffer and the size it was made for (remade when the target's changes).
+    depth: Option<((u32, u32), wgpu::TextureView)>,
 }
 
 impl Renderer {
@@ -42,7 +48,7 @@ impl Renderer {
             label: Some("scene shader"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4];
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("scene pipeline"),
             layout: None,
@@ -57,7 +63,14 @@ impl Renderer {
                 })],
             },
             primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
+            // LessEqual: the flat views draw everything at one depth, in order.
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: wgpu::StencilState::default(),
+                bias: wgpu::DepthBiasState::default(),
+            }),
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
                 module: &module,
@@ -84,6 +97,32 @@ impl Renderer {
             buffer,
             capacity,
             size: (1, 1),
+            depth: None,
+        }
+    }
+
+    fn depth_view(&mut self, device: &wgpu::Device) -> wgpu::TextureView {
+        match &self.depth {
+            Some((size, view)) if *size == self.size => view.clone(),
+            _ => {
+                let texture = device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("scene depth"),
+                    size: wgpu::Extent3d {
+                        width: self.size.0,
+                        height: self.size.1,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: DEPTH_FORMAT,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                    view_formats: &[],
+                });
+                let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+                self.depth = Some((self.size, view.clone()));
+                view
+            }
         }
     }
 
@@ -119,6 +158,7 @@ impl Renderer {
         } else if !bytes.is_empty() {
             queue.write_buffer(&self.buffer, 0, &bytes);
         }
+        let depth = self.depth_view(device);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("scene frame"),
         });
@@ -140,7 +180,14 @@ impl Renderer {
                         store: wgpu::StoreOp::Store,
                     },
                 })],
-                depth_stencil_attachment: None,
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,

@@ -209,15 +209,18 @@ async function runBackend(backend, base, figures) {
     await bad.close();
 
     // 11. The quadrotor's banner names the episode's target, with its colour, and says why
-    // the episode ended.
-    const quad = await open(browser, `${base}?scene=quadrotor&mode=laggy&seed=3`, errors);
+    // the episode ended. The optimal pilot knows the target (the page tells it, as the
+    // banner tells a person) and lands this episode facing it (pinned natively by
+    // the_optimal_pilot_lands_the_browser_tests_quadrotor_episode_facing_its_target).
+    const quad = await open(browser, `${base}?scene=quadrotor&mode=optimal&seed=4`, errors);
     const task = await quad.textContent('#banner-task');
-    check(/^Land on the pad facing the (red chair|gray chair|white boards|door)\.$/.test(task), `the quadrotor banner names the target ("${task}")`);
+    const named = /^Land on the pad facing the (red chair|gray chair|white boards|door)\.$/.exec(task);
+    check(named, `the quadrotor banner names the target ("${task}")`);
     const swatch = await quad.evaluate(() => getComputedStyle(document.getElementById('banner-swatch')).backgroundColor);
     check(/^rgb/.test(swatch) && swatch !== 'rgba(0, 0, 0, 0)', `the target's colour is shown (${swatch})`);
-    await waitFor(quad, () => document.getElementById('banner-why').textContent.length > 0, 'the end of the episode');
+    await waitFor(quad, () => document.getElementById('banner-why').textContent.length > 0, 'the end of the episode', 60000);
     const why = await quad.textContent('#banner-why');
-    check(/Landed|Flew|Out of time/.test(why), `the banner says why the episode ended ("${why}")`);
+    check(named && why === `Landed on the pad facing the ${named[1]}.`, `a pilot that knows the target lands facing it, and the banner says so ("${why}")`);
     await quad.close();
 
     // 12. The quadrotor through its own camera (its default view, as in the paper): holding
@@ -257,6 +260,16 @@ async function runBackend(backend, base, figures) {
     const failText = await noWasm.textContent('#loading');
     check(/could not start/.test(failText) && /Try reloading/.test(failText), `a failed wasm fetch is reported (${failText.slice(0, 80)}...)`);
     await noWasm.close();
+
+    // 10b. The networks are files beside the wasm: one that cannot be fetched is named, and
+    // nothing starts.
+    const noNet = await browser.newPage();
+    await noNet.route('**/copilots/*.safetensors', (route) => route.abort());
+    await noNet.goto(base);
+    await waitFor(noNet, () => document.querySelector('#loading.fatal'), 'the missing-network message');
+    const netText = await noNet.textContent('#loading');
+    check(/networks did not load/.test(netText) && /lander-noop\.safetensors/.test(netText), `a network that does not load is named (${netText.slice(0, 120)}...)`);
+    await noNet.close();
 
     const unexpected = errors.filter((e) => !/alpha|decoder|not loaded|broken/.test(e));
     check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
