@@ -4,9 +4,9 @@
 //! Contract: [`Shipped::bytes`] is the file as shipped. Native builds compile the files in.
 //! The page does not: its wasm holds code only (the networks are about a quarter of its
 //! gzipped size and most of them go unused in any one page), so before it builds anything it
-//! fetches the files its scene and preset can ask for ([`Shipped::for_scene`]) and hands
-//! each to `provide`. Asking for one it did not provide is a defect of the page, and panics
-//! naming the file.
+//! fetches the files its scene, preset, pilot and decoder need (`game::networks_needed`)
+//! and hands each to `provide`. Asking for one it did not provide is a defect of the page, and
+//! panics naming the file.
 
 use crate::sim::{Preset, SceneKind};
 
@@ -61,16 +61,6 @@ impl Shipped {
         }
     }
 
-    /// Everything a page running `scene` under `preset` can ask for, whatever its mode and
-    /// decoder: every asset is chosen by scene and preset alone.
-    pub fn for_scene(scene: SceneKind, preset: Preset) -> [Shipped; 3] {
-        [
-            Shipped::copilot(scene),
-            Shipped::optimal_pilot(scene, preset),
-            Shipped::goal_decoder(scene, preset),
-        ]
-    }
-
     /// The file's path under `assets/`, which is also its path under the page's root.
     pub fn path(self) -> &'static str {
         match self {
@@ -93,11 +83,25 @@ impl Shipped {
 #[cfg(target_arch = "wasm32")]
 pub use store::provide;
 
+/// The assets this thread asked for since the last call (tests only).
+#[cfg(all(test, not(target_arch = "wasm32")))]
+pub fn take_asked() -> Vec<Shipped> {
+    store::ASKED.with(|a| std::mem::take(&mut *a.borrow_mut()))
+}
+
 #[cfg(not(target_arch = "wasm32"))]
 mod store {
     use super::Shipped;
 
+    #[cfg(test)]
+    thread_local! {
+        /// What this thread has asked for, so a test can check a page's fetch list.
+        pub static ASKED: std::cell::RefCell<Vec<Shipped>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+
     pub fn bytes(asset: Shipped) -> &'static [u8] {
+        #[cfg(test)]
+        ASKED.with(|a| a.borrow_mut().push(asset));
         match asset {
             Shipped::LanderOptimal => {
                 include_bytes!("../assets/pilots/lander-optimal.safetensors")
@@ -161,20 +165,6 @@ mod tests {
             ))
             .unwrap_or_else(|e| panic!("{}: {e}", a.path()));
             assert!(on_disk == a.bytes(), "{:?} is not {}", a, a.path());
-        }
-    }
-
-    #[test]
-    fn every_asset_belongs_to_some_scene_and_preset() {
-        let mut covered = Vec::new();
-        for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
-            for preset in [Preset::Paper, Preset::Authors] {
-                covered.extend(Shipped::for_scene(scene, preset));
-            }
-        }
-        for a in Shipped::ALL {
-            assert!(covered.contains(&a), "{a:?} is fetched by no page");
-            assert_eq!(Shipped::ALL[a as usize], a, "ALL is in declaration order");
         }
     }
 }

@@ -19,7 +19,9 @@ use crate::agent::copilot::Copilot;
 use crate::agent::sharing::SharingRule;
 use crate::agent::weights::{self, WeightsError};
 use crate::episode::{Assist, Episode, EpisodeRecord, Trajectory, episode_seed};
-use crate::pilots::Pilot;
+use crate::pilots::decoding::DecoderKind;
+use crate::pilots::{Pilot, PilotKind};
+use crate::shipped::Shipped;
 use crate::sim::{Env, Outcome, Preset, SceneKind, make_env_for};
 
 pub use input::{Keys, human_action};
@@ -28,8 +30,32 @@ pub use mode::Mode;
 /// The copilot shipped for a scene: trained with the no-op pilot, as in the paper (500
 /// episodes, `sa train-copilot --pilot none --alpha 0`), ready to be fine-tuned online.
 pub fn shipped_copilot(scene: SceneKind) -> Copilot {
-    let body = crate::shipped::Shipped::copilot(scene).bytes();
+    let body = Shipped::copilot(scene).bytes();
     load_copilot(scene, body, None).expect("the shipped copilot loads (checked by a test)")
+}
+
+/// The shipped networks a page needs: the scene's copilot always (free play and studies
+/// start from it or fall back to it); the optimal pilot when the mode's simulated pilot is
+/// built on it or a goal decoder is on (the Bayesian decoder's user model, and the warm start
+/// of every decoded copilot); the LSTM decoder only for `lstm`.
+pub fn networks_needed(
+    scene: SceneKind,
+    preset: Preset,
+    mode: Mode,
+    decoder: DecoderKind,
+) -> Vec<Shipped> {
+    let pilot = match mode {
+        Mode::Simulated(k) | Mode::SimulatedCopilot(k) => Some(k),
+        Mode::Human | Mode::HumanCopilot | Mode::Copilot => None,
+    };
+    let mut out = vec![Shipped::copilot(scene)];
+    if decoder != DecoderKind::Raw || pilot.is_some_and(PilotKind::uses_optimal_pilot) {
+        out.push(Shipped::optimal_pilot(scene, preset));
+    }
+    if decoder == DecoderKind::Lstm {
+        out.push(Shipped::goal_decoder(scene, preset));
+    }
+    out
 }
 
 /// A copilot for `scene` from a saved body and, optionally, its JSON record.
@@ -121,17 +147,34 @@ impl Game {
         seed: u64,
     ) -> Result<Self, String> {
         let copilot = copilot.with_sharing(SharingRule::of(preset));
-        let mut g = Game::with_env(make_env_for(scene, preset), mode, alpha, copilot, seed)?;
-        if let Mode::Simulated(k) | Mode::SimulatedCopilot(k) = g.mode {
-            g.pilot = Some(k.make_for(scene, preset).map_err(|e| e.to_string())?);
-            g.start_episode(0);
-        }
-        Ok(g)
+        Game::build(
+            make_env_for(scene, preset),
+            preset,
+            mode,
+            alpha,
+            copilot,
+            seed,
+        )
     }
 
-    /// A game on a scene built by the caller (a study's episode time limit, for one).
+    /// A game on a scene built by the caller (a study's episode time limit, for one), its
+    /// simulated pilots those of the paper's preset.
     pub fn with_env(
+        env: Box<dyn Env>,
+        mode: Mode,
+        alpha: f32,
+        copilot: Copilot,
+        seed: u64,
+    ) -> Result<Self, String> {
+        Game::build(env, Preset::Paper, mode, alpha, copilot, seed)
+    }
+
+    /// The pilot is built once, under the game's preset: building the paper's first and
+    /// replacing it once asked the authors' page for a network it had not fetched (pinned by
+    /// `a_page_asks_only_for_the_networks_it_fetched`).
+    fn build(
         mut env: Box<dyn Env>,
+        preset: Preset,
         mode: Mode,
         alpha: f32,
         copilot: Copilot,
@@ -140,7 +183,7 @@ impl Game {
         let scene = env.kind();
         let pilot = match mode {
             Mode::Simulated(k) | Mode::SimulatedCopilot(k) => {
-                Some(k.make(scene).map_err(|e| e.to_string())?)
+                Some(k.make_for(scene, preset).map_err(|e| e.to_string())?)
             }
             _ => None,
         };
@@ -433,6 +476,65 @@ mod tests {
         assert_eq!(finished, 3);
         assert!(trained > 0);
         assert_eq!(g.history.len(), 3);
+    }
+
+    /// The page fetches only `networks_needed`; building what it builds for any scene,
+    /// preset, mode and decoder (the game, and the copilot free play and studies start from)
+    /// must ask for nothing else.
+    #[test]
+    fn a_page_asks_only_for_the_networks_it_fetched() {
+        use crate::pilots::decoding::{CopilotPlan, assisted_copilot};
+        let mut fetched = Vec::new();
+        for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
+            for preset in [Preset::Paper, Preset::Authors] {
+                let mut modes = vec![Mode::Human, Mode::HumanCopilot, Mode::Copilot];
+                for k in PilotKind::ALL {
+                    if k.make_for(scene, preset).is_ok() {
+                        modes.extend([Mode::Simulated(k), Mode::SimulatedCopilot(k)]);
+                    }
+                }
+                for mode in modes {
+                    for decoder in [DecoderKind::Raw, DecoderKind::Bayes, DecoderKind::Lstm] {
+                        crate::shipped::take_asked();
+                        let copilot = match decoder {
+                            DecoderKind::Raw => shipped_copilot(scene),
+                            d => {
+                                let plan = CopilotPlan {
+                                    decoder: d,
+                                    warm_start: true,
+                                    ..CopilotPlan::default()
+                                };
+                                match assisted_copilot(
+                                    scene,
+                                    preset,
+                                    plan,
+                                    DqnConfig::fine_tuning(),
+                                    0,
+                                ) {
+                                    Ok(c) => c,
+                                    // A decoder the scene has no goal space for: refused.
+                                    Err(_) => continue,
+                                }
+                            }
+                        };
+                        Game::new_for(scene, preset, mode, 0.5, copilot, 1).unwrap();
+                        let needed = networks_needed(scene, preset, mode, decoder);
+                        fetched.extend(needed.iter().copied());
+                        for a in crate::shipped::take_asked() {
+                            assert!(
+                                needed.contains(&a),
+                                "{scene:?} {preset:?} {} {decoder:?} asked for {} (fetched: {needed:?})",
+                                mode.name(),
+                                a.path()
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        for a in Shipped::ALL {
+            assert!(fetched.contains(&a), "{} is fetched by no page", a.path());
+        }
     }
 
     /// The browser test flies the quadrotor page with the optimal pilot (it knows the

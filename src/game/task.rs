@@ -16,6 +16,22 @@ pub fn task_text(view: &SceneView) -> String {
     }
 }
 
+/// The quadrotor's instruments, as the paper's drone feed showed them over its camera:
+/// altitude above the floor and compass heading (0 degrees faces the room's +y wall, counted
+/// clockwise). None for the lander, whose whole world is in view.
+pub fn instruments_text(view: &SceneView) -> Option<String> {
+    match view {
+        SceneView::Lander(_) => None,
+        SceneView::Quadrotor(v) => {
+            let heading = (90.0 - v.yaw.to_degrees()).rem_euclid(360.0).round() as u32 % 360;
+            Some(format!(
+                "altitude {:.2} m · heading {heading:03}°",
+                v.pos[2]
+            ))
+        }
+    }
+}
+
 /// The index of the quadrotor's object the drone faces most nearly.
 pub fn faced_object(pos: [f32; 3], yaw: f32) -> usize {
     let off = |k: usize| {
@@ -58,6 +74,29 @@ pub fn outcome_text(view: &SceneView) -> Option<String> {
 mod tests {
     use super::*;
     use crate::sim::{Env, Quadrotor, QuadrotorConfig};
+
+    #[test]
+    fn the_quadrotor_shows_altitude_and_heading_and_the_lander_shows_none() {
+        let mut env = Quadrotor::new(QuadrotorConfig::default());
+        env.reset(3);
+        let SceneView::Quadrotor(mut v) = env.view() else {
+            unreachable!("a quadrotor's view")
+        };
+        v.pos[2] = 1.234;
+        for (yaw, heading) in [
+            (0.0f32, "090"),
+            (std::f32::consts::FRAC_PI_2, "000"),
+            (std::f32::consts::PI, "270"),
+            (-std::f32::consts::FRAC_PI_2, "180"),
+        ] {
+            v.yaw = yaw;
+            let t = instruments_text(&SceneView::Quadrotor(v.clone())).unwrap();
+            assert_eq!(t, format!("altitude 1.23 m · heading {heading}°"));
+        }
+        let mut lander = crate::sim::Lander::new(crate::sim::LanderConfig::default());
+        lander.reset(0);
+        assert_eq!(instruments_text(&lander.view()), None);
+    }
 
     #[test]
     fn the_quadrotor_task_names_the_episodes_target_and_the_end_says_why() {

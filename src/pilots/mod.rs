@@ -153,6 +153,15 @@ impl PilotKind {
         self.make_for(scene, Preset::Paper)
     }
 
+    /// Whether this pilot is built on the shipped optimal pilot (so a page flying it needs
+    /// that network; `make_for` asks for it exactly for these).
+    pub fn uses_optimal_pilot(self) -> bool {
+        matches!(
+            self,
+            PilotKind::Laggy | PilotKind::Noisy | PilotKind::Optimal
+        )
+    }
+
     /// Builds the pilot for a scene under a preset (its lag, its noise and its optimal
     /// pilot); refuses a pilot the scene has no definition for.
     pub fn make_for(

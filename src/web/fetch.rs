@@ -1,5 +1,5 @@
 //! Files the page reads from its own site: a study's file or copilot, and the shipped
-//! networks its scene needs ([`crate::shipped`]), which the wasm does not carry.
+//! networks it needs ([`crate::game::networks_needed`]), which the wasm does not carry.
 //!
 //! Contract: every failure is a sentence naming the URL; nothing is handed over unless the
 //! whole file arrived.
@@ -8,7 +8,6 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen_futures::JsFuture;
 
 use crate::shipped::{self, Shipped};
-use crate::sim::{Preset, SceneKind};
 use crate::web::window;
 
 async fn body(url: &str, request: js_sys::Promise) -> Result<Vec<u8>, String> {
@@ -29,15 +28,13 @@ pub async fn bytes(url: &str) -> Result<Vec<u8>, String> {
     body(url, window().fetch_with_str(url)).await
 }
 
-/// Fetches, all at once, the networks a page of `scene` under `preset` can ask for, and
-/// hands them to [`shipped::provide`].
-pub async fn shipped_for(scene: SceneKind, preset: Preset) -> Result<(), String> {
-    let assets = Shipped::for_scene(scene, preset);
+/// Fetches `assets`, all at once, and hands them to [`shipped::provide`].
+pub async fn networks(assets: &[Shipped]) -> Result<(), String> {
     let requests: Vec<_> = assets
         .iter()
         .map(|a| window().fetch_with_str(a.path()))
         .collect();
-    for (a, request) in assets.into_iter().zip(requests) {
+    for (&a, request) in assets.iter().zip(requests) {
         shipped::provide(a, body(a.path(), request).await?);
     }
     Ok(())

@@ -1,11 +1,11 @@
 //! The side panel's figures (episode, outcomes, alpha, overrides, training, backend) and the
-//! banner over the game (the task, and why the episode ended).
+//! banner over the game (the task, why the episode ended, the quadrotor's instruments).
 
 use wasm_bindgen::JsCast;
 
 use super::dom::{by_id, set_text};
 use crate::game::Game;
-use crate::game::task::{outcome_text, task_text};
+use crate::game::task::{instruments_text, outcome_text, task_text};
 use crate::render::draw::OBJECT_COLOURS;
 use crate::sim::{Outcome, SceneView};
 
@@ -15,6 +15,10 @@ use crate::sim::{Outcome, SceneView};
 pub fn banner(view: &SceneView) {
     set_text("banner-task", &task_text(view));
     set_text("banner-why", &outcome_text(view).unwrap_or_default());
+    set_text(
+        "banner-instruments",
+        &instruments_text(view).unwrap_or_default(),
+    );
     if let Some(e) = by_id("banner-swatch")
         .ok()
         .and_then(|e| e.dyn_into::<web_sys::HtmlElement>().ok())

@@ -185,7 +185,8 @@ async fn run() -> Result<(), String> {
     canvas.set_height(((canvas.client_height().max(1) as f64) * ratio) as u32);
     let gpu = gpu::init(canvas.clone()).await?;
     if prepared.is_none() {
-        fetch::shipped_for(s.scene, s.preset).await.map_err(|e| {
+        let needed = crate::game::networks_needed(s.scene, s.preset, s.mode, s.decoder);
+        fetch::networks(&needed).await.map_err(|e| {
             format!("the game's networks did not load ({e}); check the connection and reload")
         })?;
     }

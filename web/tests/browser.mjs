@@ -218,6 +218,9 @@ async function runBackend(backend, base, figures) {
     check(named, `the quadrotor banner names the target ("${task}")`);
     const swatch = await quad.evaluate(() => getComputedStyle(document.getElementById('banner-swatch')).backgroundColor);
     check(/^rgb/.test(swatch) && swatch !== 'rgba(0, 0, 0, 0)', `the target's colour is shown (${swatch})`);
+    await waitFor(quad, () => document.getElementById('banner-instruments').textContent.length > 0, 'the instruments');
+    const instruments = await quad.textContent('#banner-instruments');
+    check(/^altitude \d+\.\d\d m · heading \d{3}°$/.test(instruments), `the quadrotor's altitude and heading are shown ("${instruments}")`);
     await waitFor(quad, () => document.getElementById('banner-why').textContent.length > 0, 'the end of the episode', 60000);
     const why = await quad.textContent('#banner-why');
     check(named && why === `Landed on the pad facing the ${named[1]}.`, `a pilot that knows the target lands facing it, and the banner says so ("${why}")`);

@@ -335,13 +335,17 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     };
     session.study.validate().map_err(|e| e.to_string())?;
     let def = session.study.clone();
-    crate::web::fetch::shipped_for(def.scene, Preset::Paper)
-        .await
-        .map_err(|e| {
-            PrepareError::Participant(format!(
-                "The game's files did not all load ({e}). Check the connection and reload the page."
-            ))
-        })?;
+    let needed = crate::game::networks_needed(
+        def.scene,
+        Preset::Paper,
+        crate::game::Mode::Human,
+        def.decoder,
+    );
+    crate::web::fetch::networks(&needed).await.map_err(|e| {
+        PrepareError::Participant(format!(
+            "The game's files did not all load ({e}). Check the connection and reload the page."
+        ))
+    })?;
     let plan = Plan::new(&def, session.participant_number);
     // The copilot: where the session left it, else the study's starting one.
     let mut copilot = None;
