@@ -481,6 +481,8 @@ mod tests {
     /// The page fetches only `networks_needed`; building what it builds for any scene,
     /// preset, mode and decoder (the game, and the copilot free play and studies start from)
     /// must ask for nothing else.
+    // Native only: on wasm32 the networks come from the page's fetch, which a test lacks.
+    #[cfg(not(target_arch = "wasm32"))]
     #[test]
     fn a_page_asks_only_for_the_networks_it_fetched() {
         use crate::pilots::decoding::{CopilotPlan, assisted_copilot};
