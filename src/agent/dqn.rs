@@ -9,6 +9,7 @@
 use super::adam::{Adam, clip_grad_norm};
 use super::argmax;
 use super::mlp::{Mlp, Workspace};
+use super::priority::SumTree;
 use super::replay::{Ring, Transition, sample_indices};
 use crate::sim::Preset;
 use crate::sim::rng::SimRng;
@@ -49,6 +50,15 @@ pub struct DqnConfig {
     /// network trained elsewhere) that is the network it started from: the copilot adapts
     /// where its data says so and keeps the pretrained skill elsewhere. 0: off (the paper's).
     pub anchor: f32,
+    /// Proportional prioritised replay (Schaul et al.): a transition is sampled with
+    /// probability proportional to (|TD error| + 1e-3)^`priority_exponent`, new ones at the
+    /// largest priority seen. 0: uniform sampling (the paper's; nothing else changes then, no
+    /// extra random number is drawn).
+    pub priority_exponent: f32,
+    /// Importance-sampling correction for prioritised replay, rising linearly to 1 over
+    /// `total_steps`: each sample's loss is weighted by (N P(i))^-beta over the batch's
+    /// largest such weight.
+    pub priority_beta: f32,
 }
 
 impl Default for DqnConfig {
@@ -98,6 +108,8 @@ impl DqnConfig {
             total_steps: 500_000,
             sharing_epsilon: 0.0,
             anchor: 0.0,
+            priority_exponent: 0.0,
+            priority_beta: 0.4,
         }
     }
 
@@ -208,7 +220,21 @@ struct Scratch {
     grad: Vec<f32>,
     ws: Workspace,
     ws_next: Workspace,
+    /// Importance-sampling weights and TD errors of the batch (prioritised replay only).
+    is_weights: Vec<f32>,
+    td: Vec<f32>,
 }
+
+/// Prioritised replay's state: the sum tree over the replay's slots, and the largest
+/// priority given so far (what a new transition starts with, so each is replayed at least
+/// once soon after it is seen).
+struct Priorities {
+    tree: SumTree,
+    max: f64,
+}
+
+/// Keeps a transition whose TD error is 0 sampleable.
+const PRIORITY_FLOOR: f32 = 1e-3;
 
 pub struct Dqn {
     pub cfg: DqnConfig,
@@ -216,6 +242,7 @@ pub struct Dqn {
     pub target: Mlp,
     pub adam: Adam,
     replay: Ring<Transition>,
+    priorities: Option<Priorities>,
     rng: SimRng,
     /// Environment steps observed.
     pub env_steps: u64,
@@ -237,6 +264,10 @@ impl Dqn {
         Dqn {
             target: q.clone(),
             replay: Ring::new(cfg.buffer_size),
+            priorities: (cfg.priority_exponent > 0.0).then(|| Priorities {
+                tree: SumTree::new(cfg.buffer_size),
+                max: 1.0,
+            }),
             q,
             adam,
             rng,
@@ -354,6 +385,9 @@ impl Dqn {
         } else {
             self.replay.push(t);
         }
+        if let Some(p) = &mut self.priorities {
+            p.tree.set(self.replay.last_slot(), p.max);
+        }
         self.env_steps += 1;
         if self.cfg.target_period == TargetPeriod::EnvSteps
             && self.env_steps > self.cfg.learning_starts as u64
@@ -394,7 +428,29 @@ impl Dqn {
         let b = self.cfg.batch_size;
         let n_act = self.n_actions();
         let s = &mut self.scratch;
-        sample_indices(self.replay.len(), b, &mut self.rng, &mut s.idx);
+        s.is_weights.clear();
+        match &self.priorities {
+            None => sample_indices(self.replay.len(), b, &mut self.rng, &mut s.idx),
+            Some(p) => {
+                p.tree.sample(b, &mut self.rng, &mut s.idx);
+                let frac = (self.env_steps as f32 / self.cfg.total_steps.max(1) as f32).min(1.0);
+                let beta =
+                    f64::from(self.cfg.priority_beta + frac * (1.0 - self.cfg.priority_beta));
+                let (n, total) = (self.replay.len() as f64, p.tree.total());
+                s.is_weights.extend(
+                    s.idx
+                        .iter()
+                        .map(|&i| (n * p.tree.priority(i) / total).powf(-beta) as f32),
+                );
+                let top = s.is_weights.iter().copied().fold(0.0f32, f32::max);
+                if top.is_finite() && top > 0.0 {
+                    s.is_weights.iter_mut().for_each(|w| *w /= top);
+                } else {
+                    s.is_weights.iter_mut().for_each(|w| *w = 1.0);
+                }
+            }
+        }
+        s.td.clear();
         s.inputs.clear();
         s.next_inputs.clear();
         for &i in &s.idx {
@@ -440,8 +496,25 @@ impl Dqn {
             } else {
                 (delta * (err.abs() - 0.5 * delta), delta * err.signum())
             };
+            let (l, g) = match s.is_weights.get(r) {
+                Some(&w) => {
+                    s.td.push(err);
+                    (l * w, g * w)
+                }
+                None => (l, g),
+            };
             loss += l;
             s.d_out[r * n_act + t.action as usize] = g / b as f32;
+        }
+        if let Some(p) = &mut self.priorities {
+            for (&i, &err) in s.idx.iter().zip(&s.td) {
+                let priority =
+                    f64::from((err.abs() + PRIORITY_FLOOR).powf(self.cfg.priority_exponent));
+                p.tree.set(i, priority);
+                if priority.is_finite() {
+                    p.max = p.max.max(priority);
+                }
+            }
         }
         s.grad.clear();
         s.grad.resize(self.q.params().len(), 0.0);
@@ -529,6 +602,70 @@ mod tests {
         );
         assert!((qb[0] - 1.0).abs() < 0.05 && qb[1].abs() < 0.05, "{qb:?}");
         assert_eq!(dqn.updates, 4000);
+    }
+
+    /// Prioritised replay must converge to the same values: the importance-sampling weights
+    /// undo the bias of sampling large errors more often (at beta 1, fully).
+    #[test]
+    fn prioritised_replay_learns_the_same_chain_values() {
+        let cfg = DqnConfig {
+            priority_exponent: 0.6,
+            priority_beta: 1.0,
+            ..small_cfg()
+        };
+        let mut dqn = Dqn::new(2, 2, cfg, 1);
+        let mut rng = SimRng::new(2);
+        for _ in 0..500 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        for _ in 0..40 {
+            dqn.train(100);
+        }
+        let qa = dqn.q_values(&[1.0, 0.0]);
+        let qb = dqn.q_values(&[0.0, 1.0]);
+        assert!(
+            (qa[0] - 0.1).abs() < 0.05 && (qa[1] - 0.9).abs() < 0.05,
+            "{qa:?}"
+        );
+        assert!((qb[0] - 1.0).abs() < 0.05 && qb[1].abs() < 0.05, "{qb:?}");
+        let tree = &dqn.priorities.as_ref().expect("prioritised").tree;
+        assert!(tree.total() > 0.0 && tree.total().is_finite());
+    }
+
+    /// Transitions with a large TD error are replayed more often: after learning, a
+    /// transition whose reward was flipped (so its error stays large) holds a priority above
+    /// the median slot's.
+    #[test]
+    fn a_surprising_transition_gets_a_high_priority() {
+        let cfg = DqnConfig {
+            priority_exponent: 0.6,
+            ..small_cfg()
+        };
+        let mut dqn = Dqn::new(2, 2, cfg, 3);
+        let mut rng = SimRng::new(2);
+        for _ in 0..299 {
+            dqn.observe(chain_transitions(&mut rng));
+        }
+        dqn.observe(Transition {
+            input: vec![0.0, 1.0],
+            action: 0,
+            reward: -50.0,
+            next_input: vec![0.0, 0.0],
+            done: true,
+        });
+        let odd = dqn.replay.last_slot();
+        for _ in 0..20 {
+            dqn.train(100);
+        }
+        let tree = &dqn.priorities.as_ref().expect("prioritised").tree;
+        let mut all: Vec<f64> = (0..dqn.replay_len()).map(|i| tree.priority(i)).collect();
+        all.sort_by(f64::total_cmp);
+        let median = all[all.len() / 2];
+        assert!(
+            tree.priority(odd) > 10.0 * median,
+            "odd {} median {median}",
+            tree.priority(odd)
+        );
     }
 
     /// The anchor keeps a fine-tuned network near the weights its fixed target holds; off, the

@@ -10,6 +10,7 @@ pub mod dqn;
 mod kernels;
 pub mod lstm;
 pub mod mlp;
+pub mod priority;
 pub mod replay;
 pub mod sharing;
 pub mod weights;

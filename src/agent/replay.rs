@@ -45,6 +45,11 @@ impl<T> Ring<T> {
         Some(&mut self.items[i])
     }
 
+    /// The storage slot of the most recent push (or recycled slot); 0 before any.
+    pub fn last_slot(&self) -> usize {
+        (self.next + self.capacity - 1) % self.capacity
+    }
+
     pub fn len(&self) -> usize {
         self.items.len()
     }
@@ -143,6 +148,20 @@ mod tests {
         r.push(8);
         assert_eq!(r.iter_oldest_first().copied().collect::<Vec<_>>(), [7, 8]);
         assert_eq!(*r.get(1), 8);
+        assert_eq!(r.last_slot(), 1);
+    }
+
+    #[test]
+    fn the_last_slot_follows_pushes_and_recycling_round_the_ring() {
+        let mut r = Ring::new(3);
+        for i in 0..3 {
+            r.push(i);
+            assert_eq!(r.last_slot(), i);
+        }
+        *r.recycle_oldest().expect("full") = 30;
+        assert_eq!((r.last_slot(), *r.get(r.last_slot())), (0, 30));
+        r.push(40);
+        assert_eq!((r.last_slot(), *r.get(r.last_slot())), (1, 40));
     }
 
     #[test]

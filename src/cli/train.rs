@@ -111,6 +111,14 @@ pub struct LearnerArgs {
     /// toward the starting weights): this times (w - w_target) is added to the gradient.
     #[arg(long)]
     pub anchor: Option<f32>,
+    /// Prioritised replay with this exponent (0.6 is Schaul et al.'s; 0, the default, samples
+    /// uniformly as the paper does).
+    #[arg(long)]
+    pub prioritized: Option<f32>,
+    /// Prioritised replay's importance-sampling exponent at the start (it rises to 1 over the
+    /// step budget).
+    #[arg(long)]
+    pub priority_beta: Option<f32>,
 }
 
 impl LearnerArgs {
@@ -157,6 +165,18 @@ impl LearnerArgs {
                 bail!("--anchor must be a number >= 0, got {v}");
             }
             cfg.anchor = v;
+        }
+        if let Some(v) = self.prioritized {
+            if !(0.0..=1.0).contains(&v) {
+                bail!("--prioritized must be in [0, 1], got {v}");
+            }
+            cfg.priority_exponent = v;
+        }
+        if let Some(v) = self.priority_beta {
+            if !(0.0..=1.0).contains(&v) {
+                bail!("--priority-beta must be in [0, 1], got {v}");
+            }
+            cfg.priority_beta = v;
         }
         if let Some(v) = self.buffer {
             if !(cfg.batch_size..=10_000_000).contains(&v) {
