@@ -195,6 +195,21 @@ async function runBackend(backend, base, figures) {
     const ds = JSON.parse(await page.evaluate(() => window.saFrameStats()));
     console.log(`  decoder=bayes, ${ds.frames} frames: work p50 ${ds.work_p50_ms.toFixed(2)} ms, p99 ${ds.work_p99_ms.toFixed(2)} ms, max ${ds.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
     await page.close();
+
+    // 9b. The LSTM decoder: one estimate of the pad's x, drawn as the belief, its frames
+    // printed beside the Bayesian decoder's (the LSTM steps once per tick in the page).
+    page = await open(browser, `${base}?mode=laggy-copilot&decoder=lstm&alpha=0.3&seed=2`, errors);
+    await page.waitForTimeout(1500);
+    s = await state(page);
+    check(s.decoder === 'lstm', `decoder=lstm runs the LSTM decoder (got ${s.decoder})`);
+    const estimate = (s.belief || [])[0];
+    check((s.belief || []).length === 1 && Number.isFinite(estimate[0]) && Math.abs(estimate[0]) < 2,
+      `the LSTM's estimate of the pad is one finite x (got ${JSON.stringify(s.belief)})`);
+    check(/LSTM/.test(await page.textContent('#hud-copilot')), 'the HUD names the LSTM-decoded copilot');
+    const ls = JSON.parse(await page.evaluate(() => window.saFrameStats()));
+    console.log(`  decoder=lstm, ${ls.frames} frames: work p50 ${ls.work_p50_ms.toFixed(2)} ms, p99 ${ls.work_p99_ms.toFixed(2)} ms, max ${ls.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
+    figures[`decoders_${backend.name}`] = { bayes: ds, lstm: ls };
+    await page.close();
     const badDecoder = await browser.newPage();
     await badDecoder.goto(`${base}?scene=quadrotor&decoder=bayes`);
     await waitFor(badDecoder, () => document.querySelector('#loading.fatal'), 'the error message');
