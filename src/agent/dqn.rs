@@ -583,9 +583,10 @@ mod tests {
         }
     }
 
-    #[test]
-    fn learns_the_values_of_a_two_state_chain() {
-        let mut dqn = Dqn::new(2, 2, small_cfg(), 1);
+    /// Trains a learner with `cfg` on 500 chain transitions (4,000 updates) and checks it
+    /// found the chain's values.
+    fn learn_the_chain(cfg: DqnConfig) -> Dqn {
+        let mut dqn = Dqn::new(2, 2, cfg, 1);
         let mut rng = SimRng::new(2);
         assert_eq!(dqn.train(10), None, "no learning before learning_starts");
         for _ in 0..500 {
@@ -602,6 +603,12 @@ mod tests {
         );
         assert!((qb[0] - 1.0).abs() < 0.05 && qb[1].abs() < 0.05, "{qb:?}");
         assert_eq!(dqn.updates, 4000);
+        dqn
+    }
+
+    #[test]
+    fn learns_the_values_of_a_two_state_chain() {
+        learn_the_chain(small_cfg());
     }
 
     /// Prioritised replay must converge to the same values: the importance-sampling weights
@@ -613,21 +620,7 @@ mod tests {
             priority_beta: 1.0,
             ..small_cfg()
         };
-        let mut dqn = Dqn::new(2, 2, cfg, 1);
-        let mut rng = SimRng::new(2);
-        for _ in 0..500 {
-            dqn.observe(chain_transitions(&mut rng));
-        }
-        for _ in 0..40 {
-            dqn.train(100);
-        }
-        let qa = dqn.q_values(&[1.0, 0.0]);
-        let qb = dqn.q_values(&[0.0, 1.0]);
-        assert!(
-            (qa[0] - 0.1).abs() < 0.05 && (qa[1] - 0.9).abs() < 0.05,
-            "{qa:?}"
-        );
-        assert!((qb[0] - 1.0).abs() < 0.05 && qb[1].abs() < 0.05, "{qb:?}");
+        let dqn = learn_the_chain(cfg);
         let tree = &dqn.priorities.as_ref().expect("prioritised").tree;
         assert!(tree.total() > 0.0 && tree.total().is_finite());
     }
