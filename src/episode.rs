@@ -190,7 +190,7 @@ impl Episode {
                 if self.ticks == 0 {
                     copilot.begin_episode();
                 }
-                copilot.observe_pilot(&self.obs, shown);
+                copilot.observe_pilot(&self.obs, shown, &goal);
                 if let Some(p) = self.pending.take() {
                     let next = copilot.input(&p.next_obs, shown, &goal);
                     copilot.record(p.input, p.action, p.reward, next, false);
@@ -614,6 +614,77 @@ mod tests {
         assert_eq!(a.reward, b.reward + believed);
         // The true goal's shaping is not what was added.
         assert_ne!(t.step.reward.goal_shaping, believed);
+    }
+
+    /// A recurrent copilot's replayed inputs are the ones it acted on: each transition's
+    /// input is the tick's own input followed by a window that ends with that tick, the next
+    /// transition's input is this one's next input, and a new episode's window starts empty.
+    #[test]
+    fn a_recurrent_copilot_stores_the_windows_it_acted_on() {
+        let s = SceneKind::Lander.spec();
+        let r = crate::agent::encoder::Recurrence {
+            hidden: 4,
+            window: 3,
+            stride: 2,
+        };
+        let mut c = Copilot::new(
+            s.obs_dim,
+            s.actions,
+            crate::agent::copilot::PilotInput::OneHot,
+            DqnConfig {
+                hidden: vec![8],
+                learning_starts: 10_000,
+                recurrent: Some(r),
+                ..DqnConfig::default()
+            },
+            1,
+        );
+        let chunk = s.obs_dim + s.actions.len();
+        assert_eq!(c.dqn.input_dim(), chunk * 4);
+        let mut env = make_env(SceneKind::Lander);
+        for (episode, seed) in [(0, 3), (1, 4)] {
+            let mut ep = Episode::begin(env.as_mut(), episode, seed);
+            for k in 0..6 {
+                let assist = Assist {
+                    copilot: &mut c,
+                    alpha: 1.0,
+                    learn: true,
+                    shown: None,
+                };
+                ep.step(env.as_mut(), k % 4, Some(assist));
+            }
+        }
+        // Each episode stored five transitions (the sixth, cut off here, waited for its next
+        // input).
+        assert_eq!(c.dqn.replay_len(), 5 + 5);
+        let t: Vec<_> = (0..c.dqn.replay_len())
+            .map(|i| c.dqn.replay_transition(i).clone())
+            .collect();
+        let part = |v: &[f32], k: usize| v[k * chunk..(k + 1) * chunk].to_vec();
+        for i in 0..4 {
+            assert_eq!(t[i].next_input, t[i + 1].input, "tick {i}");
+        }
+        for (i, tr) in t.iter().take(5).enumerate() {
+            // The window's last entry is the tick itself; the ones before are 2 and 4 ticks
+            // back, zeros before the episode began.
+            assert_eq!(part(&tr.input, 3), part(&tr.input, 0), "tick {i}");
+            let back2 = if i >= 2 {
+                part(&t[i - 2].input, 0)
+            } else {
+                vec![0.0; chunk]
+            };
+            assert_eq!(part(&tr.input, 2), back2, "tick {i}");
+            let back4 = if i >= 4 {
+                part(&t[i - 4].input, 0)
+            } else {
+                vec![0.0; chunk]
+            };
+            assert_eq!(part(&tr.input, 1), back4, "tick {i}");
+        }
+        // The second episode's first input starts from an empty window.
+        let first = &t[5].input;
+        assert!(first[chunk..3 * chunk].iter().all(|&v| v == 0.0));
+        assert_eq!(part(first, 3), part(first, 0));
     }
 
     #[test]

@@ -9,6 +9,7 @@
 
 use crate::agent::adam::{Adam, clip_grad_norm};
 use crate::agent::dqn::{Dqn, DqnConfig};
+use crate::agent::encoder::Recurrence;
 use crate::agent::lstm::Lstm;
 use crate::agent::replay::Transition;
 use crate::sim::hash::{TrajectoryHash, hash_episode};
@@ -83,6 +84,52 @@ pub fn learner() -> u64 {
     h.finish()
 }
 
+/// A recurrent learner (an LSTM of 8 units over a window of 4 inputs of 14, under a
+/// 22-64-64-6 head) trained 200 minibatch steps on 2,000 seeded transitions, then its Q values
+/// on 50 inputs, hashed bit for bit: the encoder's gates use its own exponential and its
+/// passes the network kernels, so native and wasm32 must agree.
+pub fn recurrent_learner() -> u64 {
+    let r = Recurrence {
+        hidden: 8,
+        window: 4,
+        stride: 1,
+    };
+    let dim = r.input_dim(14);
+    let mut dqn = Dqn::new(
+        dim,
+        6,
+        DqnConfig {
+            learning_starts: 100,
+            recurrent: Some(r),
+            ..DqnConfig::default()
+        },
+        5,
+    );
+    let mut rng = SimRng::new(13);
+    let mut input = || {
+        (0..dim)
+            .map(|_| rng.uniform(-1.0, 1.0))
+            .collect::<Vec<f32>>()
+    };
+    for i in 0..2_000u32 {
+        let (a, b) = (input(), input());
+        dqn.observe(Transition {
+            input: a,
+            action: i % 6,
+            reward: (i % 5) as f32 - 2.0,
+            next_input: b,
+            done: i % 40 == 39,
+        });
+    }
+    dqn.train(200);
+    let mut h = TrajectoryHash::default();
+    for _ in 0..50 {
+        let x = input();
+        h.f32s(&dqn.q_values(&x));
+    }
+    h.finish()
+}
+
 /// An LSTM goal decoder (14 inputs, 16 units, 1 output) trained 40 Adam steps by
 /// backpropagation through time on 4 seeded 30-step sequences, then its outputs over a fifth
 /// sequence, hashed bit for bit: its gates use `libm`, so native and wasm32 must agree.
@@ -113,18 +160,20 @@ pub fn goal_decoder() -> u64 {
 
 pub const LEARNER: u64 = 0x27ca21e3e3670426;
 pub const GOAL_DECODER: u64 = 0xc99c88f57797f76e;
+pub const RECURRENT_LEARNER: u64 = 0xeee8dff203ed53e5;
 
 pub const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 pub const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
 pub const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
 
 /// Every golden hash with its name, its value now and the committed one.
-pub fn all() -> [(&'static str, u64, u64); 5] {
+pub fn all() -> [(&'static str, u64, u64); 6] {
     [
         ("PAPER_LANDER", paper_lander(), PAPER_LANDER),
         ("GYM_LANDER_WIND", gym_lander_with_wind(), GYM_LANDER_WIND),
         ("QUADROTOR", quadrotor(), QUADROTOR),
         ("LEARNER", learner(), LEARNER),
         ("GOAL_DECODER", goal_decoder(), GOAL_DECODER),
+        ("RECURRENT_LEARNER", recurrent_learner(), RECURRENT_LEARNER),
     ]
 }

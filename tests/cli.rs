@@ -255,3 +255,56 @@ fn train_copilot_takes_a_bayes_decoder_and_a_warm_start_and_refuses_what_cannot_
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn train_copilot_runs_a_recurrent_copilot_and_refuses_what_it_cannot_do() {
+    let o = sa(&[
+        "train-copilot",
+        "--pilot",
+        "laggy",
+        "--alpha",
+        "0.4",
+        "--episodes",
+        "12",
+        "--recurrent-window",
+        "4",
+        "--recurrent-stride",
+        "2",
+        "--recurrent-hidden",
+        "8",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 12);
+    for (args, says) in [
+        (
+            &["--recurrent-window", "0"][..],
+            "--recurrent-window must be in",
+        ),
+        (
+            &["--recurrent-window", "4", "--recurrent-hidden", "0"],
+            "--recurrent-hidden must be in",
+        ),
+        (
+            &["--recurrent-window", "4", "--save", "x"],
+            "cannot store a recurrent copilot",
+        ),
+        (
+            &[
+                "--recurrent-window",
+                "4",
+                "--decoder",
+                "bayes",
+                "--warm-start",
+            ],
+            "cannot warm-start",
+        ),
+        (&["--recurrent-stride", "2"], "--recurrent-window"),
+    ] {
+        let mut all = vec!["train-copilot", "--pilot", "laggy", "--episodes", "1"];
+        all.extend_from_slice(args);
+        let o = sa(&all);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+}

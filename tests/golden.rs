@@ -4,7 +4,7 @@
 //! constants for `src/golden.rs`.
 
 use shared_autonomy::golden::{
-    self, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAPER_LANDER, QUADROTOR,
+    self, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAPER_LANDER, QUADROTOR, RECURRENT_LEARNER,
 };
 
 #[cfg(target_arch = "wasm32")]
@@ -46,6 +46,15 @@ fn golden_learner() {
 #[test]
 fn golden_goal_decoder() {
     check("goal decoder", golden::goal_decoder(), GOAL_DECODER);
+}
+
+#[test]
+fn golden_recurrent_learner() {
+    check(
+        "recurrent learner",
+        golden::recurrent_learner(),
+        RECURRENT_LEARNER,
+    );
 }
 
 #[test]

@@ -9,6 +9,7 @@
 
 use super::decoder::GoalDecoder;
 use super::dqn::{Dqn, DqnConfig};
+use super::history::History;
 use super::replay::Transition;
 use super::sharing::SharingRule;
 use crate::sim::ActionSpace;
@@ -68,6 +69,8 @@ pub struct Copilot {
     /// Whether a decoded copilot adds the shaping of the goal it believes in to its reward
     /// (see [`Copilot::shaping_goal`]).
     pub shape_decoded: bool,
+    /// A recurrent copilot's window of this episode's past inputs (`DqnConfig::recurrent`).
+    history: Option<History>,
     obs_dim: usize,
 }
 
@@ -79,8 +82,13 @@ impl Copilot {
         cfg: DqnConfig,
         seed: u64,
     ) -> Self {
-        let input_dim = obs_dim + input_mode.width(space.len());
+        let base = obs_dim + input_mode.width(space.len());
+        let history = cfg
+            .recurrent
+            .map(|r| History::new(base, r.window, r.stride));
+        let input_dim = cfg.recurrent.map_or(base, |r| r.input_dim(base));
         Copilot {
+            history,
             dqn: Dqn::new(input_dim, space.len(), cfg, seed),
             space,
             input_mode,
@@ -132,18 +140,28 @@ impl Copilot {
         Ok(())
     }
 
-    /// A new episode: the decoder forgets the last one.
+    /// A new episode: the decoder and the history forget the last one.
     pub fn begin_episode(&mut self) {
         if let Some(d) = self.decoder.as_mut() {
             d.reset();
         }
+        if let Some(h) = self.history.as_mut() {
+            h.clear();
+        }
     }
 
-    /// Shows the decoder the pilot's action on this observation (once per tick, before the
-    /// copilot's input for it is built).
-    pub fn observe_pilot(&mut self, obs: &[f32], pilot: usize) {
+    /// Shows the decoder the pilot's action on this observation, and adds this tick's input
+    /// to a recurrent copilot's history (once per tick, before the copilot's input for it is
+    /// built, so that input's window ends with this tick).
+    pub fn observe_pilot(&mut self, obs: &[f32], pilot: usize, goal: &[f32]) {
         if let Some(d) = self.decoder.as_mut() {
             d.observe(obs, pilot);
+        }
+        if self.history.is_some() {
+            let tick = self.base_input(obs, pilot, goal);
+            if let Some(h) = self.history.as_mut() {
+                h.push(&tick);
+            }
         }
     }
 
@@ -155,8 +173,18 @@ impl Copilot {
 
     /// The network's input for this observation, pilot action and goal (the goal is read
     /// only in [`PilotInput::Goal`] mode; a decoded input holds the decoder's current
-    /// estimate).
+    /// estimate); a recurrent copilot's is followed by its window of past ticks, which ends
+    /// with the last tick [`Copilot::observe_pilot`] saw.
     pub fn input(&self, obs: &[f32], pilot: usize, goal: &[f32]) -> Vec<f32> {
+        let mut v = self.base_input(obs, pilot, goal);
+        if let Some(h) = &self.history {
+            h.write(&mut v);
+        }
+        v
+    }
+
+    /// One tick's input: the observation and what the copilot sees of the pilot.
+    fn base_input(&self, obs: &[f32], pilot: usize, goal: &[f32]) -> Vec<f32> {
         debug_assert_eq!(obs.len(), self.obs_dim);
         let mut v = obs.to_vec();
         match self.input_mode {

@@ -8,6 +8,7 @@
 
 use super::adam::{Adam, clip_grad_norm};
 use super::argmax;
+use super::encoder::{Encoder, Net, Recurrence};
 use super::mlp::{Mlp, Workspace};
 use super::priority::SumTree;
 use super::replay::{Ring, Transition, sample_indices};
@@ -59,6 +60,10 @@ pub struct DqnConfig {
     /// `total_steps`: each sample's loss is weighted by (N P(i))^-beta over the batch's
     /// largest such weight.
     pub priority_beta: f32,
+    /// A recurrent copilot: an LSTM reads a window of past inputs and its hidden state joins
+    /// the current input at the Q network (see `super::encoder`). `None`: the paper's
+    /// feed-forward network on the current input alone.
+    pub recurrent: Option<Recurrence>,
 }
 
 impl Default for DqnConfig {
@@ -110,6 +115,7 @@ impl DqnConfig {
             anchor: 0.0,
             priority_exponent: 0.0,
             priority_beta: 0.4,
+            recurrent: None,
         }
     }
 
@@ -215,6 +221,16 @@ struct Scratch {
     idx: Vec<usize>,
     inputs: Vec<f32>,
     next_inputs: Vec<f32>,
+    /// A recurrent learner's head inputs: for the current inputs, the next ones as the
+    /// online encoder reads them and as the target encoder does.
+    head_inputs: Vec<f32>,
+    head_next: Vec<f32>,
+    head_next_target: Vec<f32>,
+    /// The loss's gradient with respect to the head's input, and its hidden-state part
+    /// (recurrent learners only).
+    d_input: Vec<f32>,
+    d_h: Vec<f32>,
+    head_input: Vec<f32>,
     next_online: Vec<f32>,
     d_out: Vec<f32>,
     grad: Vec<f32>,
@@ -243,6 +259,8 @@ pub struct Dqn {
     pub adam: Adam,
     replay: Ring<Transition>,
     priorities: Option<Priorities>,
+    /// A recurrent learner's encoder (`DqnConfig::recurrent`); `q` is then its head.
+    encoder: Option<Encoder>,
     rng: SimRng,
     /// Environment steps observed.
     pub env_steps: u64,
@@ -254,14 +272,36 @@ pub struct Dqn {
 }
 
 impl Dqn {
+    /// A learner for inputs of `input_dim` values; with `cfg.recurrent`, that is the current
+    /// input and its window (`Recurrence::input_dim`).
     pub fn new(input_dim: usize, n_actions: usize, cfg: DqnConfig, seed: u64) -> Self {
         let mut rng = SimRng::new(seed);
-        let mut sizes = vec![input_dim];
+        let chunk = cfg.recurrent.map(|r| {
+            let chunk = input_dim / (1 + r.window);
+            assert_eq!(
+                r.input_dim(chunk),
+                input_dim,
+                "a recurrent learner's input is the current input and {} past ones",
+                r.window
+            );
+            chunk
+        });
+        let head_in = match (cfg.recurrent, chunk) {
+            (Some(r), Some(c)) => c + r.hidden,
+            _ => input_dim,
+        };
+        let mut sizes = vec![head_in];
         sizes.extend(&cfg.hidden);
         sizes.push(n_actions);
         let q = Mlp::new(&sizes, || rng.unit());
         let adam = Adam::new(q.params().len(), cfg.lr);
+        // Drawn after the head's weights, so a feed-forward learner's stream is unchanged.
+        let encoder = cfg
+            .recurrent
+            .zip(chunk)
+            .map(|(r, c)| Encoder::new(c, r, cfg.lr, || rng.unit()));
         Dqn {
+            encoder,
             target: q.clone(),
             replay: Ring::new(cfg.buffer_size),
             priorities: (cfg.priority_exponent > 0.0).then(|| Priorities {
@@ -281,7 +321,20 @@ impl Dqn {
     }
 
     pub fn input_dim(&self) -> usize {
-        self.q.input_size()
+        match &self.encoder {
+            Some(e) => e.input_dim(),
+            None => self.q.input_size(),
+        }
+    }
+
+    /// Whether this learner reads a window of past inputs (`DqnConfig::recurrent`).
+    pub fn is_recurrent(&self) -> bool {
+        self.encoder.is_some()
+    }
+
+    /// A recurrent learner's online encoder weights.
+    pub fn encoder_params(&self) -> Option<&[f32]> {
+        self.encoder.as_ref().map(|e| e.online.params())
     }
 
     pub fn n_actions(&self) -> usize {
@@ -299,7 +352,22 @@ impl Dqn {
 
     /// Q values of one input.
     pub fn q_values(&mut self, input: &[f32]) -> Vec<f32> {
-        self.q.forward(input, 1, &mut self.single).to_vec()
+        match &mut self.encoder {
+            Some(e) => {
+                let head = &mut self.scratch.head_input;
+                e.head_inputs(Net::Online, input, 1, false, head);
+                self.q.forward(head, 1, &mut self.single).to_vec()
+            }
+            None => self.q.forward(input, 1, &mut self.single).to_vec(),
+        }
+    }
+
+    /// Copies the online networks into the target networks.
+    fn sync_target(&mut self) {
+        self.target.params_mut().copy_from_slice(self.q.params());
+        if let Some(e) = &mut self.encoder {
+            e.target.params_mut().copy_from_slice(e.online.params());
+        }
     }
 
     /// The exploration rate at the current step.
@@ -393,7 +461,7 @@ impl Dqn {
             && self.env_steps > self.cfg.learning_starts as u64
             && self.env_steps.is_multiple_of(self.cfg.target_update.max(1))
         {
-            self.target.params_mut().copy_from_slice(self.q.params());
+            self.sync_target();
         }
     }
 
@@ -424,9 +492,11 @@ impl Dqn {
     fn update(&mut self) -> f32 {
         if self.cfg.lr_end.is_some() {
             self.adam.lr = self.learning_rate();
+            if let Some(e) = &mut self.encoder {
+                e.adam.lr = self.adam.lr;
+            }
         }
         let b = self.cfg.batch_size;
-        let n_act = self.n_actions();
         let s = &mut self.scratch;
         s.is_weights.clear();
         match &self.priorities {
@@ -450,6 +520,56 @@ impl Dqn {
                 }
             }
         }
+        let loss = self.batch_loss_and_grad();
+        let s = &mut self.scratch;
+        let n_head = self.q.params().len();
+        // One norm over the head and the encoder, as if they were one network.
+        let norm = clip_grad_norm(&mut s.grad, self.cfg.grad_clip);
+        let st = &mut self.sums;
+        st.updates += 1;
+        st.sum_grad += f64::from(norm);
+        st.max_grad = st.max_grad.max(norm);
+        st.clipped += u64::from(norm > self.cfg.grad_clip);
+        if self.cfg.anchor > 0.0 {
+            let k = self.cfg.anchor;
+            for ((g, w), w0) in s
+                .grad
+                .iter_mut()
+                .zip(self.q.params())
+                .zip(self.target.params())
+            {
+                *g += k * (w - w0);
+            }
+            if let Some(e) = &self.encoder {
+                for ((g, w), w0) in s.grad[n_head..]
+                    .iter_mut()
+                    .zip(e.online.params())
+                    .zip(e.target.params())
+                {
+                    *g += k * (w - w0);
+                }
+            }
+        }
+        self.adam.step(self.q.params_mut(), &s.grad[..n_head]);
+        if let Some(e) = &mut self.encoder {
+            e.adam.step(e.online.params_mut(), &s.grad[n_head..]);
+        }
+        self.updates += 1;
+        if self.cfg.target_period == TargetPeriod::Updates
+            && self.updates.is_multiple_of(self.cfg.target_update.max(1))
+        {
+            self.sync_target();
+        }
+        loss / b as f32
+    }
+
+    /// The loss of the minibatch in `scratch.idx` (with the importance weights in
+    /// `scratch.is_weights`, if any) and its gradient in `scratch.grad`, head first, then the
+    /// encoder's, before clipping; returns the loss over the batch's size. Moves no weight (prioritised replay's priorities are updated from the batch's TD errors).
+    fn batch_loss_and_grad(&mut self) -> f32 {
+        let b = self.cfg.batch_size;
+        let n_act = self.n_actions();
+        let s = &mut self.scratch;
         s.td.clear();
         s.inputs.clear();
         s.next_inputs.clear();
@@ -458,12 +578,27 @@ impl Dqn {
             s.inputs.extend_from_slice(&t.input);
             s.next_inputs.extend_from_slice(&t.next_input);
         }
+        let (inputs, next_online, next_target) = match &mut self.encoder {
+            None => (&s.inputs, &s.next_inputs, &s.next_inputs),
+            Some(e) => {
+                e.head_inputs(Net::Online, &s.inputs, b, true, &mut s.head_inputs);
+                e.head_inputs(Net::Online, &s.next_inputs, b, false, &mut s.head_next);
+                e.head_inputs(
+                    Net::Target,
+                    &s.next_inputs,
+                    b,
+                    false,
+                    &mut s.head_next_target,
+                );
+                (&s.head_inputs, &s.head_next, &s.head_next_target)
+            }
+        };
         // Double Q-learning: the online network picks the next action, the target values it.
         s.next_online.clear();
         s.next_online
-            .extend_from_slice(self.q.forward(&s.next_inputs, b, &mut s.ws_next));
-        let next_target = self.target.forward(&s.next_inputs, b, &mut s.ws_next);
-        let q = self.q.forward(&s.inputs, b, &mut s.ws);
+            .extend_from_slice(self.q.forward(next_online, b, &mut s.ws_next));
+        let next_target = self.target.forward(next_target, b, &mut s.ws_next);
+        let q = self.q.forward(inputs, b, &mut s.ws);
         s.d_out.clear();
         s.d_out.resize(b * n_act, 0.0);
         let mut loss = 0.0;
@@ -516,32 +651,23 @@ impl Dqn {
                 }
             }
         }
+        let n_head = self.q.params().len();
+        let n_enc = self.encoder.as_ref().map_or(0, |e| e.online.params().len());
         s.grad.clear();
-        s.grad.resize(self.q.params().len(), 0.0);
-        self.q.backward(&s.d_out, &mut s.ws, &mut s.grad);
-        let norm = clip_grad_norm(&mut s.grad, self.cfg.grad_clip);
-        let st = &mut self.sums;
-        st.updates += 1;
-        st.sum_grad += f64::from(norm);
-        st.max_grad = st.max_grad.max(norm);
-        st.clipped += u64::from(norm > self.cfg.grad_clip);
-        if self.cfg.anchor > 0.0 {
-            let k = self.cfg.anchor;
-            for ((g, w), w0) in s
-                .grad
-                .iter_mut()
-                .zip(self.q.params())
-                .zip(self.target.params())
-            {
-                *g += k * (w - w0);
+        s.grad.resize(n_head + n_enc, 0.0);
+        let (head_grad, enc_grad) = s.grad.split_at_mut(n_head);
+        match &mut self.encoder {
+            None => self.q.backward(&s.d_out, &mut s.ws, head_grad),
+            Some(e) => {
+                self.q
+                    .backward_to_input(&s.d_out, &mut s.ws, head_grad, &mut s.d_input);
+                let (c, w) = (e.chunk, e.head_dim());
+                s.d_h.clear();
+                for r in 0..b {
+                    s.d_h.extend_from_slice(&s.d_input[r * w + c..(r + 1) * w]);
+                }
+                e.backward(&s.d_h, enc_grad);
             }
-        }
-        self.adam.step(self.q.params_mut(), &s.grad);
-        self.updates += 1;
-        if self.cfg.target_period == TargetPeriod::Updates
-            && self.updates.is_multiple_of(self.cfg.target_update.max(1))
-        {
-            self.target.params_mut().copy_from_slice(self.q.params());
         }
         loss / b as f32
     }
@@ -808,6 +934,179 @@ mod tests {
             dqn.observe(t.clone());
         }
         assert!((dqn.epsilon() - 0.02).abs() < 1e-6);
+    }
+
+    /// A task only memory solves: an episode shows a cue (+1 or -1) on its first tick and
+    /// blanks after it; on the third tick action 0 pays 1 after +1 and action 1 pays 1 after
+    /// -1. The current input is the same blank in both cases, so a feed-forward learner can
+    /// value both actions at best 0.5; the recurrent learner must carry the cue through its
+    /// encoder (the head's gradient reaching the LSTM through time) to value them 1 and 0.
+    fn cue_episode(dqn: &mut Dqn, cue: f32, rng: &mut SimRng) {
+        use super::super::history::History;
+        let mut history = History::new(2, 3, 1);
+        let chunks = [[cue, 1.0], [0.0, 0.0], [0.0, 0.0]];
+        let input = |h: &mut History, t: usize| {
+            h.push(&chunks[t]);
+            let mut v = chunks[t].to_vec();
+            h.write(&mut v);
+            v
+        };
+        let mut now = input(&mut history, 0);
+        for t in 0..3 {
+            let action = rng.int_inclusive(0, 1) as u32;
+            let done = t == 2;
+            let next = if done {
+                now.clone()
+            } else {
+                input(&mut history, t + 1)
+            };
+            let reward = match (done, cue > 0.0, action) {
+                (true, true, 0) | (true, false, 1) => 1.0,
+                _ => 0.0,
+            };
+            dqn.observe(Transition {
+                input: now.clone(),
+                action,
+                reward,
+                next_input: next.clone(),
+                done,
+            });
+            now = next;
+        }
+    }
+
+    fn decision_input(cue: f32) -> Vec<f32> {
+        // The third tick's input: the blank, then the window (cue, blank, blank).
+        vec![0.0, 0.0, cue, 1.0, 0.0, 0.0, 0.0, 0.0]
+    }
+
+    fn recurrent_cfg() -> DqnConfig {
+        DqnConfig {
+            recurrent: Some(Recurrence {
+                hidden: 8,
+                window: 3,
+                stride: 1,
+            }),
+            ..small_cfg()
+        }
+    }
+
+    #[test]
+    fn a_recurrent_learner_remembers_a_cue_the_current_input_lacks() {
+        let mut dqn = Dqn::new(8, 2, recurrent_cfg(), 3);
+        assert!(dqn.is_recurrent());
+        assert_eq!(dqn.input_dim(), 8);
+        assert_eq!(
+            dqn.q.input_size(),
+            2 + 8,
+            "the head sees the current input and h"
+        );
+        let mut rng = SimRng::new(4);
+        for e in 0..200 {
+            cue_episode(&mut dqn, if e % 2 == 0 { 1.0 } else { -1.0 }, &mut rng);
+        }
+        for _ in 0..40 {
+            dqn.train(100);
+        }
+        let plus = dqn.q_values(&decision_input(1.0));
+        let minus = dqn.q_values(&decision_input(-1.0));
+        assert!(
+            (plus[0] - 1.0).abs() < 0.15 && plus[1].abs() < 0.15,
+            "after +1: {plus:?}"
+        );
+        assert!(
+            (minus[1] - 1.0).abs() < 0.15 && minus[0].abs() < 0.15,
+            "after -1: {minus:?}"
+        );
+        // The first tick sees the cue itself; its value is gamma times the best payoff.
+        let first = dqn.q_values(&[1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]);
+        assert!(first.iter().all(|q| (q - 0.81).abs() < 0.15), "{first:?}");
+    }
+
+    #[test]
+    fn a_recurrent_learner_trains_the_same_in_slices() {
+        let run = |slices: &[usize]| {
+            let mut dqn = Dqn::new(8, 2, recurrent_cfg(), 7);
+            let mut rng = SimRng::new(3);
+            for e in 0..60 {
+                cue_episode(&mut dqn, if e % 3 == 0 { 1.0 } else { -1.0 }, &mut rng);
+            }
+            for &k in slices {
+                dqn.train(k);
+            }
+            (
+                dqn.q.params().to_vec(),
+                dqn.encoder_params().unwrap().to_vec(),
+            )
+        };
+        let (head, encoder) = run(&[60]);
+        assert_eq!((head.clone(), encoder.clone()), run(&[1, 29, 30]));
+        let fresh = Dqn::new(8, 2, recurrent_cfg(), 7);
+        assert_ne!(
+            encoder,
+            fresh.encoder_params().unwrap(),
+            "the encoder learned"
+        );
+    }
+
+    /// The minibatch gradient that reaches the encoder (through the head's input, then back
+    /// through time) against finite differences of the same minibatch's loss, for every
+    /// encoder weight; the targets stay fixed, as in the update itself.
+    #[test]
+    fn a_recurrent_learners_encoder_gradient_matches_finite_differences() {
+        let mut dqn = Dqn::new(8, 2, recurrent_cfg(), 11);
+        let mut rng = SimRng::new(12);
+        for e in 0..40 {
+            cue_episode(&mut dqn, if e % 2 == 0 { 1.0 } else { -1.0 }, &mut rng);
+        }
+        // Some learning first, so the head's weights carry gradient to every encoder unit.
+        dqn.train(200);
+        sample_indices(dqn.replay_len(), 32, &mut rng, &mut dqn.scratch.idx);
+        dqn.scratch.is_weights.clear();
+        dqn.batch_loss_and_grad();
+        let n_head = dqn.q.params().len();
+        let grad = dqn.scratch.grad[n_head..].to_vec();
+        let scale = grad.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+        assert!(scale > 0.0, "the encoder gets a gradient");
+        // A ReLU of the head that turns on or off within +-eps bends the loss: such weights
+        // are skipped (detected by the second difference), as in the MLP's own check.
+        let eps = 3e-3;
+        let (mut checked, mut moved) = (0, 0);
+        for (i, &g) in grad.iter().enumerate() {
+            let p0 = dqn.encoder.as_ref().unwrap().online.params()[i];
+            let mut at = |v: f32| {
+                dqn.encoder.as_mut().unwrap().online.params_mut()[i] = v;
+                dqn.batch_loss_and_grad()
+            };
+            let (up, down, here) = (at(p0 + eps), at(p0 - eps), at(p0));
+            moved += usize::from(g != 0.0);
+            if (up - 2.0 * here + down).abs() > 1e-6 {
+                continue;
+            }
+            let numeric = (up - down) / (2.0 * eps);
+            assert!(
+                (numeric - g).abs() <= 0.02 * scale + 2e-5,
+                "encoder weight {i}: backprop {g} against finite differences {numeric}"
+            );
+            checked += 1;
+        }
+        // The read-out (the last 9 weights) is unused and gets none.
+        assert!(grad[grad.len() - 9..].iter().all(|&g| g == 0.0));
+        assert!(moved >= grad.len() / 2, "{moved} weights had a gradient");
+        assert!(
+            checked >= grad.len() * 9 / 10,
+            "{checked} of {} checked",
+            grad.len()
+        );
+    }
+
+    /// Turning recurrence on draws the encoder's weights after the head's: the head starts
+    /// from the same weights as a feed-forward learner of the same head size.
+    #[test]
+    fn a_recurrent_learners_head_starts_as_a_feed_forward_one() {
+        let rec = Dqn::new(8, 2, recurrent_cfg(), 9);
+        let ff = Dqn::new(10, 2, small_cfg(), 9);
+        assert_eq!(rec.q.params(), ff.q.params());
     }
 
     #[test]

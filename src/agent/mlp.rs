@@ -162,6 +162,38 @@ impl Mlp {
             input_grad(dy, x, &ws.wt, batch, n_in, n_out, dx);
         }
     }
+
+    /// [`Mlp::backward`], and the loss's gradient with respect to the network's input,
+    /// written to `d_input` (`batch x input`): what an encoder feeding this network's input
+    /// backpropagates from.
+    pub fn backward_to_input(
+        &self,
+        d_out: &[f32],
+        ws: &mut Workspace,
+        grad: &mut [f32],
+        d_input: &mut Vec<f32>,
+    ) {
+        self.backward(d_out, ws, grad);
+        let (n_in, n_out) = (self.sizes[0], self.sizes[1]);
+        let batch = ws.batch;
+        // The gradient with respect to the first layer's output (before its ReLU's mask,
+        // which `backward` applied when it went on to the layer below).
+        let dy: &[f32] = if self.sizes.len() == 2 {
+            d_out
+        } else {
+            &ws.grads[1]
+        };
+        let (w_off, b_off) = self.layer_offsets(0);
+        let w = &self.params[w_off..b_off];
+        d_input.clear();
+        d_input.resize(batch * n_in, 0.0);
+        for r in 0..batch {
+            let dyr = &dy[r * n_out..(r + 1) * n_out];
+            for (i, row) in w.chunks_exact(n_out).enumerate() {
+                d_input[r * n_in + i] = row.iter().zip(dyr).map(|(a, b)| a * b).sum();
+            }
+        }
+    }
 }
 
 fn param_count(sizes: &[usize]) -> usize {
@@ -237,6 +269,41 @@ mod tests {
             checked += 1;
         }
         assert!(checked > m.params().len() * 9 / 10, "checked {checked}");
+    }
+
+    #[test]
+    fn input_gradients_match_finite_differences() {
+        let m = net(&[4, 6, 3], 3);
+        let mut rng = SimRng::new(4);
+        let batch = 2;
+        let x: Vec<f32> = (0..batch * 4).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let c: Vec<f32> = (0..batch * 3).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let loss = |x: &[f32]| -> f64 {
+            let mut ws = Workspace::default();
+            let y = m.forward(x, batch, &mut ws);
+            y.iter()
+                .zip(&c)
+                .map(|(a, b)| f64::from(*a) * f64::from(*b))
+                .sum()
+        };
+        let mut ws = Workspace::default();
+        m.forward(&x, batch, &mut ws);
+        let mut grad = vec![0.0; m.params().len()];
+        let mut dx = Vec::new();
+        m.backward_to_input(&c, &mut ws, &mut grad, &mut dx);
+        assert_eq!(dx.len(), x.len());
+        for i in 0..x.len() {
+            let eps = 1e-3;
+            let (mut up, mut down) = (x.clone(), x.clone());
+            up[i] += eps;
+            down[i] -= eps;
+            let numeric = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
+            assert!(
+                (numeric - f64::from(dx[i])).abs() <= 1e-3,
+                "input {i}: backprop {} against finite differences {numeric}",
+                dx[i]
+            );
+        }
     }
 
     #[test]

@@ -7,6 +7,8 @@ pub mod adam;
 pub mod copilot;
 pub mod decoder;
 pub mod dqn;
+pub mod encoder;
+pub mod history;
 mod kernels;
 pub mod lstm;
 pub mod mlp;

@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 
 use shared_autonomy::agent::copilot::{Copilot, PilotInput};
 use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
+use shared_autonomy::agent::encoder::Recurrence;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
@@ -119,6 +120,18 @@ pub struct LearnerArgs {
     /// step budget).
     #[arg(long)]
     pub priority_beta: Option<f32>,
+    /// A recurrent copilot: an LSTM reads the last N ticks' inputs (observation and pilot
+    /// embedding) and its hidden state joins the current input at the Q network, so the
+    /// pilot's past inputs count. Off by default (the paper's feed-forward copilot).
+    #[arg(long, value_name = "N")]
+    pub recurrent_window: Option<usize>,
+    /// The recurrent copilot's LSTM units (default 16).
+    #[arg(long, value_name = "UNITS", requires = "recurrent_window")]
+    pub recurrent_hidden: Option<usize>,
+    /// Ticks between two inputs of the recurrent copilot's window (default 1), so that a
+    /// window of N covers N x STRIDE ticks.
+    #[arg(long, value_name = "STRIDE", requires = "recurrent_window")]
+    pub recurrent_stride: Option<usize>,
 }
 
 impl LearnerArgs {
@@ -178,6 +191,24 @@ impl LearnerArgs {
             }
             cfg.priority_beta = v;
         }
+        if let Some(window) = self.recurrent_window {
+            let hidden = self.recurrent_hidden.unwrap_or(16);
+            let stride = self.recurrent_stride.unwrap_or(1);
+            if !(1..=64).contains(&window) {
+                bail!("--recurrent-window must be in 1..=64, got {window}");
+            }
+            if !(1..=256).contains(&hidden) {
+                bail!("--recurrent-hidden must be in 1..=256, got {hidden}");
+            }
+            if !(1..=50).contains(&stride) {
+                bail!("--recurrent-stride must be in 1..=50, got {stride}");
+            }
+            cfg.recurrent = Some(Recurrence {
+                hidden,
+                window,
+                stride,
+            });
+        }
         if let Some(v) = self.buffer {
             if !(cfg.batch_size..=10_000_000).contains(&v) {
                 bail!("--buffer must be in {}..=10000000, got {v}", cfg.batch_size);
@@ -233,6 +264,18 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         DqnConfig::for_preset(preset)
     };
     let cfg = learner.apply(base)?;
+    if cfg.recurrent.is_some() {
+        if warm_start {
+            bail!(
+                "--recurrent-window cannot warm-start: the optimal pilot's network has no encoder to start it from"
+            );
+        }
+        if save.is_some() {
+            bail!(
+                "--save cannot store a recurrent copilot yet: the weights format has no place for its encoder"
+            );
+        }
+    }
     let mut copilot = if no_pilot_input {
         if decoder != DecoderKind::Raw || warm_start {
             bail!("--no-pilot-input trains the solo copilot: it takes no decoder or warm start");
