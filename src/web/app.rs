@@ -17,7 +17,7 @@ use super::gpu::{self, Gpu};
 use super::{now, window};
 use crate::episode::EpisodeRecord;
 use crate::game::{Game, Keys};
-use crate::render::{Camera, Exhaust, draw_belief, draw_through};
+use crate::render::{Camera, Exhaust, Frame, draw_belief, draw_through};
 
 /// Milliseconds of training per frame at most: with the frame's own work this stays well
 /// under the 20 ms frame target.
@@ -58,10 +58,33 @@ pub struct FrameStats {
     /// Work time of frames that trained.
     training_work: Vec<f64>,
     first_frame_ms: Option<f64>,
+    /// Frames counted so far, and the slowest one's number and its time in each phase (see
+    /// [`Phases`]): what to read when a frame goes over budget.
+    count: u64,
+    slowest: Option<(u64, f64, Phases)>,
+}
+
+/// Where one frame's time went, in milliseconds.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct Phases {
+    /// Fitting the canvas and the driver's work before the game.
+    pub setup: f64,
+    /// The game's ticks, the copilot and the training slices.
+    pub game: f64,
+    /// Building the draw list.
+    pub draw: f64,
+    /// Handing it to the GPU.
+    pub present: f64,
+    /// The driver's work after the frame and the HUD.
+    pub hud: f64,
 }
 
 impl FrameStats {
-    fn push(&mut self, work: f64, interval: f64, trained: bool) {
+    fn push(&mut self, work: f64, interval: f64, trained: bool, phases: Phases) {
+        if self.slowest.is_none_or(|(_, w, _)| work > w) {
+            self.slowest = Some((self.count, work, phases));
+        }
+        self.count += 1;
         // A bounded window: the last 20,000 frames.
         if self.work.len() >= 20_000 {
             self.work.drain(..10_000);
@@ -116,6 +139,11 @@ impl FrameStats {
             "training_work_p99_ms": pct(&self.training_work, 0.99),
             "training_work_max_ms": max(&self.training_work),
             "first_frame_ms": self.first_frame_ms,
+            "slowest_frame": self.slowest.map(|(n, w, p)| serde_json::json!({
+                "index": n,
+                "work_ms": w,
+                "phases_ms": p,
+            })),
         })
         .to_string()
     }
@@ -175,6 +203,21 @@ impl App {
         }
     }
 
+    /// Configures the canvas's surface and draws the scene once, before the frame loop
+    /// starts: the first configuration and the driver's first use of each pipeline then
+    /// happen while the page is still loading, not in the first frame of play (measured in
+    /// the browser test: before this, the slowest frame was always the first, 16-87 ms on
+    /// SwiftShader, most of it in those two). Nothing ticks and no statistic counts it.
+    pub fn warm_up(&mut self) {
+        let c = &mut self.ctx;
+        c.gpu.fit(&c.canvas);
+        let view = c.game.env().view();
+        let drawn = draw_list(c, &view, self.driver.shows_belief());
+        if c.gpu.present(&drawn).is_ok() {
+            c.presented += 1;
+        }
+    }
+
     /// Whether held keys count now.
     pub fn playing(&self) -> bool {
         self.driver.playing()
@@ -190,6 +233,14 @@ impl App {
         c.last_time = Some(t);
         c.gpu.fit(&c.canvas);
         self.driver.before_frame(c);
+        let mut phases = Phases::default();
+        let mut mark = start;
+        let mut lap = |into: &mut f64| {
+            let t = now();
+            *into = t - mark;
+            mark = t;
+        };
+        lap(&mut phases.setup);
         let playing = self.driver.playing();
         let mut trained = false;
         let mut report = if playing || c.game.training().pending > 0 {
@@ -215,19 +266,18 @@ impl App {
             }
             report = c.game.frame(0.0, c.keys, UPDATES_PER_CHUNK);
         }
+        lap(&mut phases.game);
         let view = c.game.env().view();
         if ticked {
             c.exhaust.update(&view, dt as f32);
         }
-        let (w, h) = c.gpu.size();
-        let mut drawn = draw_through(c.camera, &view, Some(&c.exhaust), w, h);
-        if let Some(belief) = c.game.belief().filter(|_| self.driver.shows_belief()) {
-            draw_belief(&mut drawn, &view, &belief, w, h);
-        }
+        let drawn = draw_list(c, &view, self.driver.shows_belief());
+        lap(&mut phases.draw);
         match c.gpu.present(&drawn) {
             Ok(()) => c.presented += 1,
             Err(why) => c.skipped = why,
         }
+        lap(&mut phases.present);
         self.driver.after_frame(c);
         if c.hud_countdown == 0 {
             super::hud::show(&c.game, c.alpha_now, c.overrode, &c.gpu.backend);
@@ -238,7 +288,8 @@ impl App {
         if c.stats.first_frame_ms.is_none() {
             c.stats.first_frame_ms = Some(now());
         }
-        c.stats.push(now() - start, dt * 1000.0, trained);
+        lap(&mut phases.hud);
+        c.stats.push(now() - start, dt * 1000.0, trained, phases);
     }
 
     fn state_json(&self) -> String {
@@ -265,9 +316,21 @@ impl App {
     }
 }
 
-/// Runs `app` on `requestAnimationFrame` until the page closes; a hidden tab pauses (no
-/// ticks, and no catch-up when it comes back).
+/// What a frame draws of `view`: the scene through the camera, and the copilot's belief
+/// where the driver shows it.
+fn draw_list(c: &Ctx, view: &crate::sim::SceneView, belief: bool) -> Frame {
+    let (w, h) = c.gpu.size();
+    let mut drawn = draw_through(c.camera, view, Some(&c.exhaust), w, h);
+    if let Some(b) = c.game.belief().filter(|_| belief) {
+        draw_belief(&mut drawn, view, &b, w, h);
+    }
+    drawn
+}
+
+/// Runs `app` on `requestAnimationFrame` until the page closes (after [`App::warm_up`]); a
+/// hidden tab pauses (no ticks, and no catch-up when it comes back).
 pub fn start_loop(app: Rc<RefCell<App>>) {
+    app.borrow_mut().warm_up();
     type FrameCallback = Rc<RefCell<Option<Closure<dyn FnMut(f64)>>>>;
     let f: FrameCallback = Rc::new(RefCell::new(None));
     let g = f.clone();

@@ -26,6 +26,14 @@ const BACKENDS = [
 const state = (page) => page.evaluate(() => JSON.parse(window.saState()));
 
 /// A PNG screenshot's RGBA pixels, decoded by the browser: { width, height, data }.
+// The slowest frame's number and where its time went, as the page measured it.
+function slowest(stats) {
+  const f = stats.slowest_frame;
+  if (!f) return 'no frame';
+  const p = Object.entries(f.phases_ms).map(([k, v]) => `${k} ${v.toFixed(1)}`).join(', ');
+  return `slowest frame #${f.index} ${f.work_ms.toFixed(1)} ms (${p})`;
+}
+
 async function decodePng(browser, png) {
   const p = await browser.newPage();
   const r = await p.evaluate(async (b64) => {
@@ -139,7 +147,7 @@ async function runBackend(backend, base, figures) {
     figures[backend.name] = stats;
     console.log(`  frames ${stats.frames}: work p50 ${stats.work_p50_ms.toFixed(2)} ms, p99 ${stats.work_p99_ms.toFixed(2)} ms, max ${stats.work_max_ms.toFixed(2)} ms; ` +
       `while training (${stats.training_frames} frames) p50 ${stats.training_work_p50_ms.toFixed(2)} ms, p99 ${stats.training_work_p99_ms.toFixed(2)} ms, max ${stats.training_work_max_ms.toFixed(2)} ms; ` +
-      `interval p50 ${stats.interval_p50_ms.toFixed(1)} ms, p99 ${stats.interval_p99_ms.toFixed(1)} ms; first frame at ${stats.first_frame_ms.toFixed(0)} ms`);
+      `interval p50 ${stats.interval_p50_ms.toFixed(1)} ms, p99 ${stats.interval_p99_ms.toFixed(1)} ms; first frame at ${stats.first_frame_ms.toFixed(0)} ms; ${slowest(stats)}`);
 
     // 4. Export gives files the native CLI loads.
     const dir = await mkdtemp(join(tmpdir(), 'sa-export-'));
@@ -193,7 +201,7 @@ async function runBackend(backend, base, figures) {
     check(belief.length === 9 && top > 1 / 9 + 0.05, `the belief covers the nine pads and has moved (largest ${top.toFixed(3)})`);
     check(/Bayesian/.test(await page.textContent('#hud-copilot')), 'the HUD names the decoded copilot');
     const ds = JSON.parse(await page.evaluate(() => window.saFrameStats()));
-    console.log(`  decoder=bayes, ${ds.frames} frames: work p50 ${ds.work_p50_ms.toFixed(2)} ms, p99 ${ds.work_p99_ms.toFixed(2)} ms, max ${ds.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
+    console.log(`  decoder=bayes, ${ds.frames} frames: work p50 ${ds.work_p50_ms.toFixed(2)} ms, p99 ${ds.work_p99_ms.toFixed(2)} ms, max ${ds.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(ds)}`);
     await page.close();
 
     // 9b. The LSTM decoder: one estimate of the pad's x, drawn as the belief, its frames
@@ -207,7 +215,7 @@ async function runBackend(backend, base, figures) {
       `the LSTM's estimate of the pad is one finite x (got ${JSON.stringify(s.belief)})`);
     check(/LSTM/.test(await page.textContent('#hud-copilot')), 'the HUD names the LSTM-decoded copilot');
     const ls = JSON.parse(await page.evaluate(() => window.saFrameStats()));
-    console.log(`  decoder=lstm, ${ls.frames} frames: work p50 ${ls.work_p50_ms.toFixed(2)} ms, p99 ${ls.work_p99_ms.toFixed(2)} ms, max ${ls.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
+    console.log(`  decoder=lstm, ${ls.frames} frames: work p50 ${ls.work_p50_ms.toFixed(2)} ms, p99 ${ls.work_p99_ms.toFixed(2)} ms, max ${ls.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(ls)}`);
     figures[`decoders_${backend.name}`] = { bayes: ds, lstm: ls };
     await page.close();
     const badDecoder = await browser.newPage();
