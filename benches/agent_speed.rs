@@ -1,6 +1,9 @@
 //! Minibatch gradient steps per second of the double-DQN update (batch 32, 14-64-64-6, one
 //! core), next to PyTorch on one CPU thread doing the same update in the same run.
 //!
+//! Then the recurrent copilot's update (`--recurrent-window 8`, 16 LSTM units) as a ratio to
+//! the feed-forward one, measured in the same run.
+//!
 //! `cargo bench --bench agent_speed`. PyTorch is looked for at `$TORCH_PYTHON`, then
 //! `.venv/bin/python`; without it only our figure is printed.
 
@@ -60,4 +63,17 @@ fn main() {
         }
         Err(e) => println!("PyTorch not measured ({e})"),
     }
+    let r = shared_autonomy::agent::encoder::Recurrence {
+        hidden: 16,
+        window: 8,
+        stride: 1,
+    };
+    let mut recurrent = speed::update_bench_learner(Some(r));
+    let rec = speed::update_rate(&mut recurrent, &now, 3.0);
+    let ff = speed::update_rate(&mut dqn, &now, 3.0);
+    println!("recurrent update (LSTM 16 over 8 inputs):      {rec:>10.0} steps/s");
+    println!(
+        "ratio feed-forward / recurrent:                {:>10.1}x (same run)",
+        ff / rec
+    );
 }

@@ -6,6 +6,7 @@
 //! work is seeded and identical on every platform.
 
 use crate::agent::dqn::{Dqn, DqnConfig};
+use crate::agent::encoder::Recurrence;
 use crate::agent::replay::Transition;
 use crate::sim::Env;
 use crate::sim::rng::SimRng;
@@ -35,11 +36,22 @@ pub fn sim_rate(env: &mut dyn Env, seed: u64, now: &dyn Fn() -> f64, seconds: f6
 /// A double DQN with the lander copilot's sizes (14 inputs, 64-64, 6 actions, batch 32) and a
 /// replay memory of 50,000 random transitions, warmed up.
 pub fn update_bench_dqn() -> Dqn {
-    let mut dqn = Dqn::new(14, 6, DqnConfig::default(), 0);
+    update_bench_learner(None)
+}
+
+/// The same, recurrent (`recurrent`'s window of past inputs, each of 14, beside the current
+/// one); `None` is [`update_bench_dqn`].
+pub fn update_bench_learner(recurrent: Option<Recurrence>) -> Dqn {
+    let dim = recurrent.map_or(14, |r| r.input_dim(14));
+    let cfg = DqnConfig {
+        recurrent,
+        ..DqnConfig::default()
+    };
+    let mut dqn = Dqn::new(dim, 6, cfg, 0);
     let mut rng = SimRng::new(1);
     for _ in 0..50_000 {
-        let input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
-        let next_input: Vec<f32> = (0..14).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let input: Vec<f32> = (0..dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let next_input: Vec<f32> = (0..dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
         dqn.observe(Transition {
             input,
             action: rng.int_inclusive(0, 5) as u32,
