@@ -410,6 +410,11 @@ mod tests {
     }
 
     fn copilot() -> Copilot {
+        copilot_with(None)
+    }
+
+    /// A small one-hot lander copilot that never trains, recurrent if asked.
+    fn copilot_with(recurrent: Option<crate::agent::encoder::Recurrence>) -> Copilot {
         let s = SceneKind::Lander.spec();
         Copilot::new(
             s.obs_dim,
@@ -418,6 +423,7 @@ mod tests {
             DqnConfig {
                 hidden: vec![8],
                 learning_starts: 10_000,
+                recurrent,
                 ..DqnConfig::default()
             },
             1,
@@ -627,18 +633,7 @@ mod tests {
             window: 3,
             stride: 2,
         };
-        let mut c = Copilot::new(
-            s.obs_dim,
-            s.actions,
-            crate::agent::copilot::PilotInput::OneHot,
-            DqnConfig {
-                hidden: vec![8],
-                learning_starts: 10_000,
-                recurrent: Some(r),
-                ..DqnConfig::default()
-            },
-            1,
-        );
+        let mut c = copilot_with(Some(r));
         let chunk = s.obs_dim + s.actions.len();
         assert_eq!(c.dqn.input_dim(), chunk * 4);
         let mut env = make_env(SceneKind::Lander);

@@ -50,7 +50,7 @@ pub fn quadrotor() -> u64 {
 /// its Q values on 50 inputs, hashed bit for bit: the network kernels (AVX2 natively,
 /// simd128 on wasm32, scalar elsewhere) must agree to the last bit.
 pub fn learner() -> u64 {
-    let mut dqn = Dqn::new(
+    let dqn = Dqn::new(
         14,
         6,
         DqnConfig {
@@ -59,29 +59,7 @@ pub fn learner() -> u64 {
         },
         3,
     );
-    let mut rng = SimRng::new(11);
-    let mut input = || {
-        (0..14)
-            .map(|_| rng.uniform(-1.0, 1.0))
-            .collect::<Vec<f32>>()
-    };
-    for i in 0..2_000u32 {
-        let (a, b) = (input(), input());
-        dqn.observe(Transition {
-            input: a,
-            action: i % 6,
-            reward: (i % 7) as f32 - 3.0,
-            next_input: b,
-            done: i % 50 == 49,
-        });
-    }
-    dqn.train(300);
-    let mut h = TrajectoryHash::default();
-    for _ in 0..50 {
-        let x = input();
-        h.f32s(&dqn.q_values(&x));
-    }
-    h.finish()
+    trained_hash(dqn, 11, (7, 3.0), 50, 300)
 }
 
 /// A recurrent learner (an LSTM of 8 units over a window of 4 inputs of 14, under a
@@ -94,9 +72,8 @@ pub fn recurrent_learner() -> u64 {
         window: 4,
         stride: 1,
     };
-    let dim = r.input_dim(14);
-    let mut dqn = Dqn::new(
-        dim,
+    let dqn = Dqn::new(
+        r.input_dim(14),
         6,
         DqnConfig {
             learning_starts: 100,
@@ -105,7 +82,15 @@ pub fn recurrent_learner() -> u64 {
         },
         5,
     );
-    let mut rng = SimRng::new(13);
+    trained_hash(dqn, 13, (5, 2.0), 40, 200)
+}
+
+/// Feeds `dqn` 2,000 transitions of uniform inputs from seed `data` (action `i % 6`, reward
+/// `(i % m) - offset` for `rewards = (m, offset)`, an episode end every `episode` steps),
+/// runs `updates` minibatch updates and hashes its Q values on 50 further inputs.
+fn trained_hash(mut dqn: Dqn, data: u64, rewards: (u32, f32), episode: u32, updates: usize) -> u64 {
+    let dim = dqn.input_dim();
+    let mut rng = SimRng::new(data);
     let mut input = || {
         (0..dim)
             .map(|_| rng.uniform(-1.0, 1.0))
@@ -116,12 +101,12 @@ pub fn recurrent_learner() -> u64 {
         dqn.observe(Transition {
             input: a,
             action: i % 6,
-            reward: (i % 5) as f32 - 2.0,
+            reward: (i % rewards.0) as f32 - rewards.1,
             next_input: b,
-            done: i % 40 == 39,
+            done: i % episode == episode - 1,
         });
     }
-    dqn.train(200);
+    dqn.train(updates);
     let mut h = TrajectoryHash::default();
     for _ in 0..50 {
         let x = input();

@@ -290,7 +290,6 @@ fn backward_batch(
     assert_eq!(grad.len(), lstm.params().len());
     let p = lstm.params();
     let [w_ih, w_hh, b_ih, b_hh] = lstm.cell_offsets();
-    let _ = w_ih;
     // `input_grad` masks by its `x > 0` (a ReLU's); the hidden state has no ReLU.
     work.ones.clear();
     work.ones.resize(batch * h, 1.0);

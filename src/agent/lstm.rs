@@ -36,7 +36,7 @@ pub struct LstmState {
     pub c: Vec<f32>,
 }
 
-pub(super) fn sigmoid(x: f32) -> f32 {
+fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + libm::expf(-x))
 }
 
@@ -69,10 +69,9 @@ fn layout(i: usize, h: usize, o: usize) -> Layout {
     }
 }
 
-/// What a forward pass over a sequence keeps for the backward pass (reused between passes,
-/// so an encoder allocates nothing once its tapes have grown).
-#[derive(Clone, Debug, Default)]
-pub struct Tape {
+/// What a forward pass over a sequence keeps for the backward pass.
+#[derive(Default)]
+struct Tape {
     /// Per step: gates i, f, g, o (4H), cell c (H), tanh(c) (H), hidden h (H).
     gates: Vec<f32>,
     cells: Vec<f32>,
@@ -244,14 +243,20 @@ impl Lstm {
             return 0.0;
         }
         let l = layout(i_n, h_n, o_n);
+        let p = &self.params;
         let mut tape = Tape::default();
         self.forward(xs, &mut tape);
         let n = (t_n * o_n) as f32;
         let mut loss = 0.0f32;
-        let outputs = std::mem::take(&mut tape.outputs);
-        self.backprop(xs, &tape, grad, |t, h_t, dh, grad, p| {
+        let (mut dh_next, mut dc_next) = (vec![0.0f32; h_n], vec![0.0f32; h_n]);
+        let mut dz = vec![0.0f32; 4 * h_n];
+        let mut dh = vec![0.0f32; h_n];
+        for t in (0..t_n).rev() {
+            let h_t = &tape.hiddens[t * h_n..(t + 1) * h_n];
+            // Read-out.
+            dh.copy_from_slice(&dh_next);
             for k in 0..o_n {
-                let e = outputs[t * o_n + k] - targets[t * o_n + k];
+                let e = tape.outputs[t * o_n + k] - targets[t * o_n + k];
                 loss += e * e;
                 let dy = 2.0 * e / n;
                 grad[l.b_out + k] += dy;
@@ -260,58 +265,6 @@ impl Lstm {
                     dh[j] += dy * p[l.w_out + k * h_n + j];
                 }
             }
-        });
-        loss / n
-    }
-
-    /// The hidden state after the last step of `xs` (`T x input`, from the zero state),
-    /// keeping in `tape` what [`Lstm::backward_final`] needs: the LSTM as an encoder of a
-    /// window of inputs, its read-out unused.
-    pub fn encode<'t>(&self, xs: &[f32], tape: &'t mut Tape) -> &'t [f32] {
-        assert_eq!(xs.len() % self.input, 0, "a whole number of steps");
-        let t_n = xs.len() / self.input;
-        assert!(t_n > 0, "an encoding needs one step");
-        self.forward(xs, tape);
-        &tape.hiddens[(t_n - 1) * self.hidden..t_n * self.hidden]
-    }
-
-    /// Backpropagation through time for the last [`Lstm::encode`] of `xs` on `tape`, given
-    /// the loss's gradient with respect to the final hidden state: adds the cell's parameter
-    /// gradients into `grad` (the read-out's entries are left as they are).
-    pub fn backward_final(&self, xs: &[f32], tape: &Tape, d_h: &[f32], grad: &mut [f32]) {
-        assert_eq!(d_h.len(), self.hidden);
-        assert_eq!(grad.len(), self.params.len());
-        let last = xs.len() / self.input - 1;
-        self.backprop(xs, tape, grad, |t, _, dh, _, _| {
-            if t == last {
-                for (a, b) in dh.iter_mut().zip(d_h) {
-                    *a += b;
-                }
-            }
-        });
-    }
-
-    /// Backpropagation through time over a forward pass on `tape`. At each step, from the
-    /// last back, `at_step(t, h_t, dh, grad, params)` adds the loss's own gradient with
-    /// respect to `h_t` into `dh` (which holds what flows back from later steps).
-    fn backprop(
-        &self,
-        xs: &[f32],
-        tape: &Tape,
-        grad: &mut [f32],
-        mut at_step: impl FnMut(usize, &[f32], &mut [f32], &mut [f32], &[f32]),
-    ) {
-        let (i_n, h_n, o_n) = (self.input, self.hidden, self.output);
-        let t_n = xs.len() / i_n;
-        let l = layout(i_n, h_n, o_n);
-        let p = &self.params;
-        let (mut dh_next, mut dc_next) = (vec![0.0f32; h_n], vec![0.0f32; h_n]);
-        let mut dz = vec![0.0f32; 4 * h_n];
-        let mut dh = vec![0.0f32; h_n];
-        for t in (0..t_n).rev() {
-            let h_t = &tape.hiddens[t * h_n..(t + 1) * h_n];
-            dh.copy_from_slice(&dh_next);
-            at_step(t, h_t, &mut dh, grad, p);
             // The cell.
             let g = &tape.gates[t * 4 * h_n..(t + 1) * 4 * h_n];
             let tc = &tape.tanh_c[t * h_n..(t + 1) * h_n];
@@ -348,6 +301,7 @@ impl Lstm {
                 }
             }
         }
+        loss / n
     }
 }
 
@@ -387,46 +341,6 @@ mod tests {
             let up = lstm.loss_and_grad(&xs, &ys, &mut scratch);
             lstm.params_mut()[i] = p0 - eps;
             let down = lstm.loss_and_grad(&xs, &ys, &mut scratch);
-            lstm.params_mut()[i] = p0;
-            let numeric = (up - down) / (2.0 * eps);
-            assert!(
-                (numeric - g).abs() <= 0.02 * scale + 2e-4,
-                "parameter {i}: backprop {g} against finite differences {numeric}"
-            );
-        }
-    }
-
-    /// The encoder's backward pass, checked the same way: the loss is a fixed linear
-    /// function of the final hidden state, so only what flows back through time from the last
-    /// step is tested. The read-out gets no gradient.
-    #[test]
-    fn encoder_gradients_match_finite_differences_through_time() {
-        let mut lstm = net(7);
-        let (xs, _) = sequence(8, 6);
-        let c = [0.7f32, -1.3, 0.4, 1.1];
-        let loss = |lstm: &Lstm| -> f32 {
-            let mut tape = Tape::default();
-            let h = lstm.encode(&xs, &mut tape);
-            h.iter().zip(&c).map(|(a, b)| a * b).sum()
-        };
-        let mut tape = Tape::default();
-        lstm.encode(&xs, &mut tape);
-        let mut grad = vec![0.0; lstm.params().len()];
-        lstm.backward_final(&xs, &tape, &c, &mut grad);
-        let scale = grad.iter().fold(0.0f32, |m, g| m.max(g.abs()));
-        assert!(scale > 0.0);
-        let cell = layout(3, 4, 2).w_out;
-        assert!(
-            grad[cell..].iter().all(|&g| g == 0.0),
-            "the read-out is unused"
-        );
-        let eps = 1e-2;
-        for (i, &g) in grad.iter().enumerate().take(cell) {
-            let p0 = lstm.params()[i];
-            lstm.params_mut()[i] = p0 + eps;
-            let up = loss(&lstm);
-            lstm.params_mut()[i] = p0 - eps;
-            let down = loss(&lstm);
             lstm.params_mut()[i] = p0;
             let numeric = (up - down) / (2.0 * eps);
             assert!(
