@@ -41,7 +41,7 @@ ensure_wasm_target() {
 }
 
 ensure_wasm_bindgen_cli() {
-  if ! wasm-bindgen --version 2>/dev/null | grep -q " ${WASM_BINDGEN_VERSION}\$"; then
+  if ! wasm_bindgen_present; then
     step "installing wasm-bindgen-cli ${WASM_BINDGEN_VERSION} (about 3.5 minutes)"
     quick_install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
   fi
@@ -61,19 +61,81 @@ TRUNK_VERSION=0.21.14
 # codegen unit (Trunk's alone took about 10 minutes on 2 cores), which a tool that mostly
 # runs other programs does not need; and without default features, so no TLS stack is
 # compiled for downloads that cannot happen here. Measured on 2 cores: Trunk 303 s,
-# wasm-bindgen-cli 206 s.
+# wasm-bindgen-cli 206 s. The tool's own crates are compiled with plain rustc, whatever
+# lint wrapper the caller set for this project's builds (see `lint_in_builds`).
 quick_install() {
-  CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
+  env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS \
+    CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
     CARGO_PROFILE_RELEASE_OPT_LEVEL=1 CARGO_PROFILE_RELEASE_DEBUG=0 \
     cargo install --no-default-features "$@"
 }
 
+trunk_present() { trunk --version 2>/dev/null | grep -q " ${TRUNK_VERSION}\$"; }
+wasm_bindgen_present() { wasm-bindgen --version 2>/dev/null | grep -q " ${WASM_BINDGEN_VERSION}\$"; }
+
 ensure_trunk() {
   export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
-  if ! trunk --version 2>/dev/null | grep -q " ${TRUNK_VERSION}\$"; then
+  if ! trunk_present; then
     step "installing Trunk ${TRUNK_VERSION} (about 5 minutes on 2 cores)"
     quick_install --locked trunk --version "${TRUNK_VERSION}"
   fi
+}
+
+# scripts/test.sh: the two tools the page needs (Trunk, wasm-bindgen-cli) are compiled in the
+# background at low priority while the native checks run, since those leave a core idle
+# often (linking, one crate at the end of a build, tests that wait on sockets or a single
+# thread); `wait_for_tools` joins them before the page is built. Their output goes to
+# target/tool-installs.log, shown in full if an install fails.
+TOOLS_PID=""
+TOOLS_LOG=target/tool-installs.log
+start_tool_installs() {
+  export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
+  local need=()
+  wasm_bindgen_present || need+=("wasm-bindgen-cli ${WASM_BINDGEN_VERSION}")
+  trunk_present || need+=("Trunk ${TRUNK_VERSION}")
+  [ "${#need[@]}" -gt 0 ] || return 0
+  mkdir -p target
+  printf '\n==> compiling %s in the background (log: %s)\n' "$(IFS=,; echo "${need[*]}")" "$TOOLS_LOG"
+  (
+    set -e
+    wasm_bindgen_present || quick_install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
+    trunk_present || quick_install --locked trunk --version "${TRUNK_VERSION}"
+  ) >"$TOOLS_LOG" 2>&1 < /dev/null &
+  TOOLS_PID=$!
+  renice -n 15 -p "$TOOLS_PID" >/dev/null 2>&1 || true
+}
+# On exit (scripts/test.sh's trap), an install still running is stopped with the script.
+stop_tool_installs() {
+  if [ -n "$TOOLS_PID" ]; then
+    pkill -TERM -P "$TOOLS_PID" 2>/dev/null || true
+    kill -TERM "$TOOLS_PID" 2>/dev/null || true
+  fi
+}
+wait_for_tools() {
+  if [ -n "$TOOLS_PID" ]; then
+    step "waiting for the background tool installs"
+    if ! wait "$TOOLS_PID"; then
+      cat "$TOOLS_LOG" >&2
+      echo "installing the page's build tools failed (log above)" >&2
+      return 1
+    fi
+    TOOLS_PID=""
+  fi
+  ensure_wasm_bindgen_cli
+  ensure_trunk
+}
+
+# Clippy inside the builds: every build of this workspace's crates below goes through
+# clippy-driver with warnings denied, as `cargo clippy` itself arranges it
+# (RUSTC_WORKSPACE_WRAPPER and CLIPPY_ARGS), but with code generation, so each crate is
+# compiled once for its lints and its tests instead of once more in check mode (the two
+# clippy passes, native and wasm32, took 257 s and 253 s on a fresh 2-core machine, mostly
+# checking dependencies the builds compile anyway). Dependencies are built by plain rustc.
+lint_in_builds() {
+  # The pinned toolchain's driver (rust-toolchain.toml), the one cargo's rustc comes from.
+  RUSTC_WORKSPACE_WRAPPER="$(rustup which clippy-driver)"
+  CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+  export RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 }
 
 # Node packages: playwright-core (browser tests) and binaryen (wasm-opt for release builds,

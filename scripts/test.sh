@@ -1,30 +1,31 @@
 #!/usr/bin/env bash
 # Runs every check CI runs, installing what is missing first (wasm target, wasm-bindgen-cli,
-# Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied),
-# native tests (reference images included), the Python package's tests (pytest), the wasm32
-# golden-hash tests in Node, the experiments at their quick size, the release Trunk build, and the browser tests on WebGPU
-# and WebGL2, and the whole-study test. `.ci/run` calls this script; it prints each step's
-# wall time at the end.
+# Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied,
+# run inside the builds: see `lint_in_builds` in scripts/lib.sh), native tests (reference
+# images included), the Python package's tests (pytest), the wasm32 golden-hash tests in
+# Node, the experiments at their quick size, the release Trunk build, the browser tests on
+# WebGPU and WebGL2, and the whole-study test. `.ci/run` calls this script; it prints each
+# step's wall time at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
-trap step_times EXIT
+trap 'stop_tool_installs; step_times' EXIT
 
 ensure_wasm_target
-ensure_wasm_bindgen_cli
+start_tool_installs
 ensure_node_packages
 ensure_apt_packages
-ensure_trunk
 ensure_python_venv
+lint_in_builds
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "clippy (native, the Python bindings included)"
-cargo clippy --workspace --all-targets --locked -- -D warnings
-
-step "clippy (wasm32)"
-cargo clippy --target wasm32-unknown-unknown --lib --bins --tests --locked -- -D warnings
+# One native build for the whole script: the tests, the `sa` binary the browser and study
+# tests drive, the benches (built, not run) and, below, the Python extension, all linted as
+# they compile.
+step "native build with clippy (every target, the Python bindings included)"
+cargo test --workspace --all-targets --locked --no-run
 
 step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --workspace --locked
@@ -48,7 +49,12 @@ PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
   .venv/bin/pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
 SA_REQUIRE_RENDER=1 .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 
-step "release build of the page (trunk build --release: the web profile, wasm-opt -O1)"
+wait_for_tools
+
+# The page's crate and binary are linted for wasm32 as they compile here, and the golden test
+# below; the wasm32 build of the other test targets is code the native build lints already
+# (no test code is wasm32-only).
+step "release build of the page with clippy (trunk build --release: the web profile, wasm-opt -O1)"
 trunk build --release --locked
 wasm_gz=$(gzip -9c dist/*.wasm | wc -c)
 printf 'wasm bundle: %s bytes, %s bytes gzipped (budget 1500000)\n' "$(stat -c %s dist/*.wasm)" "$wasm_gz"

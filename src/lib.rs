@@ -16,6 +16,8 @@ pub mod golden;
 pub mod gym;
 pub mod pilots;
 #[cfg(not(target_arch = "wasm32"))]
+pub mod plot;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod receiver;
 pub mod render;
 pub mod shipped;

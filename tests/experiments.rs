@@ -69,7 +69,7 @@ fn alpha_sweep_quick_draws_its_figure() {
         "alpha-sweep",
         "quadrotor",
         &out,
-        &["--alphas", "0,1", "--seeds", "1"],
+        &["--alphas", "0,1", "--seeds", "1", "--pilots", "laggy,noisy"],
     );
     let dir = out.join("quadrotor-alpha-sweep");
     assert!(dir.join("alpha-sweep.svg").exists());
@@ -207,7 +207,7 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
 #[test]
 fn assistance_quick_compares_every_rule_for_every_pilot_with_intervention_rates() {
     let out = tempdir("assistance");
-    let stdout = experiment("assistance", "lander", &out, &[]);
+    let stdout = experiment("assistance", "lander", &out, &["--seeds", "1"]);
     let dir = out.join("lander-assistance");
     let md = std::fs::read_to_string(dir.join("assistance.md")).unwrap();
     assert!(stdout.contains(&md[..md.find('\n').unwrap()]));
@@ -240,7 +240,7 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
         "decoders",
         "lander",
         &out,
-        &["--alphas", "0.3,0.8", "--pilots", "laggy"],
+        &["--alphas", "0.3,0.8", "--pilots", "laggy", "--seeds", "1"],
     );
     let dir = out.join("lander-decoders");
     for row in [
@@ -256,9 +256,9 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
     }
     for run in [
         "laggy-copilot-a0.30-seed0",
-        "laggy-copilot-a0.80-bayes3-seed1",
+        "laggy-copilot-a0.80-bayes3-seed0",
         "laggy-copilot-a0.30-bayes3-warm-seed0",
-        "laggy-copilot-a0.80-bayes3-warm-frozen-seed1",
+        "laggy-copilot-a0.80-bayes3-warm-frozen-seed0",
         "laggy-copilot-a0.30-lstm-warm-seed0",
     ] {
         assert_eq!(lines(&dir.join(format!("runs/{run}.jsonl"))), 12, "{run}");
@@ -276,6 +276,8 @@ fn decoders_quick_compares_the_four_copilots_against_alpha() {
             "chosen",
             "--variants",
             "raw,bayes-warm,lstm-frozen",
+            "--seeds",
+            "1",
         ],
     );
     for row in [

@@ -3,7 +3,6 @@
 
 mod experiments;
 mod play;
-mod plot;
 mod receiver;
 mod rehearse;
 mod render;

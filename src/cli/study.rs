@@ -12,7 +12,7 @@ use shared_autonomy::study::analysis::{self, SceneAnalysis};
 use shared_autonomy::study::log::parse_stored;
 use shared_autonomy::study::{Condition, Plan, Session, StudyDef};
 
-use super::plot;
+use shared_autonomy::plot;
 
 #[derive(clap::Args)]
 pub struct CheckArgs {

@@ -12,13 +12,13 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use super::tables::Cell;
 use super::{CopilotSpec, Rates, RunResult, RunSpec};
 use crate::agent::intervention::Proposal;
 use crate::agent::sharing::SharingRule;
 use crate::episode::EpisodeRecord;
 use crate::pilots::PilotKind;
 use crate::sim::{Preset, SceneKind};
-use crate::stats::{mean, std_err};
 
 /// The pilots of the comparison for a scene: the scene's Table 1 pilots, the optimal pilot
 /// and the keyboard participant model.
@@ -97,22 +97,6 @@ pub fn plan(
     }
     specs.sort_by_key(|s| std::cmp::Reverse(s.copilot.is_some_and(|c| c.learn)));
     specs
-}
-
-/// Mean and standard error over seeds.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Cell {
-    pub mean: f64,
-    pub se: f64,
-}
-
-impl Cell {
-    fn of(xs: &[f64]) -> Cell {
-        Cell {
-            mean: mean(xs),
-            se: std_err(xs),
-        }
-    }
 }
 
 /// One condition's figures for one pilot.

@@ -5,8 +5,16 @@
 //! uses too; a run is deterministic for its spec.
 
 pub mod assistance;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod figures;
 pub mod goal_decoder;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod output;
+pub mod plan;
 pub mod speed;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod store;
+pub mod tables;
 
 use serde::{Deserialize, Serialize};
 

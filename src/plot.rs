@@ -1,12 +1,30 @@
-//! SVG figures with plotters: lines with a shaded standard-error band.
+//! SVG figures with plotters (native only): lines with a shaded standard-error band,
+//! grouped bars, paths and scatter plots, for the experiments' and the study analysis'
+//! figures.
 //!
-//! Contract: `line_chart` writes one self-contained SVG (text as SVG text, no fonts
-//! needed); axis ranges come from the data, bands included.
+//! Contract: each chart writes one self-contained SVG (text as SVG text, no fonts
+//! needed); axis ranges come from the data, bands included. A failure names the file.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Result, anyhow};
 use plotters::prelude::*;
+
+/// A chart that could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+#[error("drawing {}: {message}", path.display())]
+pub struct PlotError {
+    pub path: PathBuf,
+    pub message: String,
+}
+
+type Result<T> = std::result::Result<T, PlotError>;
+
+fn draw_error(path: &Path, e: &dyn std::fmt::Display) -> PlotError {
+    PlotError {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
 
 /// One line: (x, mean, standard error) points.
 pub struct Series {
@@ -50,7 +68,7 @@ pub fn line_chart(
     }
     let pad = ((y1 - y0) * 0.05).max(1e-3);
     let (y0, y1) = (y0 - pad, y1 + pad);
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     let root = canvas(path, (800, 500))?;
     let mut chart = xy_chart(
         &root,
@@ -100,8 +118,7 @@ fn canvas(
     size: (u32, u32),
 ) -> Result<DrawingArea<SVGBackend<'_>, plotters::coord::Shift>> {
     let root = SVGBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE)
-        .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+    root.fill(&WHITE).map_err(|e| draw_error(path, &e))?;
     Ok(root)
 }
 
@@ -121,7 +138,7 @@ fn xy_chart<'a, 'b>(
         Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
     >,
 > {
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", font))
         .margin(12)
@@ -144,7 +161,7 @@ fn finish<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     path: &Path,
 ) -> Result<()> {
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -164,7 +181,7 @@ pub fn grouped_bars(
     groups: &[String],
     series: &[(String, Vec<(f64, f64)>)],
 ) -> Result<()> {
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     let top = series
         .iter()
         .flat_map(|(_, v)| v.iter().map(|(m, se)| m + se.max(0.0)))
@@ -236,7 +253,7 @@ pub fn paths_chart(
     background: &[(f64, f64)],
     groups: &[PathGroup],
 ) -> Result<()> {
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     let all = background
         .iter()
         .chain(groups.iter().flat_map(|(_, ps)| ps.iter().flatten()));
@@ -303,7 +320,7 @@ pub fn scatter(
     y_label: &str,
     groups: &[PointGroup],
 ) -> Result<()> {
-    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let err = |e: &dyn std::fmt::Display| draw_error(path, e);
     let root = canvas(path, (640, 600))?;
     let mut chart = xy_chart(
         &root,
