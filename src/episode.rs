@@ -83,7 +83,7 @@ impl Trajectory {
         self.action.windows(2).filter(|w| w[0] != w[1]).count() as u32
     }
     /// Every column has `n` entries, or the first that does not is named.
-    pub fn check(&self, n: usize) -> Result<(), String> {
+    pub fn check(&self, n: usize) -> Result<(), TrajectoryError> {
         for (name, len) in [
             ("t_ms", self.t_ms.len()),
             ("obs", self.obs.len()),
@@ -94,11 +94,24 @@ impl Trajectory {
             ("alpha", self.alpha.len()),
         ] {
             if len != n {
-                return Err(format!("trajectory column {name} has {len} steps, not {n}"));
+                return Err(TrajectoryError {
+                    column: name,
+                    len,
+                    expected: n,
+                });
             }
         }
         Ok(())
     }
+}
+
+/// A trajectory column whose length is not the episode's.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("trajectory column {column} has {len} steps, not {expected}")]
+pub struct TrajectoryError {
+    pub column: &'static str,
+    pub len: usize,
+    pub expected: usize,
 }
 
 /// The copilot's part in a step: who it is, the alpha to share at, and whether it learns

@@ -10,6 +10,7 @@
 pub mod agent;
 pub mod base64;
 pub mod episode;
+pub mod error;
 pub mod experiments;
 pub mod game;
 pub mod golden;

@@ -80,6 +80,14 @@ pub struct Copilot {
     obs_dim: usize,
 }
 
+/// A network whose layers do not fit this copilot's, refused as a warm start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("cannot start from a network of sizes {theirs:?}: this copilot's are {ours:?}")]
+pub struct WarmStartError {
+    pub theirs: Vec<usize>,
+    pub ours: Vec<usize>,
+}
+
 impl Copilot {
     pub fn new(
         obs_dim: usize,
@@ -132,7 +140,7 @@ impl Copilot {
     /// shares and zero weights from the hidden state, so it starts acting exactly as the
     /// network it starts from, and learns to use its memory from there. Refused when the
     /// layer sizes differ otherwise.
-    pub fn warm_start_from(&mut self, other: &Copilot) -> Result<(), String> {
+    pub fn warm_start_from(&mut self, other: &Copilot) -> Result<(), WarmStartError> {
         let (ours, theirs) = (self.dqn.q.sizes().to_vec(), other.dqn.q.sizes().to_vec());
         let memory = self.dqn.cfg.recurrent.map_or(0, |r| r.hidden);
         let fits = ours.len() == theirs.len()
@@ -140,9 +148,7 @@ impl Copilot {
             && ours[0] == theirs[0] + memory
             && !other.dqn.is_recurrent();
         if !fits {
-            return Err(format!(
-                "cannot start from a network of sizes {theirs:?}: this copilot's are {ours:?}"
-            ));
+            return Err(WarmStartError { theirs, ours });
         }
         let mut params = vec![0.0f32; self.dqn.q.params().len()];
         let src = other.dqn.q.params();

@@ -17,6 +17,7 @@ pub mod settings;
 pub mod solo;
 pub mod task;
 
+use crate::error::OutOfRange;
 use serde::Serialize;
 
 use crate::agent::copilot::Copilot;
@@ -188,6 +189,17 @@ const MAX_TICKS_PER_FRAME: u32 = 5;
 /// frames under load still runs the scene in real time; a longer stall is let go.
 const MAX_BACKLOG_S: f64 = 0.5;
 
+/// Why a game could not be set up.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum GameError {
+    #[error(transparent)]
+    Pilot(#[from] crate::pilots::PilotError),
+    #[error(transparent)]
+    Setting(#[from] crate::error::OutOfRange),
+    #[error("the plan has no block {0}")]
+    NoBlock(usize),
+}
+
 impl Game {
     pub fn new(
         scene: SceneKind,
@@ -195,7 +207,7 @@ impl Game {
         alpha: f32,
         copilot: Copilot,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, GameError> {
         Game::new_for(scene, Preset::Paper, mode, alpha, copilot, seed)
     }
 
@@ -209,7 +221,7 @@ impl Game {
         alpha: f32,
         copilot: Copilot,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, GameError> {
         let copilot = match copilot.sharing {
             SharingRule::Intervention(_) => copilot,
             _ => copilot.with_sharing(SharingRule::of(preset)),
@@ -232,7 +244,7 @@ impl Game {
         alpha: f32,
         copilot: Copilot,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, GameError> {
         Game::build(env, Preset::Paper, mode, alpha, copilot, seed)
     }
 
@@ -246,16 +258,14 @@ impl Game {
         alpha: f32,
         copilot: Copilot,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, GameError> {
         let scene = env.kind();
         let pilot = match mode {
-            Mode::Simulated(k) | Mode::SimulatedCopilot(k) => {
-                Some(k.make_for(scene, preset).map_err(|e| e.to_string())?)
-            }
+            Mode::Simulated(k) | Mode::SimulatedCopilot(k) => Some(k.make_for(scene, preset)?),
             _ => None,
         };
         if !(0.0..=1.0).contains(&alpha) {
-            return Err(format!("alpha must be in [0, 1], got {alpha}"));
+            return Err(OutOfRange::new("alpha", "in [0, 1]", alpha).into());
         }
         let ep = Episode::begin(env.as_mut(), 0, episode_seed(seed, 0));
         let mut g = Game {

@@ -22,6 +22,13 @@ pub enum Mode {
     SimulatedCopilot(PilotKind),
 }
 
+/// A mode name no mode has.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "unknown mode '{0}' (human, human-copilot, copilot, or a simulated pilot such as laggy or laggy-copilot)"
+)]
+pub struct UnknownMode(pub String);
+
 impl Mode {
     pub fn assisted(self) -> bool {
         matches!(
@@ -31,7 +38,7 @@ impl Mode {
     }
 
     /// Parses `human`, `human-copilot`, `copilot`, `laggy`, `laggy-copilot`, ...
-    pub fn parse(s: &str) -> Result<Mode, String> {
+    pub fn parse(s: &str) -> Result<Mode, UnknownMode> {
         match s {
             "human" => Ok(Mode::Human),
             "human-copilot" => Ok(Mode::HumanCopilot),
@@ -41,11 +48,7 @@ impl Mode {
                     Some(n) => (n, true),
                     None => (other, false),
                 };
-                let kind: PilotKind = name.parse().map_err(|_| {
-                    format!(
-                        "unknown mode '{s}' (human, human-copilot, copilot, or a simulated pilot such as laggy or laggy-copilot)"
-                    )
-                })?;
+                let kind: PilotKind = name.parse().map_err(|_| UnknownMode(s.to_string()))?;
                 Ok(if assisted {
                     Mode::SimulatedCopilot(kind)
                 } else {
@@ -88,7 +91,12 @@ mod tests {
         );
         assert_eq!(Mode::parse("copilot").unwrap(), Mode::Copilot);
         assert_eq!(Mode::parse("noisy").unwrap().name(), "noisy");
-        assert!(Mode::parse("robot").unwrap_err().contains("robot"));
+        assert!(
+            Mode::parse("robot")
+                .unwrap_err()
+                .to_string()
+                .contains("robot")
+        );
         assert_eq!(Mode::from(Condition::PilotCopilot), Mode::HumanCopilot);
     }
 }

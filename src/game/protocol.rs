@@ -15,7 +15,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::{Game, Keys};
+use super::{Game, GameError, Keys};
 use crate::agent::copilot::Copilot;
 use crate::agent::sharing::SharingRule;
 use crate::agent::weights;
@@ -32,11 +32,8 @@ pub fn block_game(
     plan: &Plan,
     block: usize,
     copilot: Copilot,
-) -> Result<Game, String> {
-    let b = plan
-        .blocks
-        .get(block)
-        .ok_or_else(|| format!("the plan has no block {block}"))?;
+) -> Result<Game, GameError> {
+    let b = plan.blocks.get(block).ok_or(GameError::NoBlock(block))?;
     let env = def.env();
     // Each block shares control by its own rule; the copilot carries over from block to block.
     let copilot = share_by(
@@ -163,7 +160,7 @@ pub fn play_episode(
 #[derive(Debug, Error, PartialEq)]
 pub enum ReplayError {
     #[error("the session's study cannot be played: {0}")]
-    Study(String),
+    Study(#[from] GameError),
     #[error("episode {index} (block {block}, episode {episode}) is not in the plan")]
     NotInPlan {
         index: usize,
@@ -217,7 +214,7 @@ pub fn replay_session(s: &Session, copilot: Copilot, from: usize) -> Result<Repl
                 Some((_, g)) => g.copilot,
                 None => copilot.take().expect("the copilot is handed on"),
             };
-            let g = block_game(def, &plan, e.block, c).map_err(ReplayError::Study)?;
+            let g = block_game(def, &plan, e.block, c)?;
             game = Some((e.block, g));
         }
         let (_, g) = game.as_mut().expect("built above");
@@ -353,7 +350,7 @@ pub fn resume_copilot(
     let (from, why) = match stored.map(read_stored) {
         None if n == 0 => return Ok((start, Resumed::Start)),
         None => (0, "no learner was stored".to_string()),
-        Some(Err(e)) => (0, e),
+        Some(Err(e)) => (0, format!("the stored learner does not read: {e}")),
         Some(Ok(l)) if l.episodes > n => (
             0,
             format!(
@@ -377,8 +374,8 @@ pub fn resume_copilot(
     Ok((r.copilot, Resumed::Replayed { from, why }))
 }
 
-fn read_stored(text: &str) -> Result<StoredLearner, String> {
-    serde_json::from_str(text).map_err(|e| format!("the stored learner does not read: {e}"))
+fn read_stored(text: &str) -> Result<StoredLearner, serde_json::Error> {
+    serde_json::from_str(text)
 }
 
 /// The first step at which two trajectories differ in what the protocol decides (the

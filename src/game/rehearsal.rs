@@ -143,7 +143,7 @@ pub fn rehearse(
     hands: &mut dyn Hands,
     copilot: Copilot,
     started_at: &str,
-) -> Result<(Session, Copilot), String> {
+) -> Result<(Session, Copilot), RehearsalError> {
     let mut s = Session::new(
         def.clone(),
         participant.to_string(),
@@ -270,7 +270,7 @@ pub enum RehearsalError {
     )]
     CopilotFile(String),
     #[error("the study cannot be played: {0}")]
-    Study(String),
+    Study(#[from] super::GameError),
 }
 
 /// Participant `index` of a rehearsal under `seed`: id `R` + index, participant number
@@ -298,8 +298,7 @@ pub fn participant(
         &mut hands,
         copilot,
         REHEARSAL_TIME,
-    )
-    .map_err(RehearsalError::Study)?;
+    )?;
     Ok(s)
 }
 

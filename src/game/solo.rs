@@ -64,7 +64,7 @@ pub fn simulate(def: &StudyDef) -> Result<Option<SoloCounts>, DecodingError> {
         copilot,
         plan.block_seed(&block),
     )
-    .map_err(DecodingError::Network)?;
+    .map_err(|e| DecodingError::Network(e.to_string()))?;
     g.learning = false;
     let mut rates = SoloCounts {
         episodes: 0,

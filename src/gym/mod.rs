@@ -173,7 +173,7 @@ impl SceneId {
                 if let Some(m) = opts.max_episode_steps {
                     cfg.max_steps = m;
                 }
-                cfg.check().map_err(GymError::Config)?;
+                cfg.check().map_err(|e| GymError::Config(e.to_string()))?;
                 Ok(Box::new(Lander::new(cfg)))
             }
             SceneId::Quadrotor(_) => {
@@ -186,7 +186,7 @@ impl SceneId {
                 if let Some(m) = opts.max_episode_steps {
                     cfg.max_steps = m;
                 }
-                cfg.check().map_err(GymError::Config)?;
+                cfg.check().map_err(|e| GymError::Config(e.to_string()))?;
                 Ok(Box::new(Quadrotor::new(cfg)))
             }
         }

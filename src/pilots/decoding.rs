@@ -78,6 +78,8 @@ pub enum DecodingError {
     },
     #[error("{0}")]
     Network(String),
+    #[error(transparent)]
+    WarmStart(#[from] crate::agent::copilot::WarmStartError),
     #[error("the shipped goal decoder does not load: {0}")]
     Weights(#[from] WeightsError),
 }
@@ -276,8 +278,7 @@ pub fn assisted_copilot(
             .with_decoder(decoder);
             c.shape_decoded = plan.decoded_shaping;
             if plan.warm_start {
-                c.warm_start_from(OptimalPilot::shipped_for(scene, preset).network())
-                    .map_err(DecodingError::Network)?;
+                c.warm_start_from(OptimalPilot::shipped_for(scene, preset).network())?;
             }
             c
         }

@@ -48,13 +48,18 @@ impl Camera {
     }
 }
 
+/// A view name no camera has.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("'{0}' is not a view (top or fpv)")]
+pub struct UnknownView(pub String);
+
 impl std::str::FromStr for Camera {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Camera, String> {
+    type Err = UnknownView;
+    fn from_str(s: &str) -> Result<Camera, UnknownView> {
         match s {
             "top" => Ok(Camera::Top),
             "fpv" => Ok(Camera::Fpv),
-            _ => Err(format!("'{s}' is not a view (top or fpv)")),
+            _ => Err(UnknownView(s.to_string())),
         }
     }
 }

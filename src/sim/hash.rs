@@ -90,14 +90,16 @@ pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u6
     h.finish()
 }
 
+/// A part of an action list that is not an index.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("'{0}' is not an action index")]
+pub struct NotAnAction(pub String);
+
 /// Comma-separated action indices; an empty string is no actions.
-pub fn parse_actions(s: &str) -> Result<Vec<usize>, String> {
+pub fn parse_actions(s: &str) -> Result<Vec<usize>, NotAnAction> {
     s.split(',')
         .map(str::trim)
         .filter(|p| !p.is_empty())
-        .map(|p| {
-            p.parse()
-                .map_err(|_| format!("'{p}' is not an action index"))
-        })
+        .map(|p| p.parse().map_err(|_| NotAnAction(p.to_string())))
         .collect()
 }

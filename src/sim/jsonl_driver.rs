@@ -118,6 +118,24 @@ fn error(msg: impl Into<String>) -> Value {
     json!({"ok": false, "error": msg})
 }
 
+/// Why a request was refused: the reply's `error` text, which is this protocol's whole
+/// error channel (a client reads it as it reads any other field).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+struct Refused(String);
+
+impl From<String> for Refused {
+    fn from(s: String) -> Self {
+        Refused(s)
+    }
+}
+
+impl From<&str> for Refused {
+    fn from(s: &str) -> Self {
+        Refused(s.to_string())
+    }
+}
+
 impl Driver {
     /// Handles one request line as raw bytes: a line that is not UTF-8 is answered with an
     /// error and the driver goes on.
@@ -132,15 +150,18 @@ impl Driver {
     pub fn handle(&mut self, line: &str) -> String {
         let response = match serde_json::from_str::<Request>(line) {
             Err(e) => error(format!("malformed request: {e}")),
-            Ok(req) => self.dispatch(req).unwrap_or_else(error),
+            Ok(req) => self.dispatch(req).unwrap_or_else(|Refused(why)| error(why)),
         };
         response.to_string()
     }
 
-    fn dispatch(&mut self, req: Request) -> Result<Value, String> {
+    /// The reply to a request, or the refusal the reply's `error` carries.
+    fn dispatch(&mut self, req: Request) -> Result<Value, Refused> {
         match req {
             Request::Make { scene, config } => {
-                let kind: SceneKind = scene.parse()?;
+                let kind: SceneKind = scene
+                    .parse()
+                    .map_err(|e: super::UnknownScene| e.to_string())?;
                 let config = config.unwrap_or_else(|| json!({}));
                 self.scene = match kind {
                     SceneKind::Lander => {
@@ -170,7 +191,7 @@ impl Driver {
                         if let Some(k) = pad_chunk
                             && !(1..=9).contains(&k)
                         {
-                            return Err(format!("pad_chunk must be in 1..=9, got {k}"));
+                            return Err(format!("pad_chunk must be in 1..=9, got {k}").into());
                         }
                         // An f64 beyond f32's range arrives here as infinity.
                         if let Some(p) = push
@@ -178,7 +199,8 @@ impl Driver {
                         {
                             return Err(format!(
                                 "push must be finite and within {MAX_PUSH} N, got {p:?}"
-                            ));
+                            )
+                            .into());
                         }
                         l.reset_with(seed, ResetOptions { push, pad_chunk })
                     }
@@ -204,7 +226,7 @@ impl Driver {
                 }
                 let n = self.scene.env().action_space().len();
                 if action < 0 || action as usize >= n {
-                    return Err(format!("action {action} out of range 0..{n}"));
+                    return Err(format!("action {action} out of range 0..{n}").into());
                 }
                 let env = self.scene.env_mut();
                 let step = env.step(action as usize);

@@ -117,15 +117,18 @@ impl SceneKind {
     }
 }
 
+/// A scene name no scene has.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown scene '{0}': expected 'lander' or 'quadrotor'")]
+pub struct UnknownScene(pub String);
+
 impl std::str::FromStr for SceneKind {
-    type Err = String;
+    type Err = UnknownScene;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "lander" => Ok(SceneKind::Lander),
             "quadrotor" | "quad" => Ok(SceneKind::Quadrotor),
-            other => Err(format!(
-                "unknown scene '{other}': expected 'lander' or 'quadrotor'"
-            )),
+            other => Err(UnknownScene(other.to_string())),
         }
     }
 }

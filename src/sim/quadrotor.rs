@@ -99,19 +99,22 @@ pub struct QuadrotorConfig {
 
 impl QuadrotorConfig {
     /// Refuses settings the scene cannot run with, naming the field.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), crate::error::OutOfRange> {
+        use crate::error::OutOfRange;
         if !self.yaw_tolerance.is_finite()
             || !(0.0..=core::f32::consts::PI).contains(&self.yaw_tolerance)
         {
-            return Err(format!(
-                "yaw_tolerance must be in [0, pi], got {}",
-                self.yaw_tolerance
+            return Err(OutOfRange::new(
+                "yaw_tolerance",
+                "in [0, pi]",
+                self.yaw_tolerance,
             ));
         }
         if !(1..=1_000_000).contains(&self.max_steps) {
-            return Err(format!(
-                "max_steps must be in 1..=1000000, got {}",
-                self.max_steps
+            return Err(OutOfRange::new(
+                "max_steps",
+                "in 1..=1000000",
+                self.max_steps,
             ));
         }
         Ok(())

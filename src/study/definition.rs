@@ -71,17 +71,18 @@ impl Condition {
     }
 }
 
+/// A condition name no condition has.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown condition '{0}' (expected pilot, pilot-copilot, copilot or pilot-intervention)")]
+pub struct UnknownCondition(pub String);
+
 impl std::str::FromStr for Condition {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownCondition;
+    fn from_str(s: &str) -> Result<Self, UnknownCondition> {
         Condition::ALL
             .into_iter()
             .find(|c| c.name() == s.trim())
-            .ok_or_else(|| {
-                format!(
-                    "unknown condition '{s}' (expected pilot, pilot-copilot, copilot or pilot-intervention)"
-                )
-            })
+            .ok_or_else(|| UnknownCondition(s.to_string()))
     }
 }
 

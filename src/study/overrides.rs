@@ -9,7 +9,7 @@
 use serde_json::Value;
 
 use super::StudyError;
-use super::definition::{Condition, Counterbalance, StudyDef};
+use super::definition::{Condition, Counterbalance, StudyDef, UnknownCondition};
 
 /// URL parameters that recruitment platforms or the page itself use; never refused.
 pub const PASS_THROUGH_PARAMS: [&str; 9] = [
@@ -129,7 +129,7 @@ impl StudyDef {
                 name: name.clone(),
                 message,
             };
-            let new = param_value(key, raw, &value[key]).map_err(param_err)?;
+            let new = param_value(key, raw, &value[key]).map_err(|e| param_err(e.to_string()))?;
             let mut candidate = value.clone();
             candidate[key] = new;
             let def: StudyDef = serde_json::from_value(candidate.clone())
@@ -139,9 +139,9 @@ impl StudyDef {
         }
         let mut def: StudyDef = serde_json::from_value(value).expect("checked above");
         if let Some((_, order)) = params.iter().find(|(n, _)| n == "order") {
-            let list = parse_conditions(order).map_err(|message| StudyError::Param {
+            let list = parse_conditions(order).map_err(|e| StudyError::Param {
                 name: "order".into(),
-                message,
+                message: e.to_string(),
             })?;
             def.conditions = list;
             def.counterbalance = Counterbalance::Fixed;
@@ -154,7 +154,7 @@ impl StudyDef {
     }
 }
 
-fn parse_conditions(s: &str) -> Result<Vec<Condition>, String> {
+fn parse_conditions(s: &str) -> Result<Vec<Condition>, UnknownCondition> {
     s.split(',')
         .filter(|p| !p.trim().is_empty())
         .map(str::parse)
@@ -164,7 +164,22 @@ fn parse_conditions(s: &str) -> Result<Vec<Condition>, String> {
 /// A URL parameter's text as the JSON value of field `key`, whose value now is `current`: the
 /// fields with a form of their own by name, any other by its current value's type (a text,
 /// a switch, a number).
-fn param_value(key: &str, raw: &str, current: &Value) -> Result<Value, String> {
+/// Why a URL parameter's text is not a value of its field.
+#[derive(Debug, thiserror::Error)]
+enum BadValue {
+    #[error(transparent)]
+    Condition(#[from] UnknownCondition),
+    #[error("{0}")]
+    Text(String),
+}
+
+impl From<String> for BadValue {
+    fn from(s: String) -> Self {
+        BadValue::Text(s)
+    }
+}
+
+fn param_value(key: &str, raw: &str, current: &Value) -> Result<Value, BadValue> {
     Ok(match key {
         "conditions" => serde_json::to_value(parse_conditions(raw)?).expect("serializes"),
         "upload" => {
@@ -190,7 +205,7 @@ fn param_value(key: &str, raw: &str, current: &Value) -> Result<Value, String> {
         _ if current.is_boolean() => match raw {
             "true" | "1" | "yes" => Value::Bool(true),
             "false" | "0" | "no" => Value::Bool(false),
-            _ => return Err(format!("'{raw}' is not true or false")),
+            _ => return Err(format!("'{raw}' is not true or false").into()),
         },
         _ if current.is_string() => Value::String(raw.to_string()),
         _ if current.is_array() || current.is_object() => {

@@ -390,7 +390,9 @@ impl Session {
                     e.length
                 )));
             }
-            e.trajectory.check(e.length as usize).map_err(bad)?;
+            e.trajectory
+                .check(e.length as usize)
+                .map_err(|t| bad(t.to_string()))?;
         }
         Ok(())
     }

@@ -471,6 +471,6 @@ pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
 /// The same hash as `sa hash`: reset with `seed`, step the comma-separated actions.
 pub fn trajectory_hash(scene: &str, seed: u64, actions: &str) -> Result<u64, String> {
     let scene: crate::sim::SceneKind = scene.parse().map_err(|e| format!("scene: {e}"))?;
-    let actions = crate::sim::hash::parse_actions(actions)?;
+    let actions = crate::sim::hash::parse_actions(actions).map_err(|e| e.to_string())?;
     Ok(crate::sim::hash::episode_hash(scene, seed, &actions))
 }

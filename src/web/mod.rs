@@ -126,7 +126,8 @@ async fn run() -> Result<(), String> {
         }
     };
     let copilot = crate::pilots::decoding::share_by(copilot, s.scene, s.preset, s.assist);
-    let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)?;
+    let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)
+        .map_err(|e| e.to_string())?;
     dom::init_controls(s.scene, s.preset, &s.mode.name(), s.alpha, s.seed, s.assist)?;
     set_text("hud-copilot", source);
     let app = Rc::new(RefCell::new(App::new(

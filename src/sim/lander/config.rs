@@ -1,6 +1,7 @@
 //! The lander's configuration: which task, wind, dispersion, time limit and solver settings,
 //! and the per-reset overrides used to compare with other simulators.
 
+use crate::error::OutOfRange;
 use serde::{Deserialize, Serialize};
 
 use crate::sim::Preset;
@@ -97,12 +98,12 @@ impl Default for LanderConfig {
 impl LanderConfig {
     /// Refuses settings that would hang or break the simulation (solver counts that take
     /// forever, a non-finite or absurd wind), naming the field; the defaults pass.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), OutOfRange> {
         let within = |name: &str, v: u32, max: u32| {
             if (1..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(format!("{name} must be in 1..={max}, got {v}"))
+                Err(OutOfRange::new(name, format!("in 1..={max}"), v))
             }
         };
         within("solver_iterations", self.solver_iterations, 64)?;
@@ -111,7 +112,7 @@ impl LanderConfig {
         if let Some(w) = self.wind {
             for (name, v) in [("wind.power", w.power), ("wind.turbulence", w.turbulence)] {
                 if !v.is_finite() || v.abs() > 1000.0 {
-                    return Err(format!("{name} must be finite and within 1000, got {v}"));
+                    return Err(OutOfRange::new(name, "finite and within 1000", v));
                 }
             }
         }
