@@ -61,12 +61,14 @@ TRUNK_VERSION=0.21.14
 # codegen unit (Trunk's alone took about 10 minutes on 2 cores), which a tool that mostly
 # runs other programs does not need; and without default features, so no TLS stack is
 # compiled for downloads that cannot happen here. Measured on 2 cores: Trunk 303 s,
-# wasm-bindgen-cli 206 s. The tool's own crates are compiled with plain rustc, whatever
+# wasm-bindgen-cli 206 s at opt-level 1. Trunk is built unoptimised (QUICK_OPT_LEVEL=0):
+# it copies files and runs wasm-bindgen and wasm-opt, while wasm-bindgen itself rewrites a
+# 5 MB module and stays at 1. The tool's own crates are compiled with plain rustc, whatever
 # lint wrapper the caller set for this project's builds (see `lint_in_builds`).
 quick_install() {
   env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS \
     CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
-    CARGO_PROFILE_RELEASE_OPT_LEVEL=1 CARGO_PROFILE_RELEASE_DEBUG=0 \
+    CARGO_PROFILE_RELEASE_OPT_LEVEL="${QUICK_OPT_LEVEL:-1}" CARGO_PROFILE_RELEASE_DEBUG=0 \
     cargo install --no-default-features "$@"
 }
 
@@ -77,7 +79,7 @@ ensure_trunk() {
   export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
   if ! trunk_present; then
     step "installing Trunk ${TRUNK_VERSION} (about 5 minutes on 2 cores)"
-    quick_install --locked trunk --version "${TRUNK_VERSION}"
+    QUICK_OPT_LEVEL=0 quick_install --locked trunk --version "${TRUNK_VERSION}"
   fi
 }
 
@@ -99,7 +101,7 @@ start_tool_installs() {
   (
     set -e
     wasm_bindgen_present || quick_install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
-    trunk_present || quick_install --locked trunk --version "${TRUNK_VERSION}"
+    trunk_present || QUICK_OPT_LEVEL=0 quick_install --locked trunk --version "${TRUNK_VERSION}"
   ) >"$TOOLS_LOG" 2>&1 < /dev/null &
   TOOLS_PID=$!
   renice -n 15 -p "$TOOLS_PID" >/dev/null 2>&1 || true
