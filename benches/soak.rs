@@ -37,7 +37,7 @@ use shared_autonomy::agent::dqn::DqnConfig;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::episode::{Assist, Episode, episode_seed};
 use shared_autonomy::pilots::{PilotCalls, PilotKind};
-use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
+use shared_autonomy::sim::{EnvConfig, Preset, SceneKind};
 
 const WINDOW: usize = 500;
 const CRASH_RISE: f64 = 0.15;
@@ -129,7 +129,10 @@ fn soak(
 ) -> Report {
     let scene = SceneKind::Lander;
     let name = format!("{pilot_kind} alpha {alpha} seed {seed} ({preset})");
-    let mut env = make_env_for(scene, preset);
+    let mut env = EnvConfig::new(scene)
+        .preset(preset)
+        .build()
+        .expect("a scene's defaults build");
     let mut pilot = pilot_kind.make_for(scene, preset).expect("lander pilot");
     let spec = scene.spec();
     let mut copilot = Copilot::new(
@@ -168,7 +171,7 @@ fn soak(
             let shown = twice.then(|| pilot.act(e.obs(), &goal, spec.actions));
             let p = pilot.act(e.obs(), &goal, spec.actions);
             let input = copilot.input(e.obs(), shown.unwrap_or(p), &goal);
-            let q = copilot.dqn.q_values(&input);
+            let q = copilot.q_values(&input);
             let ceiling = q_ceiling(e.obs(), preset);
             highest_ceiling = highest_ceiling.max(ceiling);
             ceilings.push(ceiling);
@@ -209,7 +212,7 @@ fn soak(
             }
         }
         let (mut to_go, mut discounted) = (0.0f32, 0.0f32);
-        let gamma = copilot.dqn.cfg.gamma;
+        let gamma = copilot.config().gamma;
         for (r, c) in rewards.iter().zip(&ceilings).rev() {
             to_go += r;
             discounted = r + gamma * discounted;
@@ -218,11 +221,11 @@ fn soak(
         }
         copilot.train_after_episode(env.steps() as usize);
         crashes.push(e.outcome().is_some_and(|o| o.is_crash()));
-        if !reported_full && copilot.dqn.replay_len() == copilot.dqn.cfg.buffer_size {
+        if !reported_full && copilot.replay_len() == copilot.config().buffer_size {
             reported_full = true;
             full.fetch_add(1, Ordering::SeqCst);
         }
-        if copilot.dqn.q.params().iter().any(|p| !p.is_finite()) {
+        if copilot.q_params().iter().any(|p| !p.is_finite()) {
             failures.push(format!("episode {ep}: non-finite weights"));
         }
         if !failures.is_empty() {

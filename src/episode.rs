@@ -407,7 +407,7 @@ mod tests {
     use super::*;
     use crate::agent::dqn::DqnConfig;
     use crate::agent::sharing::{SharingRule, authors_cascade};
-    use crate::sim::{ActionSpace, SceneKind, make_env};
+    use crate::sim::{ActionSpace, EnvConfig, SceneKind};
 
     /// Counts its calls and answers with a fresh action each time.
     struct Counting(u32);
@@ -445,7 +445,7 @@ mod tests {
 
     #[test]
     fn the_authors_harness_asks_the_pilot_twice_per_assisted_step_and_once_alone() {
-        let mut env = make_env(SceneKind::Lander);
+        let mut env = EnvConfig::new(SceneKind::Lander).build().unwrap();
         let mut c = copilot();
         for (calls, assisted, per_step) in [
             (PilotCalls::TwicePerAssistedStep, true, 2),
@@ -468,7 +468,7 @@ mod tests {
     fn with_two_calls_the_copilot_sees_the_first_answer_and_shares_the_second() {
         // The counting pilot answers 1, 2 at the first step: the stored input's one-hot is
         // the first answer's; at alpha 1 the executed action is the second.
-        let mut env = make_env(SceneKind::Lander);
+        let mut env = EnvConfig::new(SceneKind::Lander).build().unwrap();
         let mut c = copilot();
         let mut ep = Episode::begin(env.as_mut(), 0, 2);
         let tick = ep.step(
@@ -493,9 +493,9 @@ mod tests {
             }),
         );
         // The first transition is stored once the second step brings its next input.
-        assert_eq!(c.dqn.replay_len(), 1);
+        assert_eq!(c.replay_len(), 1);
         let obs = c.obs_dim();
-        let stored = c.dqn.replay_transition(0);
+        let stored = c.replay_transition(0);
         assert_eq!(stored.input[obs + 1], 1.0, "one-hot of the shown action");
         assert_eq!(stored.action, 2, "the shared action was executed");
         assert_eq!(
@@ -527,7 +527,7 @@ mod tests {
 
     #[test]
     fn a_decoder_sees_each_tick_once_and_forgets_each_episode() {
-        let mut env = make_env(SceneKind::Lander);
+        let mut env = EnvConfig::new(SceneKind::Lander).build().unwrap();
         let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let s = SceneKind::Lander.spec();
         let mut c = Copilot::new(
@@ -606,7 +606,7 @@ mod tests {
             c
         };
         let (mut shaped, mut plain) = (build(true), build(false));
-        let mut env = make_env(SceneKind::Lander);
+        let mut env = EnvConfig::new(SceneKind::Lander).build().unwrap();
         fn assist(copilot: &mut Copilot) -> Assist<'_> {
             Assist {
                 copilot,
@@ -625,10 +625,7 @@ mod tests {
         let phi = |o: &[f32]| env.goal_potential(o, &[0.4]).unwrap();
         let believed = phi(&t.step.obs) - phi(&before);
         assert!(believed.abs() > 1e-4, "the first tick moves: {believed}");
-        let (a, b) = (
-            shaped.dqn.replay_transition(0),
-            plain.dqn.replay_transition(0),
-        );
+        let (a, b) = (shaped.replay_transition(0), plain.replay_transition(0));
         assert_eq!(b.reward, t.step.reward.general + t.step.reward.feedback);
         assert_eq!(a.reward, b.reward + believed);
         // The true goal's shaping is not what was added.
@@ -648,8 +645,8 @@ mod tests {
         };
         let mut c = copilot_with(Some(r));
         let chunk = s.obs_dim + s.actions.len();
-        assert_eq!(c.dqn.input_dim(), chunk * 4);
-        let mut env = make_env(SceneKind::Lander);
+        assert_eq!(c.input_dim(), chunk * 4);
+        let mut env = EnvConfig::new(SceneKind::Lander).build().unwrap();
         for (episode, seed) in [(0, 3), (1, 4)] {
             let mut ep = Episode::begin(env.as_mut(), episode, seed);
             for k in 0..6 {
@@ -664,9 +661,9 @@ mod tests {
         }
         // Each episode stored five transitions (the sixth, cut off here, waited for its next
         // input).
-        assert_eq!(c.dqn.replay_len(), 5 + 5);
-        let t: Vec<_> = (0..c.dqn.replay_len())
-            .map(|i| c.dqn.replay_transition(i).clone())
+        assert_eq!(c.replay_len(), 5 + 5);
+        let t: Vec<_> = (0..c.replay_len())
+            .map(|i| c.replay_transition(i).clone())
             .collect();
         let part = |v: &[f32], k: usize| v[k * chunk..(k + 1) * chunk].to_vec();
         for i in 0..4 {
@@ -701,11 +698,9 @@ mod tests {
         let space = c.space;
         let mut rng = crate::sim::rng::SimRng::new(5);
         for _ in 0..200 {
-            let input: Vec<f32> = (0..c.dqn.input_dim())
-                .map(|_| rng.uniform(-1.0, 1.0))
-                .collect();
+            let input: Vec<f32> = (0..c.input_dim()).map(|_| rng.uniform(-1.0, 1.0)).collect();
             let pilot = rng.int_inclusive(0, 5) as usize;
-            let q = c.dqn.q_values(&input);
+            let q = c.q_values(&input);
             assert_eq!(
                 c.act_greedy(&input, pilot, 0.5),
                 authors_cascade(&q, pilot, 0.5, space, 1)

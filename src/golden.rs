@@ -123,7 +123,7 @@ fn trained_hash(mut dqn: Dqn, data: u64, rewards: (u32, f32), episode: u32, upda
 pub fn page_recurrent_copilot() -> u64 {
     use crate::episode::{Play, run_episode_as};
     use crate::pilots::{PilotCalls, PilotKind};
-    use crate::sim::{Preset, SceneKind, make_env_for};
+    use crate::sim::{EnvConfig, Preset, SceneKind};
     let scene = SceneKind::Lander;
     let mut copilot = crate::game::recurrent_copilot(
         scene,
@@ -131,7 +131,10 @@ pub fn page_recurrent_copilot() -> u64 {
         crate::pilots::decoding::DecoderKind::Raw,
     )
     .expect("the raw recurrent copilot needs nothing fetched");
-    let mut env = make_env_for(scene, Preset::Paper);
+    let mut env = EnvConfig::new(scene)
+        .preset(Preset::Paper)
+        .build()
+        .expect("a scene's defaults build");
     let mut pilot = PilotKind::Sensor.make(scene).expect("the sensor pilot");
     let play = Play {
         alpha: 0.5,
@@ -153,14 +156,14 @@ pub fn page_recurrent_copilot() -> u64 {
         h.f32(r.return_general as f32);
     }
     assert!(
-        copilot.dqn.updates > 0,
+        copilot.updates() > 0,
         "the golden run reaches the learner's first updates"
     );
-    h.u32(copilot.dqn.updates as u32);
-    let probe: Vec<f32> = (0..copilot.dqn.input_dim())
+    h.u32(copilot.updates() as u32);
+    let probe: Vec<f32> = (0..copilot.input_dim())
         .map(|i| (i as f32 * 0.13).sin())
         .collect();
-    h.f32s(&copilot.dqn.q_values(&probe));
+    h.f32s(&copilot.q_values(&probe));
     h.finish()
 }
 

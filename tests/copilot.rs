@@ -46,7 +46,7 @@ fn same_seed_same_training_run() {
     let (a, ca) = train(5, 6);
     let (b, cb) = train(5, 6);
     assert_eq!(a, b);
-    assert_eq!(ca.dqn.q.params(), cb.dqn.q.params());
+    assert_eq!(ca.q_params(), cb.q_params());
     assert!(a.iter().any(|r| r.loss.is_some()), "training never started");
 }
 
@@ -54,8 +54,8 @@ fn same_seed_same_training_run() {
 fn training_keeps_weights_finite_and_counts_every_step() {
     let (records, copilot) = train(1, 8);
     let steps: u64 = records.iter().map(|r| r.steps as u64).sum();
-    assert_eq!(copilot.dqn.env_steps, steps);
-    assert!(copilot.dqn.q.params().iter().all(|p| p.is_finite()));
+    assert_eq!(copilot.env_steps(), steps);
+    assert!(copilot.q_params().iter().all(|p| p.is_finite()));
     for r in &records {
         assert!(r.return_general.is_finite());
         assert!(r.overrides <= r.steps);
@@ -104,7 +104,7 @@ fn long_run_keeps_replay_bounded_and_weights_finite() {
             true,
         );
         steps += r.steps as u64;
-        assert!(copilot.dqn.replay_len() <= cap);
+        assert!(copilot.replay_len() <= cap);
         if let Some(loss) = r.loss {
             assert!(loss.is_finite(), "episode {ep}: loss {loss}");
         }
@@ -113,7 +113,7 @@ fn long_run_keeps_replay_bounded_and_weights_finite() {
         steps > cap as u64,
         "the buffer never wrapped ({steps} steps)"
     );
-    assert_eq!(copilot.dqn.replay_len(), cap);
-    assert!(copilot.dqn.q.params().iter().all(|p| p.is_finite()));
-    assert!(copilot.dqn.adam.v.iter().all(|p| p.is_finite()));
+    assert_eq!(copilot.replay_len(), cap);
+    assert!(copilot.q_params().iter().all(|p| p.is_finite()));
+    assert!(copilot.is_finite());
 }

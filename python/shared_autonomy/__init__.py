@@ -41,13 +41,17 @@ __all__ = [
     "IDS",
 ]
 
-# id -> (scene, default keyword arguments, time limit)
+# id -> (scene, default keyword arguments, time limit); the limit is the core's
+# (SceneSpec::max_steps), read through _core.scene_timing.
 IDS = {
-    "shared_autonomy/LunarLander-v0": ("gym-lander", {}, 1000),
-    "shared_autonomy/LunarLanderPaper-v0": ("lander", {"preset": "paper"}, 1000),
-    "shared_autonomy/Quadrotor-v0": ("quadrotor", {}, 450),
-    "shared_autonomy/AssistedLunarLander-v0": ("lander", {"preset": "paper", "pilot": "laggy"}, 1000),
-    "shared_autonomy/AssistedQuadrotor-v0": ("quadrotor", {"pilot": "laggy"}, 450),
+    env_id: (scene, kwargs, _core.scene_timing(scene)[1])
+    for env_id, scene, kwargs in [
+        ("shared_autonomy/LunarLander-v0", "gym-lander", {}),
+        ("shared_autonomy/LunarLanderPaper-v0", "lander", {"preset": "paper"}),
+        ("shared_autonomy/Quadrotor-v0", "quadrotor", {}),
+        ("shared_autonomy/AssistedLunarLander-v0", "lander", {"preset": "paper", "pilot": "laggy"}),
+        ("shared_autonomy/AssistedQuadrotor-v0", "quadrotor", {"pilot": "laggy"}),
+    ]
 }
 
 

@@ -11,7 +11,11 @@ from gymnasium.error import InvalidAction
 
 from . import _core
 
-_FPS = {"gym-lander": 50, "lander": 50, "quadrotor": 15}
+
+def _fps(scene):
+    """The scene's frame rate, from the core's SceneSpec."""
+    return _core.scene_timing(scene)[0]
+
 
 
 def _scene_name(scene, preset):
@@ -57,7 +61,7 @@ class SharedAutonomyEnv(gymnasium.Env):
         self.action_space = spaces.Discrete(self._core.n_actions)
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
-        self.metadata = {**self.metadata, "render_fps": _FPS[scene]}
+        self.metadata = {**self.metadata, "render_fps": _fps(scene)}
         self._seeded = False
         # Gymnasium's LunarLander-v3 attribute, read by its heuristic controller.
         self.continuous = False

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import _FPS, _scene_name
+from .envs import _fps, _scene_name
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
@@ -33,7 +33,7 @@ class SharedAutonomyVectorEnv(VectorEnv):
         self.single_action_space = spaces.Discrete(self._core.n_actions)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {**self.metadata, "render_fps": _FPS[scene]}
+        self.metadata = {**self.metadata, "render_fps": _fps(scene)}
         self._seeded = False
 
     def reset(self, *, seed=None, options=None):

@@ -502,7 +502,7 @@ fn evaluate_copilot<'py>(
         eval_episodes: 0,
     };
     let r = py
-        .detach(|| run_with(&spec, Some(&mut copilot), &|| {}))
+        .detach(|| run_with(&spec, Some(&mut copilot), &mut |_, _| {}))
         .map_err(value_err)?;
     let rates = Rates::of(&r.records);
     let d = PyDict::new(py);
@@ -548,6 +548,15 @@ fn goal_decoder_outputs<'py>(
     PyArray1::from_vec(py, out).reshape([shape[0], o])
 }
 
+/// A scene's frame rate and default time limit, as the core's `SceneSpec` gives them (the
+/// package registers its ids and sets `render_fps` from these, never from its own copy).
+#[pyfunction]
+fn scene_timing(scene: &str) -> PyResult<(u32, u32)> {
+    let id: SceneId = scene.parse().map_err(gym_err)?;
+    let spec = id.build(&SceneOptions::default()).map_err(gym_err)?.spec();
+    Ok((spec.fps, spec.max_steps))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
@@ -557,6 +566,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(golden_actions, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_copilot, m)?)?;
     m.add_function(wrap_pyfunction!(goal_decoder_outputs, m)?)?;
+    m.add_function(wrap_pyfunction!(scene_timing, m)?)?;
     let g = PyDict::new(m.py());
     for (name, committed) in [
         ("PAPER_LANDER", golden::PAPER_LANDER),

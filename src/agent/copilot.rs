@@ -13,6 +13,7 @@ use super::decoder::GoalDecoder;
 use super::dqn::{CheckpointError, Dqn, DqnConfig};
 use super::history::History;
 use super::intervention::{GoalValue, Intervention, Proposal};
+use super::mlp::Mlp;
 use super::replay::Transition;
 use super::sharing::SharingRule;
 use crate::sim::ActionSpace;
@@ -61,7 +62,9 @@ impl PilotInput {
 }
 
 pub struct Copilot {
-    pub dqn: Dqn,
+    /// The learner; read from outside `agent/` through the methods below, so nothing
+    /// outside touches a network's parameters.
+    pub(in crate::agent) dqn: Dqn,
     pub space: &'static ActionSpace,
     pub input_mode: PilotInput,
     /// How control is shared (equation 3 unless a preset says otherwise).
@@ -343,5 +346,89 @@ impl Copilot {
 
     pub fn train_after_episode(&mut self, episode_steps: usize) -> Option<f32> {
         self.dqn.train(episode_steps)
+    }
+}
+
+/// What code outside `agent/` reads of the learner: counters, the replay, Q values and
+/// read-only views of the online network. The only ways to change its weights are learning
+/// ([`Copilot::train_after_episode`]), a warm start, a checkpoint and [`Copilot::return_to`].
+impl Copilot {
+    /// Minibatch updates made.
+    pub fn updates(&self) -> u64 {
+        self.dqn.updates
+    }
+
+    /// Environment steps observed.
+    pub fn env_steps(&self) -> u64 {
+        self.dqn.env_steps
+    }
+
+    pub fn replay_len(&self) -> usize {
+        self.dqn.replay_len()
+    }
+
+    /// The transition in replay slot `i` (0..replay_len, in no particular age order).
+    pub fn replay_transition(&self, i: usize) -> &super::replay::Transition {
+        self.dqn.replay_transition(i)
+    }
+
+    pub fn replay_summary(&self) -> super::dqn::ReplaySummary {
+        self.dqn.replay_summary()
+    }
+
+    /// The divergence figures of the updates since the last call.
+    pub fn take_stats(&mut self) -> super::dqn::LearnStats {
+        self.dqn.take_stats()
+    }
+
+    /// The online network's Q values for one input of [`Copilot::input_dim`] values.
+    pub fn q_values(&mut self, input: &[f32]) -> Vec<f32> {
+        self.dqn.q_values(input)
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.dqn.input_dim()
+    }
+
+    /// Whether the learner reads a window of past inputs (`DqnConfig::recurrent`).
+    pub fn is_recurrent(&self) -> bool {
+        self.dqn.is_recurrent()
+    }
+
+    pub fn config(&self) -> &DqnConfig {
+        &self.dqn.cfg
+    }
+
+    /// The online Q network's weights, read-only (equality and finiteness checks).
+    pub fn q_params(&self) -> &[f32] {
+        self.dqn.q.params()
+    }
+
+    /// Whether every weight and optimizer moment is finite.
+    pub fn is_finite(&self) -> bool {
+        let finite = |xs: &[f32]| xs.iter().all(|x| x.is_finite());
+        finite(self.dqn.q.params())
+            && finite(self.dqn.target.params())
+            && finite(&self.dqn.adam.m)
+            && finite(&self.dqn.adam.v)
+    }
+
+    /// A frozen copy of the online Q network, for a rule that weighs actions by it
+    /// (intervention's judge, a decoder's model of the pilot).
+    pub fn q_network(&self) -> Mlp {
+        self.dqn.q.clone()
+    }
+
+    /// Sets the online and target networks to `params`, a copy of [`Copilot::q_params`]
+    /// taken earlier from this copilot (a checkpoint to return to, as the optimal pilot's
+    /// selection keeps the best network it saw). The optimizer and replay go on as they are.
+    pub fn return_to(&mut self, params: &[f32]) {
+        assert_eq!(
+            params.len(),
+            self.dqn.q.params().len(),
+            "weights of this copilot"
+        );
+        self.dqn.q.params_mut().copy_from_slice(params);
+        self.dqn.target.params_mut().copy_from_slice(params);
     }
 }

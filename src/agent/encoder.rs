@@ -15,7 +15,8 @@ use super::kernels::{affine, input_grad, outer_accumulate};
 use super::lstm::Lstm;
 
 /// How a recurrent copilot reads its past (`DqnConfig::recurrent`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Recurrence {
     /// LSTM units.
     pub hidden: usize,

@@ -11,7 +11,7 @@ use shared_autonomy::episode::{Assist, Episode};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::render::offscreen::Offscreen;
 use shared_autonomy::render::{Camera, Exhaust, draw_through};
-use shared_autonomy::sim::{SceneKind, make_env};
+use shared_autonomy::sim::{EnvConfig, SceneKind};
 
 #[derive(clap::Args)]
 pub struct RenderArgs {
@@ -46,7 +46,9 @@ pub fn render(a: RenderArgs) -> Result<()> {
     if a.every == 0 || a.width == 0 || a.height == 0 || a.width > 4096 || a.height > 4096 {
         bail!("--every must be positive and the size within 1..=4096 pixels");
     }
-    let mut env = make_env(a.scene);
+    let mut env = EnvConfig::new(a.scene)
+        .build()
+        .expect("a scene's defaults build");
     let mut pilot = a.pilot.make(a.scene)?;
     let mut copilot = match &a.copilot {
         Some(path) => Some(super::train::read_copilot(path, a.scene)?),

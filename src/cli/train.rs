@@ -10,13 +10,15 @@ use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
 use shared_autonomy::agent::encoder::Recurrence;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
-use shared_autonomy::episode::{EpisodeRecord, Play, episode_seed, run_episode_as};
-use shared_autonomy::experiments::{Selection, train_optimal_pilot};
+use shared_autonomy::episode::EpisodeRecord;
+use shared_autonomy::experiments::{
+    CopilotSpec, Rates, RunSpec, Selection, intervention_rate, run_with, train_optimal_pilot,
+};
+use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::pilots::decoding::{
     CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, chosen_alpha, share_by,
 };
-use shared_autonomy::pilots::{PilotCalls, PilotKind};
-use shared_autonomy::sim::{Preset, SceneKind, make_env_for};
+use shared_autonomy::sim::{Preset, SceneKind};
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -142,24 +144,16 @@ pub struct LearnerArgs {
 }
 
 impl LearnerArgs {
+    /// The preset's learner with these overrides, checked by `DqnConfig::validate` (its
+    /// refusal names the flag that set the field).
     pub fn apply(&self, mut cfg: DqnConfig) -> Result<DqnConfig> {
-        let positive = |name: &str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                bail!("--{name} must be a positive number, got {v}")
-            }
-        };
         if let Some(v) = self.lr {
-            cfg.lr = positive("lr", v)?;
+            cfg.lr = v;
         }
         if let Some(v) = self.lr_end {
-            cfg.lr_end = Some(positive("lr-end", v)?);
+            cfg.lr_end = Some(v);
         }
         if let Some(v) = self.target_update {
-            if v == 0 {
-                bail!("--target-update must be positive");
-            }
             cfg.target_update = v;
             if cfg.target_period == TargetPeriod::Never {
                 cfg.target_period = TargetPeriod::Updates;
@@ -168,60 +162,46 @@ impl LearnerArgs {
         if self.target_in_env_steps {
             cfg.target_period = TargetPeriod::EnvSteps;
         }
-        if let Some(v) = self.huber {
-            cfg.huber_delta = positive("huber", v)?;
-        }
-        if let Some(v) = self.grad_clip {
-            cfg.grad_clip = positive("grad-clip", v)?;
-        }
-        if let Some(v) = self.sharing_epsilon {
-            if !(0.0..=1.0).contains(&v) {
-                bail!("--sharing-epsilon must be in [0, 1], got {v}");
+        let set = |field: &mut f32, v: Option<f32>| {
+            if let Some(v) = v {
+                *field = v;
             }
-            cfg.sharing_epsilon = v;
-        }
-        if let Some(v) = self.anchor {
-            if !(v.is_finite() && v >= 0.0) {
-                bail!("--anchor must be a number >= 0, got {v}");
-            }
-            cfg.anchor = v;
-        }
-        if let Some(v) = self.prioritized {
-            if !(0.0..=1.0).contains(&v) {
-                bail!("--prioritized must be in [0, 1], got {v}");
-            }
-            cfg.priority_exponent = v;
-        }
-        if let Some(v) = self.priority_beta {
-            if !(0.0..=1.0).contains(&v) {
-                bail!("--priority-beta must be in [0, 1], got {v}");
-            }
-            cfg.priority_beta = v;
-        }
+        };
+        set(&mut cfg.huber_delta, self.huber);
+        set(&mut cfg.grad_clip, self.grad_clip);
+        set(&mut cfg.sharing_epsilon, self.sharing_epsilon);
+        set(&mut cfg.anchor, self.anchor);
+        set(&mut cfg.priority_exponent, self.prioritized);
+        set(&mut cfg.priority_beta, self.priority_beta);
         if let Some(window) = self.recurrent_window {
-            let hidden = self.recurrent_hidden.unwrap_or(16);
-            let stride = self.recurrent_stride.unwrap_or(1);
-            if !(1..=64).contains(&window) {
-                bail!("--recurrent-window must be in 1..=64, got {window}");
-            }
-            if !(1..=256).contains(&hidden) {
-                bail!("--recurrent-hidden must be in 1..=256, got {hidden}");
-            }
-            if !(1..=50).contains(&stride) {
-                bail!("--recurrent-stride must be in 1..=50, got {stride}");
-            }
             cfg.recurrent = Some(Recurrence {
-                hidden,
+                hidden: self.recurrent_hidden.unwrap_or(16),
                 window,
-                stride,
+                stride: self.recurrent_stride.unwrap_or(1),
             });
         }
         if let Some(v) = self.buffer {
-            if !(cfg.batch_size..=10_000_000).contains(&v) {
-                bail!("--buffer must be in {}..=10000000, got {v}", cfg.batch_size);
-            }
             cfg.buffer_size = v;
         }
+        cfg.validate().map_err(|e| {
+            let flag = match e.field.as_str() {
+                "lr" => "--lr",
+                "lr_end" => "--lr-end",
+                "target_update" => "--target-update",
+                "huber_delta" => "--huber",
+                "grad_clip" => "--grad-clip",
+                "buffer_size" => "--buffer",
+                "sharing_epsilon" => "--sharing-epsilon",
+                "anchor" => "--anchor",
+                "priority_exponent" => "--prioritized",
+                "priority_beta" => "--priority-beta",
+                "recurrent.window" => "--recurrent-window",
+                "recurrent.hidden" => "--recurrent-hidden",
+                "recurrent.stride" => "--recurrent-stride",
+                other => other,
+            };
+            anyhow::anyhow!("{flag} must be {}, got {}", e.range, e.got)
+        })?;
         Ok(cfg)
     }
 }
@@ -259,14 +239,7 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
     }
     let steps = steps.or(preset.run_steps());
     let episodes = episodes.unwrap_or(if steps.is_some() { u32::MAX } else { 500 });
-    let mut env = make_env_for(scene, preset);
-    let spec = scene.spec();
-    let mut pilot = pilot_kind.make_for(scene, preset)?;
-    let play = Play {
-        alpha,
-        train: !no_train,
-        calls: PilotCalls::of(preset),
-    };
+    let spec_of_scene = scene.spec();
     // A warm start is fine-tuned with its own network's loss and a fixed target.
     let base = if warm_start {
         DqnConfig::fine_tuning()
@@ -274,25 +247,43 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         DqnConfig::for_preset(preset)
     };
     let cfg = learner.apply(base)?;
+    let plan = CopilotPlan {
+        decoder,
+        beta,
+        warm_start,
+        decoded_shaping: !no_decoded_shaping,
+        sharing: Some(rule),
+    };
     let mut copilot = if no_pilot_input {
         if decoder != DecoderKind::Raw || warm_start {
             bail!("--no-pilot-input trains the solo copilot: it takes no decoder or warm start");
         }
+        let s = spec_of_scene;
         share_by(
-            Copilot::new(spec.obs_dim, spec.actions, PilotInput::None, cfg, seed),
+            Copilot::new(s.obs_dim, s.actions, PilotInput::None, cfg, seed),
             scene,
             preset,
             rule,
         )
     } else {
-        let plan = CopilotPlan {
-            decoder,
-            beta,
-            warm_start,
-            decoded_shaping: !no_decoded_shaping,
-            sharing: Some(rule),
-        };
         assisted_copilot(scene, preset, plan, cfg, seed)?
+    };
+    let spec = RunSpec {
+        scene,
+        preset,
+        pilot: pilot_kind,
+        copilot: Some(CopilotSpec {
+            alpha,
+            pilot_input: !no_pilot_input,
+            plan,
+            learn: !no_train,
+        }),
+        episodes,
+        steps,
+        seed,
+        solo_asked_twice: false,
+        eval: Vec::new(),
+        eval_episodes: 0,
     };
     let mut diag = match &diagnostics {
         Some(p) => Some(std::io::BufWriter::new(
@@ -301,85 +292,78 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         None => None,
     };
     let start = std::time::Instant::now();
-    let mut records = Vec::with_capacity(episodes.min(10_000) as usize);
-    let mut env_steps = 0u64;
-    for ep in 0..episodes {
-        if steps.is_some_and(|n| env_steps >= n) {
-            break;
+    // The last 50 episodes, for the progress line and the diagnostics.
+    let mut window: Vec<EpisodeRecord> = Vec::with_capacity(50);
+    let mut failed: Option<anyhow::Error> = None;
+    let mut on_episode = |r: &EpisodeRecord, copilot: Option<&mut Copilot>| {
+        if failed.is_some() {
+            return;
         }
-        let ep_seed = episode_seed(seed, ep);
-        let r = run_episode_as(
-            env.as_mut(),
-            pilot.as_mut(),
-            Some(&mut copilot),
-            play,
-            ep,
-            ep_seed,
-        );
-        env_steps += u64::from(r.steps);
         if json {
-            println!("{}", serde_json::to_string(&r)?);
+            println!("{}", serde_json::to_string(r).expect("records serialise"));
         }
-        records.push(r);
-        if let Some(out) = diag.as_mut()
-            && (ep + 1) % 50 == 0
-        {
+        window.push(r.clone());
+        if window.len() < 50 {
+            return;
+        }
+        let last = Rates::of(&window);
+        let ep = r.episode + 1;
+        if let (Some(out), Some(c)) = (diag.as_mut(), copilot) {
             use std::io::Write;
-            let last = &records[records.len() - 50..];
             let line = serde_json::json!({
-                "episode": ep + 1,
-                "success": rate(last, |r| r.success),
-                "crash": rate(last, |r| r.crash),
-                "return": last.iter().map(|r| r.return_general + r.return_feedback).sum::<f64>() / 50.0,
-                "learner": copilot.dqn.take_stats(),
-                "replay": copilot.dqn.replay_summary(),
+                "episode": ep,
+                "success": last.success,
+                "crash": last.crash,
+                "return": last.reward,
+                "learner": c.take_stats(),
+                "replay": c.replay_summary(),
             });
-            writeln!(out, "{line}")?;
-            out.flush()?;
+            if let Err(e) = writeln!(out, "{line}").and_then(|()| out.flush()) {
+                failed = Some(anyhow::Error::from(e).context("writing the diagnostics"));
+            }
         }
-        if !json && (ep + 1) % 50 == 0 {
-            let last = &records[records.len() - 50..];
+        if !json {
             eprintln!(
-                "episode {:>5}: last 50 success {:.2} crash {:.2}, mean return {:>8.1}, {:.0} s",
-                ep + 1,
-                rate(last, |r| r.success),
-                rate(last, |r| r.crash),
-                last.iter()
-                    .map(|r| r.return_general + r.return_feedback)
-                    .sum::<f64>()
-                    / 50.0,
+                "episode {ep:>5}: last 50 success {:.2} crash {:.2}, mean return {:>8.1}, {:.0} s",
+                last.success,
+                last.crash,
+                last.reward,
                 start.elapsed().as_secs_f64()
             );
         }
+        window.clear();
+    };
+    let result = run_with(&spec, Some(&mut copilot), &mut on_episode)?;
+    if let Some(e) = failed {
+        return Err(e);
     }
+    let records = result.records;
+    if records.is_empty() {
+        bail!("no episode ran: --episodes or --steps is 0");
+    }
+    let env_steps: u64 = records.iter().map(|r| u64::from(r.steps)).sum();
     let tail = &records[records.len().saturating_sub(100)..];
+    let rates = Rates::of(tail);
     if !json {
         let shared = if rule.takes_alpha() {
             format!("{rule}, alpha {alpha}")
         } else {
-            let (o, t) = tail.iter().fold((0u64, 0u64), |(o, t), r| {
-                (o + u64::from(r.overrides), t + u64::from(r.steps))
-            });
             let judge = copilot
                 .judge()
                 .map_or("no judge".into(), |j| j.source.clone());
             format!(
                 "{rule} judged by {judge}, intervention rate {:.3}",
-                o as f64 / t.max(1) as f64
+                intervention_rate(tail)
             )
         };
         println!(
-            "pilot {} + copilot ({preset} preset, {shared}, seed {seed}): last {} episodes success {:.3}, crash {:.3}; {} episodes, {env_steps} steps in {:.1} s",
-            pilot.name(),
+            "pilot {pilot_kind} + copilot ({preset} preset, {shared}, seed {seed}): last {} episodes success {:.3}, crash {:.3}; {} episodes, {env_steps} steps in {:.1} s",
             tail.len(),
-            rate(tail, |r| r.success),
-            rate(tail, |r| r.crash),
+            rates.success,
+            rates.crash,
             records.len(),
             start.elapsed().as_secs_f64()
         );
-    }
-    if records.is_empty() {
-        bail!("no episode ran: --episodes or --steps is 0");
     }
     if let Some(path) = save {
         save_copilot(&copilot, scene, seed, alpha, &path)?;
@@ -443,8 +427,8 @@ pub fn train_pilot(
             if window.len() == 100 {
                 eprintln!(
                     "episode {done:>5}: last 100 success {:.2} crash {:.2}, return {:>7.1}, {:.0} s",
-                    rate(&window, |r| r.success),
-                    rate(&window, |r| r.crash),
+                    Rates::of(&window).success,
+                    Rates::of(&window).crash,
                     window
                         .iter()
                         .map(|r| r.return_general + r.return_feedback)
@@ -465,7 +449,7 @@ pub fn train_pilot(
     println!(
         "trained the {} optimal pilot ({preset} preset): {done} episodes, {} steps, {:.0} s",
         scene.name(),
-        net.dqn.env_steps,
+        net.env_steps(),
         start.elapsed().as_secs_f64()
     );
     save_copilot(&net, scene, seed, 0.0, path)
@@ -493,22 +477,15 @@ pub fn copilot_q(path: &std::path::Path, scene: SceneKind, input: &str) -> Resul
                 .with_context(|| format!("--input: '{v}' is not a number"))
         })
         .collect::<Result<_>>()?;
-    if x.len() != copilot.dqn.input_dim() {
+    if x.len() != copilot.input_dim() {
         bail!(
             "--input has {} values, the copilot takes {}",
             x.len(),
-            copilot.dqn.input_dim()
+            copilot.input_dim()
         );
     }
-    println!("{}", serde_json::to_string(&copilot.dqn.q_values(&x))?);
+    println!("{}", serde_json::to_string(&copilot.q_values(&x))?);
     Ok(())
-}
-
-fn rate(records: &[EpisodeRecord], f: impl Fn(&EpisodeRecord) -> bool) -> f64 {
-    if records.is_empty() {
-        return 0.0;
-    }
-    records.iter().filter(|r| f(r)).count() as f64 / records.len() as f64
 }
 
 #[derive(clap::Args)]

@@ -164,13 +164,8 @@ pub fn rows(
                         .copilot
                         .and_then(|c| c.plan.sharing)
                         .is_some_and(|r| !r.takes_alpha());
-                    let intervention_rate = intervenes.then(|| {
-                        Cell::of(&per(&|r| {
-                            let steps: u64 = r.iter().map(|e| u64::from(e.steps)).sum();
-                            let over: u64 = r.iter().map(|e| u64::from(e.overrides)).sum();
-                            over as f64 / steps.max(1) as f64
-                        }))
-                    });
+                    let intervention_rate =
+                        intervenes.then(|| Cell::of(&per(&super::intervention_rate)));
                     Some(Figures {
                         condition: cond.clone(),
                         success,

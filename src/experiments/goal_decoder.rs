@@ -13,7 +13,7 @@ use crate::episode::{Episode, episode_seed};
 use crate::pilots::decoding::goal_candidates;
 use crate::pilots::{PilotError, PilotKind};
 use crate::sim::rng::SimRng;
-use crate::sim::{Preset, SceneKind, make_env_for};
+use crate::sim::{EnvConfig, Preset, SceneKind};
 
 /// How a goal decoder is trained (the authors: 32 units, 1,000 rollouts, Adam at 1e-2).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,7 +59,10 @@ pub fn rollouts(
     seed: u64,
 ) -> Result<Vec<Sequence>, PilotError> {
     let spec = scene.spec();
-    let mut env = make_env_for(scene, preset);
+    let mut env = EnvConfig::new(scene)
+        .preset(preset)
+        .build()
+        .expect("a scene's defaults build");
     let mut p = pilot.make_for(scene, preset)?;
     let mut x = Vec::new();
     let mut out = Vec::with_capacity(episodes as usize);

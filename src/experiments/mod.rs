@@ -24,7 +24,7 @@ use crate::agent::sharing::SharingRule;
 use crate::episode::{EpisodeRecord, Play, episode_seed, run_episode, run_episode_as};
 use crate::pilots::decoding::{CopilotPlan, DecoderKind, DecodingError, assisted_copilot};
 use crate::pilots::{NonePilot, PilotCalls, PilotError, PilotKind};
-use crate::sim::{Env, Preset, SceneKind, make_env_for};
+use crate::sim::{Env, EnvConfig, Preset, SceneKind};
 
 /// Trains the optimal pilot: a DQN on `[observation; goal]` with the goal's distance shaping,
 /// exploring epsilon-greedily (alpha 0, the no-op pilot's input is ignored), until
@@ -44,7 +44,10 @@ pub fn train_optimal_pilot(
     mut on_episode: impl FnMut(&EpisodeRecord),
     mut on_check: impl FnMut(u32, Rates),
 ) -> Copilot {
-    let mut env = make_env_for(scene, preset);
+    let mut env = EnvConfig::new(scene)
+        .preset(preset)
+        .build()
+        .expect("a scene's defaults build");
     let budget = cfg.total_steps;
     let mut net = Copilot::new(
         env.obs_dim(),
@@ -77,11 +80,11 @@ pub fn train_optimal_pilot(
         on_check(ep, rates);
         let score = rates.success - rates.crash;
         if best.as_ref().is_none_or(|(b, _)| score > *b) {
-            best = Some((score, net.dqn.q.params().to_vec()));
+            best = Some((score, net.q_params().to_vec()));
         }
     };
     let mut ep = 0;
-    while ep < episodes && net.dqn.env_steps < budget {
+    while ep < episodes && net.env_steps() < budget {
         let r = run_episode(
             env.as_mut(),
             &mut NonePilot { noop },
@@ -101,8 +104,7 @@ pub fn train_optimal_pilot(
         check(&mut net, env.as_mut(), ep);
     }
     if let Some((_, params)) = best {
-        net.dqn.q.params_mut().copy_from_slice(&params);
-        net.dqn.target.params_mut().copy_from_slice(&params);
+        net.return_to(&params);
     }
     net
 }
@@ -272,16 +274,25 @@ pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, RunErr
             spec.seed,
         )?),
     };
-    Ok(run_with(spec, copilot.as_mut(), tick)?)
+    Ok(run_with(spec, copilot.as_mut(), &mut |_, _| tick())?)
 }
 
-/// [`run`] with a copilot built by the caller (other hyperparameters, a pretrained one).
+/// What a run's caller sees after each episode: its record, and after a training episode the
+/// copilot as that episode's training left it (for diagnostics between episodes; an
+/// evaluation episode passes none).
+pub type OnEpisode<'a> = dyn FnMut(&EpisodeRecord, Option<&mut Copilot>) + 'a;
+
+/// [`run`] with a copilot built by the caller (other hyperparameters, a pretrained one), and
+/// `on_episode` called after every episode.
 pub fn run_with(
     spec: &RunSpec,
     mut copilot: Option<&mut Copilot>,
-    tick: &(dyn Fn() + Sync),
+    on_episode: &mut OnEpisode,
 ) -> Result<RunResult, PilotError> {
-    let mut env = make_env_for(spec.scene, spec.preset);
+    let mut env = EnvConfig::new(spec.scene)
+        .preset(spec.preset)
+        .build()
+        .expect("a scene's defaults build");
     let mut pilot = spec.pilot.make_for(spec.scene, spec.preset)?;
     let calls = if spec.solo_asked_twice {
         PilotCalls::TwicePerStep
@@ -308,8 +319,8 @@ pub fn run_with(
             episode_seed(spec.seed, ep),
         );
         steps += u64::from(r.steps);
+        on_episode(&r, copilot.as_deref_mut());
         records.push(r);
-        tick();
     }
     let mut evals = Vec::new();
     for &kind in &spec.eval {
@@ -331,7 +342,7 @@ pub fn run_with(
                     ep,
                     episode_seed(base, ep),
                 );
-                tick();
+                on_episode(&r, None);
                 r
             })
             .collect();
@@ -367,6 +378,14 @@ impl Rates {
             episodes: records.len(),
         }
     }
+}
+
+/// Intervention's rate over records: the share of their steps where the copilot's action
+/// ran instead of the pilot's (IDA's autonomy measure).
+pub fn intervention_rate(records: &[EpisodeRecord]) -> f64 {
+    let steps: u64 = records.iter().map(|e| u64::from(e.steps)).sum();
+    let over: u64 = records.iter().map(|e| u64::from(e.overrides)).sum();
+    over as f64 / steps.max(1) as f64
 }
 
 /// The authors' statistic (reference section 7): the runs' per-episode returns averaged

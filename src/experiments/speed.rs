@@ -85,9 +85,25 @@ pub struct Figures {
 
 /// All three figures, `seconds` each.
 pub fn measure(now: &dyn Fn() -> f64, seconds: f64) -> Figures {
-    use crate::sim::{SceneKind, make_env};
-    let lander = sim_rate(make_env(SceneKind::Lander).as_mut(), 0, now, seconds);
-    let quadrotor = sim_rate(make_env(SceneKind::Quadrotor).as_mut(), 0, now, seconds);
+    use crate::sim::{EnvConfig, SceneKind};
+    let lander = sim_rate(
+        EnvConfig::new(SceneKind::Lander)
+            .build()
+            .expect("a scene's defaults build")
+            .as_mut(),
+        0,
+        now,
+        seconds,
+    );
+    let quadrotor = sim_rate(
+        EnvConfig::new(SceneKind::Quadrotor)
+            .build()
+            .expect("a scene's defaults build")
+            .as_mut(),
+        0,
+        now,
+        seconds,
+    );
     let mut dqn = update_bench_dqn();
     Figures {
         lander_steps_per_s: lander,

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{RunError, RunResult, RunSpec, learner_config, run};
+use crate::agent::dqn::DqnConfig;
 use crate::episode::EpisodeRecord;
 use crate::sim::Preset;
 
@@ -45,8 +46,8 @@ pub struct Provenance {
     /// when known.
     pub git_commit: Option<String>,
     pub preset: Preset,
-    /// The learner's hyperparameters, as the library prints them.
-    pub hyperparameters: String,
+    /// The learner's hyperparameters.
+    pub hyperparameters: DqnConfig,
     pub seed: u64,
     pub spec: RunSpec,
 }
@@ -86,7 +87,7 @@ impl Maker {
             crate_version: self.crate_version.clone(),
             git_commit: self.git_commit.clone(),
             preset: spec.preset,
-            hyperparameters: format!("{:?}", learner_config(spec)),
+            hyperparameters: learner_config(spec),
             seed: spec.seed,
             spec: spec.clone(),
         }

@@ -29,7 +29,7 @@ use crate::episode::{Assist, Episode, EpisodeRecord, Trajectory, episode_seed};
 use crate::pilots::decoding::DecoderKind;
 use crate::pilots::{Pilot, PilotKind};
 use crate::shipped::Shipped;
-use crate::sim::{Env, Outcome, Preset, SceneKind, make_env_for};
+use crate::sim::{Env, EnvConfig, Outcome, Preset, SceneKind};
 
 pub use input::{Keys, human_action};
 pub use mode::Mode;
@@ -227,7 +227,10 @@ impl Game {
             _ => copilot.with_sharing(SharingRule::of(preset)),
         };
         Game::build(
-            make_env_for(scene, preset),
+            EnvConfig::new(scene)
+                .preset(preset)
+                .build()
+                .expect("a scene's defaults build"),
             preset,
             mode,
             alpha,
@@ -363,8 +366,8 @@ impl Game {
     pub fn training(&self) -> TrainStatus {
         TrainStatus {
             pending: self.pending_updates,
-            total_updates: self.copilot.dqn.updates,
-            replay: self.copilot.dqn.replay_len(),
+            total_updates: self.copilot.updates(),
+            replay: self.copilot.replay_len(),
             last_loss: self.last_loss,
         }
     }
@@ -750,14 +753,17 @@ mod tests {
         for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
             let c = shipped_copilot(scene);
             assert_eq!(c.input_mode, PilotInput::OneHot);
-            assert!(c.dqn.updates > 0);
+            assert!(c.updates() > 0);
         }
         assert!(load_copilot(SceneKind::Lander, b"not weights", None).is_err());
     }
 
     #[test]
     fn recorded_steps_replay_to_the_same_observations() {
-        let env = crate::sim::make_env_limited(SceneKind::Lander, Some(120));
+        let env = EnvConfig::new(SceneKind::Lander)
+            .max_steps(Some(120))
+            .build()
+            .unwrap();
         let mut g = Game::with_env(
             env,
             Mode::HumanCopilot,
@@ -791,7 +797,10 @@ mod tests {
         assert_eq!(t.len(), f.steps as usize);
         assert!(t.keys.contains(&4) && t.keys.contains(&0));
         assert!(t.alpha.iter().all(|&a| a == 0.0 || a == 0.6));
-        let mut env = crate::sim::make_env_limited(SceneKind::Lander, Some(120));
+        let mut env = EnvConfig::new(SceneKind::Lander)
+            .max_steps(Some(120))
+            .build()
+            .unwrap();
         let replayed = crate::episode::replay(env.as_mut(), f.seed, t, |_| {});
         assert_eq!(replayed, Ok(Some(f.outcome)));
     }
@@ -827,7 +836,7 @@ mod tests {
             cfg.clone(),
             seed,
         );
-        let result = run_with(&spec, Some(&mut by_run), &|| {}).unwrap();
+        let result = run_with(&spec, Some(&mut by_run), &mut |_, _| {}).unwrap();
         // Through the page's game, at an odd display rate and training budget.
         let by_game = Copilot::new(
             scene.spec().obs_dim,
@@ -848,8 +857,8 @@ mod tests {
             .map(|r| EpisodeRecord { loss: None, ..r })
             .collect();
         assert_eq!(finished, trained);
-        assert!(g.copilot.dqn.updates > 0);
-        assert_eq!(g.copilot.dqn.updates, by_run.dqn.updates);
-        assert_eq!(g.copilot.dqn.q.params(), by_run.dqn.q.params());
+        assert!(g.copilot.updates() > 0);
+        assert_eq!(g.copilot.updates(), by_run.updates());
+        assert_eq!(g.copilot.q_params(), by_run.q_params());
     }
 }

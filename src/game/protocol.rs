@@ -86,7 +86,7 @@ pub fn episode_log(
     if block.condition.assisted() {
         log.sharing = Some(game.copilot.sharing);
         log.learned = game.learning;
-        log.copilot_updates = Some(game.copilot.dqn.updates);
+        log.copilot_updates = Some(game.copilot.updates());
     }
     log
 }
@@ -97,7 +97,7 @@ pub fn block_snapshot(def: &StudyDef, block: usize, copilot: &Copilot) -> Copilo
     let (body, _) = weights::save(copilot, def.scene.name(), def.seed, def.alpha);
     CopilotSnapshot {
         block,
-        updates: copilot.dqn.updates,
+        updates: copilot.updates(),
         safetensors_base64: crate::base64::encode(&body),
     }
 }
@@ -451,7 +451,7 @@ mod tests {
             .filter(|&i| whole.episodes[i].condition == Condition::PilotCopilot)
             .collect();
         // The reload comes after two episodes' training, in the assisted block.
-        let pretrained = start(&def).dqn.updates;
+        let pretrained = start(&def).updates();
         let updates = |i: usize| whole.episodes[i].copilot_updates.unwrap();
         let k = *assisted
             .iter()
@@ -460,7 +460,7 @@ mod tests {
         let k = k + 1;
         assert!(whole.episodes[k].condition == Condition::PilotCopilot);
         assert!(
-            copilot.dqn.updates > updates(k),
+            copilot.updates() > updates(k),
             "and trains after the reload"
         );
         let before = truncated(&whole, k);

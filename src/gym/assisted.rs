@@ -195,7 +195,7 @@ mod tests {
     use super::*;
     use crate::episode::Play;
     use crate::episode::run_episode_as;
-    use crate::sim::Preset;
+    use crate::sim::{EnvConfig, Preset};
 
     fn assisted(preset: Preset, pilot: PilotKind, decoder: DecoderKind) -> Assisted {
         Assisted::new(
@@ -229,7 +229,7 @@ mod tests {
                     break s;
                 }
             };
-            let mut scene = crate::sim::make_env(SceneKind::Lander);
+            let mut scene = EnvConfig::new(SceneKind::Lander).build().unwrap();
             let mut p = pilot.make(SceneKind::Lander).unwrap();
             let play = Play {
                 alpha: 0.0,

@@ -25,7 +25,7 @@ use serde::Deserialize;
 use crate::episode::{Episode, Tick};
 use crate::sim::rng::SimRng;
 use crate::sim::{
-    Env, Lander, LanderConfig, Outcome, Preset, Quadrotor, QuadrotorConfig, Reward, SceneView, Wind,
+    Env, EnvConfig, EnvConfigError, LanderTask, Outcome, Preset, Reward, SceneKind, SceneView, Wind,
 };
 
 /// Why a request was refused.
@@ -150,46 +150,37 @@ impl SceneId {
     pub fn build(self, opts: &SceneOptions) -> Result<Box<dyn Env + Send>, GymError> {
         let windy =
             opts.enable_wind || opts.wind_power.is_some() || opts.turbulence_power.is_some();
-        match self {
-            SceneId::Lander(_) | SceneId::GymLander => {
-                let mut cfg = match self {
-                    SceneId::Lander(p) => LanderConfig::for_preset(p),
-                    _ => LanderConfig::gym(),
-                };
-                if windy {
-                    if self != SceneId::GymLander {
-                        return Err(GymError::Config(
-                            "wind is an option of the Gymnasium lander only".into(),
-                        ));
-                    }
-                    if opts.enable_wind {
-                        let d = Wind::default();
-                        cfg.wind = Some(Wind {
-                            power: opts.wind_power.unwrap_or(d.power),
-                            turbulence: opts.turbulence_power.unwrap_or(d.turbulence),
-                        });
-                    }
-                }
-                if let Some(m) = opts.max_episode_steps {
-                    cfg.max_steps = m;
-                }
-                cfg.check().map_err(|e| GymError::Config(e.to_string()))?;
-                Ok(Box::new(Lander::new(cfg)))
+        let (scene, task) = match self {
+            SceneId::Lander(_) => (SceneKind::Lander, LanderTask::Paper),
+            SceneId::GymLander => (SceneKind::Lander, LanderTask::Gym),
+            SceneId::Quadrotor(_) => (SceneKind::Quadrotor, LanderTask::Paper),
+        };
+        // Gymnasium's wind: on with enable_wind, its powers defaulting to Gymnasium's; the
+        // powers alone are refused off the Gymnasium lander, as wind itself is.
+        let wind = match (windy, opts.enable_wind) {
+            (false, _) => None,
+            (true, true) => {
+                let d = Wind::default();
+                Some(Wind {
+                    power: opts.wind_power.unwrap_or(d.power),
+                    turbulence: opts.turbulence_power.unwrap_or(d.turbulence),
+                })
             }
-            SceneId::Quadrotor(_) => {
-                if windy {
-                    return Err(GymError::Config(
-                        "wind is an option of the Gymnasium lander only".into(),
-                    ));
-                }
-                let mut cfg = QuadrotorConfig::default();
-                if let Some(m) = opts.max_episode_steps {
-                    cfg.max_steps = m;
-                }
-                cfg.check().map_err(|e| GymError::Config(e.to_string()))?;
-                Ok(Box::new(Quadrotor::new(cfg)))
+            (true, false) if self != SceneId::GymLander => {
+                return Err(GymError::Config(
+                    EnvConfigError::WindNeedsGymTask.to_string(),
+                ));
             }
+            (true, false) => None,
+        };
+        EnvConfig {
+            task,
+            wind,
+            max_steps: opts.max_episode_steps,
+            ..EnvConfig::new(scene).preset(self.preset())
         }
+        .build()
+        .map_err(|e| GymError::Config(e.to_string()))
     }
 }
 

@@ -120,7 +120,7 @@ pub fn bayes_decoder(
     let candidates = goal_candidates(scene)?;
     let pilot = OptimalPilot::shipped_for(scene, preset);
     BayesGoalDecoder::new(
-        pilot.network().dqn.q.clone(),
+        pilot.network().q_network(),
         scene.spec().obs_dim,
         candidates,
         beta,
@@ -296,9 +296,7 @@ pub fn assisted_copilot(
 pub fn intervention_judge(scene: SceneKind, preset: Preset) -> GoalValue {
     let net = OptimalPilot::shipped_for(scene, preset)
         .network()
-        .dqn
-        .q
-        .clone();
+        .q_network();
     GoalValue::new(
         net,
         scene,
@@ -325,12 +323,15 @@ mod tests {
     use crate::agent::decoder::GoalDecoder;
     use crate::episode::Episode;
     use crate::pilots::{Pilot, PilotKind};
-    use crate::sim::make_env_for;
+    use crate::sim::EnvConfig;
 
     #[test]
     fn the_candidates_are_the_pads_the_lander_draws() {
         let c = goal_candidates(SceneKind::Lander).unwrap();
-        let mut env = make_env_for(SceneKind::Lander, Preset::Paper);
+        let mut env = EnvConfig::new(SceneKind::Lander)
+            .preset(Preset::Paper)
+            .build()
+            .unwrap();
         for seed in 0..40 {
             env.reset(seed);
             let g = env.goal();
@@ -346,7 +347,7 @@ mod tests {
     #[test]
     fn the_bayes_decoder_finds_the_optimal_pilots_pad() {
         let scene = SceneKind::Lander;
-        let mut env = make_env_for(scene, Preset::Paper);
+        let mut env = EnvConfig::new(scene).preset(Preset::Paper).build().unwrap();
         let mut pilot = PilotKind::Optimal.make_for(scene, Preset::Paper).unwrap();
         let mut d = bayes_decoder(scene, Preset::Paper, DEFAULT_BETA).unwrap();
         let space = scene.spec().actions;
@@ -384,7 +385,7 @@ mod tests {
         // Flown by the laggy pilot it was trained on, the estimate ends nearer the true pad
         // than guessing the middle would, on most episodes.
         let scene = SceneKind::Lander;
-        let mut env = make_env_for(scene, Preset::Paper);
+        let mut env = EnvConfig::new(scene).preset(Preset::Paper).build().unwrap();
         let mut pilot = PilotKind::Laggy.make_for(scene, Preset::Paper).unwrap();
         let mut d = lstm_decoder(scene, Preset::Paper).unwrap();
         let (mut err, mut middle) = (0.0f32, 0.0f32);
@@ -419,7 +420,7 @@ mod tests {
         };
         let c = assisted_copilot(scene, Preset::Paper, plan, DqnConfig::default(), 0).unwrap();
         let p = OptimalPilot::shipped(scene);
-        assert_eq!(c.dqn.q.params(), p.network().dqn.q.params());
+        assert_eq!(c.q_params(), p.network().q_params());
         assert_eq!(c.input_mode, PilotInput::Decoded { dim: 1 });
         let raw_warm = CopilotPlan {
             warm_start: true,
@@ -465,15 +466,15 @@ mod tests {
             ..CopilotPlan::default()
         };
         let mut c = assisted_copilot(scene, Preset::Paper, plan, cfg, 3).unwrap();
-        assert!(c.dqn.is_recurrent());
-        let pilot = OptimalPilot::shipped(scene).network().dqn.q.clone();
+        assert!(c.is_recurrent());
+        let pilot = OptimalPilot::shipped(scene).network().q_network();
         let mut ws = crate::agent::mlp::Workspace::default();
         let base = spec.obs_dim + spec.goal_dim;
         for k in 0..5 {
             let x: Vec<f32> = (0..base * 5)
                 .map(|i| ((i + k) as f32 * 0.61).sin())
                 .collect();
-            let ours = c.dqn.q_values(&x);
+            let ours = c.q_values(&x);
             let theirs = pilot.forward(&x[..base], 1, &mut ws).to_vec();
             assert_eq!(ours, theirs);
         }
@@ -497,7 +498,7 @@ mod tests {
     fn the_judge_never_overrules_the_optimal_pilot() {
         use crate::agent::intervention::Intervention;
         for scene in [SceneKind::Lander, SceneKind::Quadrotor] {
-            let mut env = make_env_for(scene, Preset::Paper);
+            let mut env = EnvConfig::new(scene).preset(Preset::Paper).build().unwrap();
             let mut pilot = PilotKind::Optimal.make_for(scene, Preset::Paper).unwrap();
             let mut judge = intervention_judge(scene, Preset::Paper);
             let mut stepped_in = 0;

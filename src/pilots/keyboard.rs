@@ -308,7 +308,7 @@ impl Pilot for KeyboardPilot {
 mod tests {
     use super::*;
     use crate::episode::Episode;
-    use crate::sim::{Preset, SceneKind, make_env};
+    use crate::sim::{EnvConfig, Preset, SceneKind};
 
     #[test]
     fn a_cohort_reads_its_parameters_and_refuses_bad_ones() {
@@ -351,7 +351,7 @@ mod tests {
     #[test]
     fn it_reacts_late_and_holds_its_keys() {
         let scene = SceneKind::Lander;
-        let mut env = make_env(scene);
+        let mut env = EnvConfig::new(scene).build().unwrap();
         let spec = env.spec();
         let mut t = Cohort::default().typical(spec.fps);
         t.idle = 0.0;

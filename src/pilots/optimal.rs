@@ -55,7 +55,7 @@ impl super::Pilot for OptimalPilot {
     fn reset(&mut self, _seed: u64) {}
     fn act(&mut self, obs: &[f32], goal: &[f32], _space: &ActionSpace) -> usize {
         let input = self.net.input(obs, 0, goal);
-        argmax(&self.net.dqn.q_values(&input))
+        argmax(&self.net.q_values(&input))
     }
     fn name(&self) -> String {
         "optimal".into()

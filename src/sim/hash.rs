@@ -81,7 +81,9 @@ pub fn hash_episode(
 /// outcome). The page and `sa hash` compute it with this same function, so equal hashes mean
 /// equal trajectories.
 pub fn episode_hash(scene: super::SceneKind, seed: u64, actions: &[usize]) -> u64 {
-    let mut env = super::make_env(scene);
+    let mut env = super::EnvConfig::new(scene)
+        .build()
+        .expect("a scene's defaults build");
     let mut h = TrajectoryHash::default();
     let mut it = actions.iter().copied();
     hash_episode(&mut h, env.as_mut(), seed, actions.len(), || {

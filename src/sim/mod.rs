@@ -14,6 +14,7 @@
 //! No clocks, no global RNG, no platform code lives under this module.
 
 pub mod action;
+mod env_config;
 pub mod hash;
 pub mod jsonl_driver;
 pub mod lander;
@@ -22,6 +23,7 @@ pub mod quadrotor;
 pub mod rng;
 
 pub use action::{ActionDim, ActionSpace};
+pub use env_config::{EnvConfig, EnvConfigError};
 pub use lander::{Lander, LanderConfig, LanderTask, LanderView, LandingRule, Wind};
 pub use preset::Preset;
 pub use quadrotor::{Quadrotor, QuadrotorConfig, QuadrotorView};
@@ -156,6 +158,9 @@ pub struct SceneSpec {
     pub noop: usize,
     /// Ticks per simulated second.
     pub fps: u32,
+    /// The episode time limit in ticks unless a config sets another (Gymnasium's
+    /// `max_episode_steps` for the registered ids).
+    pub max_steps: u32,
     /// `[low, high]` of each observation component, for Gymnasium's `Box` spaces: what a
     /// running episode can show (infinite where nothing bounds it); a test rolls every scene
     /// out at random and checks that no observation leaves them.
@@ -240,47 +245,4 @@ pub trait Env {
 pub fn wrap_angle(a: f32) -> f32 {
     use core::f32::consts::PI;
     (a + PI).rem_euclid(2.0 * PI) - PI
-}
-
-/// Builds a scene of the given kind with its default configuration.
-pub fn make_env(kind: SceneKind) -> Box<dyn Env> {
-    make_env_for(kind, Preset::Paper)
-}
-
-/// Builds a scene under a preset (see [`Preset`]; only the lander's scene differs).
-pub fn make_env_for(kind: SceneKind, preset: Preset) -> Box<dyn Env> {
-    match kind {
-        SceneKind::Lander => Box::new(Lander::new(LanderConfig::for_preset(preset))),
-        SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
-    }
-}
-
-/// Builds a scene with its default configuration and, if given, another episode time limit
-/// (a study's `max_episode_steps`).
-pub fn make_env_limited(kind: SceneKind, max_steps: Option<u32>) -> Box<dyn Env> {
-    make_env_limited_for(kind, Preset::Paper, max_steps)
-}
-
-/// [`make_env_limited`] under a preset.
-pub fn make_env_limited_for(
-    kind: SceneKind,
-    preset: Preset,
-    max_steps: Option<u32>,
-) -> Box<dyn Env> {
-    match kind {
-        SceneKind::Lander => {
-            let mut cfg = LanderConfig::for_preset(preset);
-            if let Some(m) = max_steps {
-                cfg.max_steps = m;
-            }
-            Box::new(Lander::new(cfg))
-        }
-        SceneKind::Quadrotor => {
-            let mut cfg = QuadrotorConfig::default();
-            if let Some(m) = max_steps {
-                cfg.max_steps = m;
-            }
-            Box::new(Quadrotor::new(cfg))
-        }
-    }
 }

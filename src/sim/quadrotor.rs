@@ -67,6 +67,7 @@ pub static SPEC: SceneSpec = SceneSpec {
     actions: &QUAD_ACTIONS,
     noop: NOOP,
     fps: FPS,
+    max_steps: 30 * FPS,
     obs_bounds: &OBS_BOUNDS,
 };
 
@@ -125,7 +126,7 @@ impl Default for QuadrotorConfig {
     fn default() -> Self {
         QuadrotorConfig {
             yaw_tolerance: 0.35,
-            max_steps: 30 * FPS,
+            max_steps: SPEC.max_steps,
         }
     }
 }

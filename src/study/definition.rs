@@ -1,8 +1,3 @@
-//! Over 600 lines before its tests, on purpose for now: the study file's fields, their
-//! defaults and their validation are one schema that reads best in one place; splitting the
-//! field groups (questionnaires, upload, devices) into their own files is the house's next
-//! step (the issue on experiments as a library and one way to build a scene).
-//!
 //! The study definition: one small JSON file per study in `assets/studies/`, every field of
 //! which a URL parameter of the same name may override.
 //!
@@ -16,157 +11,14 @@ use crate::agent::sharing::SharingRule;
 use crate::pilots::decoding::DecoderKind;
 use serde::{Deserialize, Serialize};
 
+pub use super::condition::{Condition, Counterbalance, UnknownCondition};
+pub use super::fields::{Device, Item, ItemKind, Upload};
+use super::fields::{default_high, default_low};
 use super::{StudyError, field};
-use crate::sim::{LandingRule, SceneKind};
-
-/// Who flies in a block.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Condition {
-    /// The participant alone.
-    Pilot,
-    /// The participant with the copilot (control shared by the study's `assist` rule:
-    /// equation 3 at the study's alpha unless it says otherwise).
-    PilotCopilot,
-    /// The copilot alone; the participant watches.
-    Copilot,
-    /// The participant with the copilot sharing control by intervention assistance: the
-    /// participant's action stands unless the copilot's is better under every goal (no
-    /// alpha). For comparing the two rules in one study.
-    PilotIntervention,
-}
-
-impl Condition {
-    pub const ALL: [Condition; 4] = [
-        Condition::Pilot,
-        Condition::PilotCopilot,
-        Condition::Copilot,
-        Condition::PilotIntervention,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Condition::Pilot => "pilot",
-            Condition::PilotCopilot => "pilot-copilot",
-            Condition::Copilot => "copilot",
-            Condition::PilotIntervention => "pilot-intervention",
-        }
-    }
-
-    /// What the participant is told the block is, calling the copilot `name` (the study's
-    /// `copilot_name`).
-    pub fn label(self, name: &str) -> String {
-        match self {
-            Condition::Pilot => format!("You fly alone, without the {name}"),
-            // The two assisted blocks read alike: the participant is not told which rule.
-            Condition::PilotCopilot | Condition::PilotIntervention => {
-                format!("You fly with the {name}")
-            }
-            Condition::Copilot => format!("The {name} flies alone (watch)"),
-        }
-    }
-
-    pub fn assisted(self) -> bool {
-        self != Condition::Pilot
-    }
-}
-
-/// A condition name no condition has.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("unknown condition '{0}' (expected pilot, pilot-copilot, copilot or pilot-intervention)")]
-pub struct UnknownCondition(pub String);
-
-impl std::str::FromStr for Condition {
-    type Err = UnknownCondition;
-    fn from_str(s: &str) -> Result<Self, UnknownCondition> {
-        Condition::ALL
-            .into_iter()
-            .find(|c| c.name() == s.trim())
-            .ok_or_else(|| UnknownCondition(s.to_string()))
-    }
-}
-
-/// How the order of the condition blocks is chosen from the participant number.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Counterbalance {
-    /// Balanced Latin square (Williams design): each condition precedes every other equally
-    /// often over a full set of rows (n rows for an even count of conditions, 2n for odd).
-    Latin,
-    /// The listed order for even participant numbers, reversed for odd ones.
-    Alternate,
-    /// The listed order for everyone.
-    Fixed,
-}
-
-impl Counterbalance {
-    pub fn name(self) -> &'static str {
-        match self {
-            Counterbalance::Latin => "latin",
-            Counterbalance::Alternate => "alternate",
-            Counterbalance::Fixed => "fixed",
-        }
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ItemKind {
-    /// A 7-point agreement scale, answered 1 (low label) to 7 (high label).
-    Likert7,
-    /// Free text.
-    Text,
-}
-
-/// One questionnaire item.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Item {
-    pub id: String,
-    pub text: String,
-    pub kind: ItemKind,
-    #[serde(default = "default_low")]
-    pub low: String,
-    #[serde(default = "default_high")]
-    pub high: String,
-    /// Whether the participant must answer before going on (free text never is).
-    #[serde(default = "default_required")]
-    pub required: bool,
-}
-
-fn default_low() -> String {
-    "Strongly disagree".into()
-}
-fn default_high() -> String {
-    "Strongly agree".into()
-}
-fn default_required() -> bool {
-    true
-}
+use crate::sim::{EnvConfig, LandingRule, SceneKind};
 
 fn default_learn_online() -> bool {
     true
-}
-/// An input device a participant may fly with.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Device {
-    Keyboard,
-    Gamepad,
-    /// The on-screen buttons of a touch screen.
-    Touch,
-}
-
-impl Device {
-    pub const ALL: [Device; 3] = [Device::Keyboard, Device::Gamepad, Device::Touch];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Device::Keyboard => "keyboard",
-            Device::Gamepad => "gamepad",
-            Device::Touch => "touch",
-        }
-    }
 }
 
 fn default_devices() -> Vec<Device> {
@@ -179,46 +31,6 @@ fn default_copilot_name() -> String {
 /// The participant in the loop: a watched copilot never changes the copilot.
 fn default_learn_in() -> Vec<Condition> {
     vec![Condition::PilotCopilot]
-}
-
-/// Where the finished session is sent. Nothing is sent anywhere unless a study names this.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Upload {
-    /// An http(s) URL that accepts a POST of the session JSON (`sa receive` is one).
-    pub url: String,
-    /// Tries before the participant is offered the download instead (backoff 1 s, 2 s, 4 s...).
-    #[serde(default = "default_attempts")]
-    pub attempts: u32,
-    /// Send each finished episode, questionnaire and copilot snapshot as it is made, to the
-    /// receiver's `/piece` beside `url` (which must then end in `/upload`), so a participant
-    /// who drops out leaves everything they finished with the researcher. Off: one upload of
-    /// the whole session at the end.
-    #[serde(default = "default_pieces")]
-    pub pieces: bool,
-}
-
-fn default_pieces() -> bool {
-    true
-}
-
-impl Upload {
-    /// Where pieces go: `url` with its last path segment `upload` replaced by `piece`.
-    pub fn piece_url(&self) -> Option<String> {
-        let (base, query) = match self.url.split_once('?') {
-            Some((b, q)) => (b, Some(q)),
-            None => (self.url.as_str(), None),
-        };
-        let stem = base.strip_suffix("/upload")?;
-        Some(match query {
-            Some(q) => format!("{stem}/piece?{q}"),
-            None => format!("{stem}/piece"),
-        })
-    }
-}
-
-fn default_attempts() -> u32 {
-    5
 }
 
 /// A study, as the researcher writes it. Defaults are the paper's Lunar Lander protocol.
@@ -470,19 +282,19 @@ impl StudyDef {
     /// rehearsal and the solo copilot's simulation): its time limit, and for the lander its
     /// legs and landing rule.
     pub fn env(&self) -> Box<dyn crate::sim::Env> {
-        match self.scene {
-            SceneKind::Lander => {
-                let mut cfg = crate::sim::LanderConfig::for_preset(crate::sim::Preset::Paper);
-                if let Some(m) = self.max_episode_steps {
-                    cfg.max_steps = m;
-                }
-                cfg.forgiving_legs = self.forgiving_legs;
-                cfg.landing = self.landing;
-                Box::new(crate::sim::Lander::new(cfg))
-            }
-            SceneKind::Quadrotor => {
-                crate::sim::make_env_limited(self.scene, self.max_episode_steps)
-            }
+        self.env_config()
+            .build()
+            .expect("validate() built the study's scene")
+    }
+
+    /// How [`StudyDef::env`] builds the scene.
+    pub fn env_config(&self) -> EnvConfig {
+        let lander = self.scene == SceneKind::Lander;
+        EnvConfig {
+            max_steps: self.max_episode_steps,
+            forgiving_legs: lander.then_some(self.forgiving_legs),
+            landing: lander.then_some(self.landing),
+            ..EnvConfig::new(self.scene)
         }
     }
 
@@ -654,6 +466,9 @@ impl StudyDef {
                 format!("{m} is outside 10..=100000"),
             ));
         }
+        self.env_config()
+            .build()
+            .map_err(|e| field("scene", e.to_string()))?;
         if self.copilot != "shipped" && !self.copilot.ends_with(".safetensors") {
             return Err(field(
                 "copilot",

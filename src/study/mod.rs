@@ -8,7 +8,9 @@
 
 pub mod analysis;
 pub mod cards;
+pub mod condition;
 pub mod definition;
+pub mod fields;
 pub mod figure3;
 #[cfg(test)]
 pub(crate) mod fixtures;

@@ -279,7 +279,7 @@ impl App {
         } else {
             Keys::default()
         };
-        let chunk = if c.game.copilot.dqn.is_recurrent() {
+        let chunk = if c.game.copilot.is_recurrent() {
             RECURRENT_UPDATES_PER_CHUNK
         } else {
             UPDATES_PER_CHUNK
@@ -355,7 +355,7 @@ impl App {
             "canvas": [c.gpu.config.width, c.gpu.config.height],
             "format": format!("{:?} {:?}", c.gpu.config.format, c.gpu.config.alpha_mode),
             "decoder": g.copilot.decoder.as_ref().map(|d| d.name()),
-            "recurrent": g.copilot.dqn.is_recurrent(),
+            "recurrent": g.copilot.is_recurrent(),
             "sharing": g.copilot.sharing.name(),
             "belief": g.belief(),
             "keys": c.keys.or(c.touch).bits(),

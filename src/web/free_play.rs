@@ -131,7 +131,7 @@ fn export(ctx: &Ctx) {
     let g = &ctx.game;
     let scene = g.scene;
     let (body, json) = weights::save(&g.copilot, scene.name(), g.episode_seed(), g.alpha);
-    let stem = format!("copilot-{}-{}updates", scene.name(), g.copilot.dqn.updates);
+    let stem = format!("copilot-{}-{}updates", scene.name(), g.copilot.updates());
     dom::download(
         &format!("{stem}.safetensors"),
         &body,
@@ -165,7 +165,7 @@ fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)], preset: Preset, decoder: D
             storage::save_copilot(scene, decoder, &ctx.game.copilot, ctx.game.alpha);
             dom::message(&format!(
                 "Loaded {name}: {} updates.",
-                ctx.game.copilot.dqn.updates
+                ctx.game.copilot.updates()
             ));
         }
         Err(e) => dom::error(&format!(
@@ -193,7 +193,7 @@ impl Driver for FreePlay {
                 }
                 Request::Import(files) => import(ctx, &files, self.preset, self.decoder),
             }
-            self.saved_updates = ctx.game.copilot.dqn.updates;
+            self.saved_updates = ctx.game.copilot.updates();
         }
     }
 

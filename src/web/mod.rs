@@ -121,7 +121,7 @@ async fn run() -> Result<(), String> {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note)?)),
         None => {
             let (c, source) = free_play::start_copilot(s.scene, s.preset, s.decoder, s.recurrent)?;
-            let fp = free_play::FreePlay::install(c.dqn.updates, s.preset, s.decoder, s.recurrent)?;
+            let fp = free_play::FreePlay::install(c.updates(), s.preset, s.decoder, s.recurrent)?;
             (c, source, Box::new(fp))
         }
     };

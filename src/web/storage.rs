@@ -27,7 +27,7 @@ fn storage() -> Option<web_sys::Storage> {
 
 /// Keeps `copilot` in this browser; `alpha` is the one it trained at, recorded in the file.
 pub fn save_copilot(scene: SceneKind, decoder: DecoderKind, copilot: &Copilot, alpha: f32) {
-    let recurrent = copilot.dqn.is_recurrent();
+    let recurrent = copilot.is_recurrent();
     let (body, _) = weights::save(copilot, scene.name(), 0, alpha);
     let ok = storage().is_some_and(|s| {
         s.set_item(

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use shared_autonomy::game::{Game, Keys, shipped_copilot};
-use shared_autonomy::sim::make_env_limited;
+use shared_autonomy::sim::EnvConfig;
 use shared_autonomy::study::record::{Answers, EpisodeLog, Platform};
 use shared_autonomy::study::{Plan, Session, Stage, StudyDef};
 
@@ -39,7 +39,10 @@ pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
         match s.stage(&plan, true) {
             Stage::Block { block, episode } => {
                 let b = plan.blocks[block].clone();
-                let env = make_env_limited(def.scene, def.max_episode_steps);
+                let env = EnvConfig::new(def.scene)
+                    .max_steps(def.max_episode_steps)
+                    .build()
+                    .unwrap();
                 let mut g = Game::with_env(
                     env,
                     b.condition.into(),
@@ -70,7 +73,7 @@ pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
                         );
                         if b.condition.assisted() {
                             log.learned = g.learning;
-                            log.copilot_updates = Some(g.copilot.dqn.updates);
+                            log.copilot_updates = Some(g.copilot.updates());
                         }
                         s.episodes.push(log);
                         // Train to the end before the next episode, as the page does.

@@ -88,7 +88,7 @@ impl Default for LanderConfig {
             landing: LandingRule::Paper,
             wind: None,
             dispersion: true,
-            max_steps: 1000,
+            max_steps: super::MAX_STEPS,
             solver_iterations: 1,
             pgs_iterations: 20,
         }

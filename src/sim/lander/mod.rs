@@ -111,6 +111,9 @@ pub static GYM_ACTIONS: ActionSpace = ActionSpace {
     components: &[&[1, 0], &[0, 0], &[1, 1], &[2, 0]],
 };
 
+/// Gymnasium's time limit for LunarLander-v3, the same on both tasks (20 s at 50 fps).
+pub const MAX_STEPS: u32 = 1000;
+
 /// The paper's task: eight observations, the pad's x as the goal, six actions.
 pub static PAPER_SPEC: SceneSpec = SceneSpec {
     kind: SceneKind::Lander,
@@ -119,6 +122,7 @@ pub static PAPER_SPEC: SceneSpec = SceneSpec {
     actions: &PAPER_ACTIONS,
     noop: 1,
     fps: FPS,
+    max_steps: MAX_STEPS,
     obs_bounds: &OBS_BOUNDS,
 };
 

@@ -317,7 +317,7 @@ impl Driver for StudyRun {
             self.ms_per_update,
         ));
         if ctx.game.training().pending > 0 {
-            self.training_since = Some((clock, ctx.game.copilot.dqn.updates));
+            self.training_since = Some((clock, ctx.game.copilot.updates()));
         }
         self.store.write(
             episode_key(&self.sid(), &log),
@@ -353,7 +353,7 @@ impl Driver for StudyRun {
         {
             // What training took here, in wall time: the pauses pad to the slower of it and
             // the calibration.
-            let made = ctx.game.copilot.dqn.updates - before;
+            let made = ctx.game.copilot.updates() - before;
             if made > 0 {
                 let ms = (now() - since) / made as f64;
                 self.ms_per_update = Some(self.ms_per_update.map_or(ms, |m| m.max(0.5 * (m + ms))));

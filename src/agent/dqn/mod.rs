@@ -1,8 +1,3 @@
-//! Over 600 lines before its tests: the learner's options (prioritised replay, the recurrent
-//! encoder, the anchor, the schedule, the diagnostics) are still woven into one `update`;
-//! splitting it into `agent/dqn/` (config, sampler, stats) is an open issue, kept apart so
-//! that the golden learner hashes are checked in a change of their own.
-//!
 //! Double deep Q-learning with a target network, trained NFQI-style.
 //!
 //! Contract: `observe` stores transitions and counts environment steps; nothing is learned
@@ -12,217 +7,21 @@
 //! number (initial weights, exploration, minibatches) comes from the seed given to `new`.
 
 mod checkpoint;
+mod config;
+mod stats;
 
 pub use checkpoint::CheckpointError;
+pub use config::{ConfigError, DqnConfig, TargetPeriod};
+use stats::StatSums;
+pub use stats::{LearnStats, ReplaySummary};
 
 use super::adam::{Adam, clip_grad_norm};
 use super::argmax;
-use super::encoder::{Encoder, Net, Recurrence};
+use super::encoder::{Encoder, Net};
 use super::mlp::{Mlp, Workspace};
 use super::priority::SumTree;
 use super::replay::{Ring, Transition, sample_indices};
-use crate::sim::Preset;
 use crate::sim::rng::SimRng;
-
-/// Hyperparameters: [`DqnConfig::paper_hyperparameters`] are the authors' (reference
-/// section 3); the defaults differ in two, for stability.
-#[derive(Clone, Debug, PartialEq)]
-pub struct DqnConfig {
-    pub hidden: Vec<usize>,
-    pub lr: f32,
-    pub gamma: f32,
-    pub buffer_size: usize,
-    pub batch_size: usize,
-    /// No update before the replay holds this many transitions.
-    pub learning_starts: usize,
-    /// Copy the online network into the target network every this many updates, or
-    /// environment steps (see `target_period`).
-    pub target_update: u64,
-    /// What `target_update` counts.
-    pub target_period: TargetPeriod,
-    /// Learning rate at the end of `total_steps`, reached linearly from `lr` (`None`: `lr`
-    /// throughout).
-    pub lr_end: Option<f32>,
-    pub grad_clip: f32,
-    pub huber_delta: f32,
-    /// Epsilon-greedy exploration: from `eps_start` to `eps_end` linearly over the first
-    /// `eps_fraction` of `total_steps` environment steps.
-    pub eps_start: f32,
-    pub eps_end: f32,
-    pub eps_fraction: f32,
-    pub total_steps: u64,
-    /// With alpha > 0 (control sharing explores), the share of steps on which a uniformly
-    /// random action is executed anyway, so that no action's value is left untested in the
-    /// states the pilot flies through (0: the paper's).
-    pub sharing_epsilon: f32,
-    /// Pulls the online weights toward the target network's, adding `anchor * (w - w_target)`
-    /// to each weight's gradient (L2-SP). With a target that never moves (fine-tuning a
-    /// network trained elsewhere) that is the network it started from: the copilot adapts
-    /// where its data says so and keeps the pretrained skill elsewhere. 0: off (the paper's).
-    pub anchor: f32,
-    /// Proportional prioritised replay (Schaul et al.): a transition is sampled with
-    /// probability proportional to (|TD error| + 1e-3)^`priority_exponent`, new ones at the
-    /// largest priority seen. 0: uniform sampling (the paper's; nothing else changes then, no
-    /// extra random number is drawn).
-    pub priority_exponent: f32,
-    /// Importance-sampling correction for prioritised replay, rising linearly to 1 over
-    /// `total_steps`: each sample's loss is weighted by (N P(i))^-beta over the batch's
-    /// largest such weight.
-    pub priority_beta: f32,
-    /// A recurrent copilot: an LSTM reads a window of past inputs and its hidden state joins
-    /// the current input at the Q network (see `super::encoder`). `None`: the paper's
-    /// feed-forward network on the current input alone.
-    pub recurrent: Option<Recurrence>,
-}
-
-impl Default for DqnConfig {
-    /// The authors' hyperparameters except two, which keep long runs from collapsing
-    /// (measured in `docs/results.md`, "A copilot that does not diverge"): Adam's learning
-    /// rate is 1e-4, not 1e-3 (at 1e-3 a noisy-pilot copilot collapses after a few hundred
-    /// episodes, its Q magnitudes jumping eightfold), and the Huber threshold is
-    /// 100, not 1 (with +-100 terminal rewards a threshold of 1 makes the loss an absolute
-    /// error, which fits the median return rather than the mean: a crash that happens less
-    /// than half the time from a state does not lower its value, and with the laggy pilot the
-    /// TD error grows all run long). The learning rate then falls linearly to 1e-5 over the
-    /// first `total_steps` (500,000) environment steps and stays there: at a constant 1e-4 a
-    /// laggy-pilot copilot run for 3,000 episodes kept fitting rare states (a lander shooting
-    /// upward) to values 133 above the most any return from them can be, in 0.35% of the
-    /// states it acted in, and its crash rate drifted up by 0.14; with the decay the largest
-    /// excess was +4 and the drift 0.02 (`cargo bench --bench soak`). A 500-episode run sees
-    /// 150,000-350,000 steps, so its rate ends at 4e-5 to 7e-5.
-    /// [`DqnConfig::paper_hyperparameters`] has the paper's.
-    fn default() -> Self {
-        DqnConfig {
-            lr: 1e-4,
-            lr_end: Some(1e-5),
-            huber_delta: 100.0,
-            ..DqnConfig::paper_hyperparameters()
-        }
-    }
-}
-
-impl DqnConfig {
-    /// The authors' hyperparameters exactly (reference section 3).
-    pub fn paper_hyperparameters() -> Self {
-        DqnConfig {
-            hidden: vec![64, 64],
-            lr: 1e-3,
-            gamma: 0.99,
-            buffer_size: 50_000,
-            batch_size: 32,
-            learning_starts: 1000,
-            target_update: 1500,
-            target_period: TargetPeriod::Updates,
-            lr_end: None,
-            grad_clip: 10.0,
-            huber_delta: 1.0,
-            eps_start: 1.0,
-            eps_end: 0.02,
-            eps_fraction: 0.1,
-            total_steps: 500_000,
-            sharing_epsilon: 0.0,
-            anchor: 0.0,
-            priority_exponent: 0.0,
-            priority_beta: 0.4,
-            recurrent: None,
-        }
-    }
-
-    /// The learner for fine-tuning a network trained elsewhere (a copilot warm-started from
-    /// the optimal pilot): that network's own loss (Huber 1, as it was trained), a learning
-    /// rate ten times below the default, a target that never moves from the starting
-    /// weights, and an anchor of 1 toward them. Measured (docs/results.md, "Goal decoding"):
-    /// fine-tuned with the defaults, or with the paper's hyperparameters, a warm start loses
-    /// most of its help within a few hundred episodes; without the anchor it still ended
-    /// below the untrained warm start (laggy 0.728 success against 0.758, seeds 0-9); with
-    /// it, above (0.764; anchor chosen on seeds 1000-1003).
-    pub fn fine_tuning() -> Self {
-        DqnConfig {
-            lr: 1e-5,
-            huber_delta: 1.0,
-            target_period: TargetPeriod::Never,
-            anchor: 1.0,
-            ..DqnConfig::paper_hyperparameters()
-        }
-    }
-
-    /// The learner of a preset: the paper's preset uses the stable defaults (see
-    /// [`Default`]), the authors' preset their hyperparameters exactly, the target period
-    /// counted in environment steps as their loop counts it.
-    pub fn for_preset(preset: Preset) -> Self {
-        match preset {
-            Preset::Paper => DqnConfig::default(),
-            Preset::Authors => DqnConfig {
-                target_period: TargetPeriod::EnvSteps,
-                ..DqnConfig::paper_hyperparameters()
-            },
-        }
-    }
-}
-
-/// What the target network's period counts. With NFQI (updates only at the end of an
-/// episode, as many as it had steps) the two are close once learning starts; the authors'
-/// loop counts environment steps and copies mid-episode, so the copy holds the network as of
-/// the last episode's end.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum TargetPeriod {
-    #[default]
-    Updates,
-    EnvSteps,
-    /// Never copied: the target keeps the weights the learner started with. For fine-tuning
-    /// a warm start, whose targets then stay the starting network's own values (see
-    /// [`DqnConfig::fine_tuning`]).
-    Never,
-}
-
-/// What the updates since the last [`Dqn::take_stats`] looked like: the figures to watch
-/// for divergence (Q growing past any possible return, TD errors and gradients growing with
-/// it). Collecting them draws no random number, so training is the same with or without a
-/// reader.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct LearnStats {
-    pub updates: u64,
-    /// Largest and smallest Q(s, a) of a sampled transition's taken action.
-    pub max_q: f32,
-    pub min_q: f32,
-    /// Mean over sampled transitions of |Q(s, a)|.
-    pub mean_abs_q: f32,
-    /// Largest |target| (reward + discounted bootstrap).
-    pub max_abs_target: f32,
-    pub mean_abs_td: f32,
-    /// Mean and largest gradient norm before clipping, and the share of updates clipped.
-    pub mean_grad_norm: f32,
-    pub max_grad_norm: f32,
-    pub clipped: f32,
-    /// Share of sampled transitions that were terminal.
-    pub terminal: f32,
-}
-
-/// See [`Dqn::replay_summary`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct ReplaySummary {
-    pub len: usize,
-    pub terminal_negative: f32,
-    pub terminal_zero: f32,
-    pub terminal_positive: f32,
-    pub mean_reward: f32,
-}
-
-/// Running sums behind [`LearnStats`].
-#[derive(Clone, Copy, Debug, Default)]
-struct StatSums {
-    updates: u64,
-    samples: u64,
-    max_q: f32,
-    min_q: f32,
-    sum_abs_q: f64,
-    max_abs_target: f32,
-    sum_abs_td: f64,
-    sum_grad: f64,
-    max_grad: f32,
-    clipped: u64,
-    terminal: u64,
-}
 
 /// Buffers reused by every update so training allocates nothing per step.
 #[derive(Default)]
@@ -415,45 +214,12 @@ impl Dqn {
     /// What the replay holds now: terminal transitions with a negative, zero and positive
     /// reward as shares of all, and the mean reward.
     pub fn replay_summary(&self) -> ReplaySummary {
-        let n = self.replay.len().max(1) as f64;
-        let mut r = ReplaySummary::default();
-        let mut sum = 0.0f64;
-        for i in 0..self.replay.len() {
-            let t = self.replay.get(i);
-            sum += f64::from(t.reward);
-            if t.done {
-                match t.reward.partial_cmp(&0.0) {
-                    Some(core::cmp::Ordering::Less) => r.terminal_negative += 1.0,
-                    Some(core::cmp::Ordering::Greater) => r.terminal_positive += 1.0,
-                    _ => r.terminal_zero += 1.0,
-                }
-            }
-        }
-        r.terminal_negative /= n as f32;
-        r.terminal_zero /= n as f32;
-        r.terminal_positive /= n as f32;
-        r.mean_reward = (sum / n) as f32;
-        r.len = self.replay.len();
-        r
+        ReplaySummary::of(&self.replay)
     }
 
     /// The figures of the updates since the last call, and a fresh start.
     pub fn take_stats(&mut self) -> LearnStats {
-        let s = std::mem::take(&mut self.sums);
-        let n = s.samples.max(1) as f64;
-        let u = s.updates.max(1) as f64;
-        LearnStats {
-            updates: s.updates,
-            max_q: if s.samples > 0 { s.max_q } else { 0.0 },
-            min_q: if s.samples > 0 { s.min_q } else { 0.0 },
-            mean_abs_q: (s.sum_abs_q / n) as f32,
-            max_abs_target: s.max_abs_target,
-            mean_abs_td: (s.sum_abs_td / n) as f32,
-            mean_grad_norm: (s.sum_grad / u) as f32,
-            max_grad_norm: s.max_grad,
-            clipped: (s.clipped as f64 / u) as f32,
-            terminal: (s.terminal as f64 / n) as f32,
-        }
+        std::mem::take(&mut self.sums).stats()
     }
 
     pub fn observe(&mut self, t: Transition) {
@@ -717,6 +483,7 @@ impl Dqn {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agent::encoder::Recurrence;
 
     /// A two-state chain: in state A, action 1 moves to B (reward 0), action 0 ends with 0.1;
     /// in B, action 0 ends with 1, action 1 ends with 0. The optimal values are
