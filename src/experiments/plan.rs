@@ -521,16 +521,10 @@ impl Plan {
         let mut specs = Vec::new();
         for p in self.pilots.iter().copied().chain([PilotKind::Optimal]) {
             let solo = RunSpec {
-                scene: self.scene,
-                preset: self.preset,
-                pilot: p,
                 copilot: None,
                 episodes: self.eval_episodes,
                 steps: None,
-                seed,
-                solo_asked_twice: false,
-                eval: Vec::new(),
-                eval_episodes: 0,
+                ..self.assisted(p, 0.0, seed)
             };
             // The pilots the authors' assisted runs flew with, asked twice per step.
             if PilotCalls::of(self.preset) != PilotCalls::Once

@@ -193,7 +193,7 @@ impl DqnConfig {
                 Err(OutOfRange::new(field, "at least 1", v))
             }
         };
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0) {
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
             return Err(OutOfRange::new(
                 "hidden",
                 "one or more layer sizes, each at least 1",
