@@ -17,6 +17,9 @@ ensure_node_packages
 ensure_apt_packages
 ensure_python_venv
 lint_in_builds
+# Every build below is made once: incremental compilation's caches cost CPU and are not
+# reused by a clean clone.
+export CARGO_INCREMENTAL=0
 
 step "cargo fmt --check"
 cargo fmt --all -- --check

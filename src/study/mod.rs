@@ -12,6 +12,8 @@ pub mod condition;
 pub mod definition;
 pub mod fields;
 pub mod figure3;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod figures;
 #[cfg(test)]
 pub(crate) mod fixtures;
 pub mod log;
