@@ -52,12 +52,19 @@ PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
   .venv/bin/pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
 SA_REQUIRE_RENDER=1 .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 
+# The page's wasm32 build (the web profile: fat LTO, long stretches on one core) and the
+# golden test's are compiled while the tools finish in the background: the cargo command is
+# Trunk's own, so Trunk below finds it built and only binds, optimises and copies. The page's
+# crate and binary are linted for wasm32 as they compile here, and the golden test too; the
+# wasm32 build of the other test targets is code the native build lints already (no test
+# code is wasm32-only).
+step "wasm32 builds with clippy (the page's binary and the golden test, web profile)"
+cargo build --target=wasm32-unknown-unknown --profile web --locked --bin sa
+cargo test --profile web --target wasm32-unknown-unknown --test golden --locked --no-run
+
 wait_for_tools
 
-# The page's crate and binary are linted for wasm32 as they compile here, and the golden test
-# below; the wasm32 build of the other test targets is code the native build lints already
-# (no test code is wasm32-only).
-step "release build of the page with clippy (trunk build --release: the web profile, wasm-opt -O1)"
+step "release build of the page (trunk build --release: wasm-bindgen, wasm-opt -O1, assets)"
 trunk build --release --locked
 wasm_gz=$(gzip -9c dist/*.wasm | wc -c)
 printf 'wasm bundle: %s bytes, %s bytes gzipped (budget 1500000)\n' "$(stat -c %s dist/*.wasm)" "$wasm_gz"

@@ -5,19 +5,18 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::agent::copilot::{Copilot, PilotInput};
+use shared_autonomy::agent::copilot::Copilot;
 use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
 use shared_autonomy::agent::encoder::Recurrence;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::EpisodeRecord;
 use shared_autonomy::experiments::{
-    CopilotSpec, Rates, RunSpec, Selection, intervention_rate, run_with, train_optimal_pilot,
+    CopilotSpec, Rates, RunSpec, Selection, copilot_for, intervention_rate, learner_config,
+    run_with, train_optimal_pilot,
 };
 use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::pilots::decoding::{
-    CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, chosen_alpha, share_by,
-};
+use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha};
 use shared_autonomy::sim::{Preset, SceneKind};
 
 #[derive(clap::Args)]
@@ -239,35 +238,9 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
     }
     let steps = steps.or(preset.run_steps());
     let episodes = episodes.unwrap_or(if steps.is_some() { u32::MAX } else { 500 });
-    let spec_of_scene = scene.spec();
-    // A warm start is fine-tuned with its own network's loss and a fixed target.
-    let base = if warm_start {
-        DqnConfig::fine_tuning()
-    } else {
-        DqnConfig::for_preset(preset)
-    };
-    let cfg = learner.apply(base)?;
-    let plan = CopilotPlan {
-        decoder,
-        beta,
-        warm_start,
-        decoded_shaping: !no_decoded_shaping,
-        sharing: Some(rule),
-    };
-    let mut copilot = if no_pilot_input {
-        if decoder != DecoderKind::Raw || warm_start {
-            bail!("--no-pilot-input trains the solo copilot: it takes no decoder or warm start");
-        }
-        let s = spec_of_scene;
-        share_by(
-            Copilot::new(s.obs_dim, s.actions, PilotInput::None, cfg, seed),
-            scene,
-            preset,
-            rule,
-        )
-    } else {
-        assisted_copilot(scene, preset, plan, cfg, seed)?
-    };
+    if no_pilot_input && (decoder != DecoderKind::Raw || warm_start) {
+        bail!("--no-pilot-input trains the solo copilot: it takes no decoder or warm start");
+    }
     let spec = RunSpec {
         scene,
         preset,
@@ -275,7 +248,13 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         copilot: Some(CopilotSpec {
             alpha,
             pilot_input: !no_pilot_input,
-            plan,
+            plan: CopilotPlan {
+                decoder,
+                beta,
+                warm_start,
+                decoded_shaping: !no_decoded_shaping,
+                sharing: Some(rule),
+            },
             learn: !no_train,
         }),
         episodes,
@@ -285,6 +264,9 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         eval: Vec::new(),
         eval_episodes: 0,
     };
+    // The run's learner (a warm start's is the fine-tuning one) with the flags applied.
+    let cfg = learner.apply(learner_config(&spec))?;
+    let mut copilot = copilot_for(&spec, cfg)?.expect("the spec has a copilot");
     let mut diag = match &diagnostics {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,

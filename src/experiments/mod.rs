@@ -22,7 +22,9 @@ use crate::agent::copilot::{Copilot, PilotInput};
 use crate::agent::dqn::DqnConfig;
 use crate::agent::sharing::SharingRule;
 use crate::episode::{EpisodeRecord, Play, episode_seed, run_episode, run_episode_as};
-use crate::pilots::decoding::{CopilotPlan, DecoderKind, DecodingError, assisted_copilot};
+use crate::pilots::decoding::{
+    CopilotPlan, DecoderKind, DecodingError, assisted_copilot, share_by,
+};
 use crate::pilots::{NonePilot, PilotCalls, PilotError, PilotKind};
 use crate::sim::{Env, EnvConfig, Preset, SceneKind};
 
@@ -258,14 +260,24 @@ pub fn learner_config(spec: &RunSpec) -> DqnConfig {
 /// Plays a run; `tick` is called after every episode (training and evaluation alike), for
 /// progress display. Deterministic for a spec.
 pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, RunError> {
+    let mut copilot = copilot_for(spec, learner_config(spec))?;
+    Ok(run_with(spec, copilot.as_mut(), &mut |_, _| tick())?)
+}
+
+/// A run's copilot with the learner `cfg` (the run's own is [`learner_config`]; `sa
+/// train-copilot` passes it with its flags applied): the solo copilot when it does not see
+/// the pilot, else the plan's (`assisted_copilot`), sharing control by the plan's rule or
+/// the preset's. `None` for a pilot alone.
+pub fn copilot_for(spec: &RunSpec, cfg: DqnConfig) -> Result<Option<Copilot>, RunError> {
     let s = spec.scene.spec();
-    let cfg = learner_config(spec);
-    let mut copilot = match spec.copilot {
+    Ok(match spec.copilot {
         None => None,
-        Some(c) if !c.pilot_input => Some(
-            Copilot::new(s.obs_dim, s.actions, PilotInput::None, cfg, spec.seed)
-                .with_sharing(SharingRule::of(spec.preset)),
-        ),
+        Some(c) if !c.pilot_input => Some(share_by(
+            Copilot::new(s.obs_dim, s.actions, PilotInput::None, cfg, spec.seed),
+            spec.scene,
+            spec.preset,
+            c.plan.sharing.unwrap_or(SharingRule::of(spec.preset)),
+        )),
         Some(c) => Some(assisted_copilot(
             spec.scene,
             spec.preset,
@@ -273,8 +285,7 @@ pub fn run(spec: &RunSpec, tick: &(dyn Fn() + Sync)) -> Result<RunResult, RunErr
             cfg,
             spec.seed,
         )?),
-    };
-    Ok(run_with(spec, copilot.as_mut(), &mut |_, _| tick())?)
+    })
 }
 
 /// What a run's caller sees after each episode: its record, and after a training episode the
