@@ -11,6 +11,7 @@ use shared_autonomy::agent::encoder::Recurrence;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::EpisodeRecord;
+use shared_autonomy::experiments::store::write_atomic;
 use shared_autonomy::experiments::{
     CopilotSpec, Rates, RunSpec, Selection, copilot_for, intervention_rate, learner_config,
     run_with, train_optimal_pilot,
@@ -369,8 +370,9 @@ fn save_copilot(
     if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
-    std::fs::write(&js, meta).with_context(|| format!("writing {}", js.display()))?;
+    // Each file whole or not at all, as the experiments' records are written.
+    write_atomic(&st, &body)?;
+    write_atomic(&js, meta.as_bytes())?;
     eprintln!("saved {} and {}", st.display(), js.display());
     Ok(())
 }

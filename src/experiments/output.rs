@@ -16,7 +16,6 @@ use super::plan::{Alphas, ExperimentKind, Plan};
 use super::store::{Maker, Ran, StoreError, run_all, write_atomic};
 use super::tables::{self, ChosenRow, SweepRow, Table1Row, Table2Row};
 use super::{RunResult, RunSpec, assistance};
-use crate::pilots::PilotKind;
 use crate::sim::{Preset, SceneKind};
 
 #[derive(Debug, thiserror::Error)]
@@ -142,15 +141,9 @@ pub fn tabulate(plan: &Plan, results: &[RunResult]) -> (Rows, String) {
 }
 
 /// Draws the experiment's figures into `dir`.
-fn draw(
-    plan: &Plan,
-    results: &[RunResult],
-    rows: &Rows,
-    pilots: &[PilotKind],
-    dir: &Path,
-) -> Result<(), FigureError> {
+fn draw(plan: &Plan, results: &[RunResult], rows: &Rows, dir: &Path) -> Result<(), FigureError> {
     if plan.which.draws_curves() {
-        figures::curves(results, pilots, dir)?;
+        figures::curves(results, &plan.pilots, dir)?;
     }
     match rows {
         Rows::Sweep(r) => {
@@ -181,7 +174,7 @@ pub fn execute(plan: &Plan, output: &Output, made_by: &Maker) -> Result<Outcome,
     let Ran { results, reused } = run_all(&plan.specs, output.threads, &dir, made_by)?;
     let wall_seconds = start.elapsed().as_secs_f64();
     let (rows, markdown) = tabulate(plan, &results);
-    draw(plan, &results, &rows, &plan.pilots, &dir)?;
+    draw(plan, &results, &rows, &dir)?;
     if !markdown.is_empty() {
         write_atomic(&dir.join(format!("{}.md", plan.which)), markdown.as_bytes())?;
     }
