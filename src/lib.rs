@@ -12,6 +12,8 @@ pub mod base64;
 pub mod episode;
 pub mod error;
 pub mod experiments;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod files;
 pub mod game;
 pub mod golden;
 pub mod gym;

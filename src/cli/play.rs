@@ -1,18 +1,16 @@
-//! `sa play`, `sa drive`, `sa hash` and `sa golden`: episodes with simple policies, the
-//! JSON-lines driver on stdin/stdout, and the hashes that pin determinism.
+//! `sa play`, `sa drive`, `sa hash` and `sa golden`: arguments and printing around the
+//! library's simple-policy episodes (`experiments::play`), its JSON-lines driver on
+//! stdin/stdout, and the hashes that pin determinism.
 
 use std::io::{BufRead, Write};
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 
-use shared_autonomy::episode::Episode;
-use shared_autonomy::pilots::{HeuristicLander, HeuristicQuadrotor};
+use shared_autonomy::experiments::{self, play::SimplePolicy};
+use shared_autonomy::sim::EnvConfig;
 use shared_autonomy::sim::jsonl_driver::Driver;
-use shared_autonomy::sim::rng::SimRng;
-use shared_autonomy::sim::{
-    Env, Lander, LanderConfig, Outcome, Preset, Quadrotor, QuadrotorConfig, SceneKind,
-};
+use shared_autonomy::sim::{Preset, SceneKind};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Policy {
@@ -24,24 +22,6 @@ pub enum Policy {
     Heuristic,
     /// The actions given with --script, cycled.
     Script,
-}
-
-fn parse_script(script: Option<&str>, n_actions: usize) -> Result<Vec<usize>> {
-    let Some(script) = script else {
-        bail!("--policy script needs --script, e.g. --script 4,4,1,0");
-    };
-    let mut out = Vec::new();
-    for part in script.split(',') {
-        let part = part.trim();
-        let a: usize = part
-            .parse()
-            .with_context(|| format!("--script: '{part}' is not an action index"))?;
-        if a >= n_actions {
-            bail!("--script: action {a} out of range 0..{n_actions}");
-        }
-        out.push(a);
-    }
-    Ok(out)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -58,87 +38,59 @@ pub fn play(
     if gym && scene != SceneKind::Lander {
         bail!("--gym applies to the lander only");
     }
-    let mut env: Box<dyn Env> = match scene {
-        SceneKind::Lander => Box::new(Lander::new(LanderConfig {
-            preset,
-            ..if gym {
-                LanderConfig::gym()
-            } else {
-                LanderConfig::default()
-            }
-        })),
-        SceneKind::Quadrotor => Box::new(Quadrotor::new(QuadrotorConfig::default())),
+    let cfg = if gym {
+        EnvConfig::gym_lander()
+    } else {
+        EnvConfig::new(scene)
+    }
+    .preset(preset);
+    let policy = match policy {
+        Policy::Random => SimplePolicy::Random,
+        Policy::Noop => SimplePolicy::Noop,
+        Policy::Heuristic => SimplePolicy::Heuristic,
+        Policy::Script => {
+            let Some(script) = script else {
+                bail!("--policy script needs --script, e.g. --script 4,4,1,0");
+            };
+            let n_actions = cfg.build()?.action_space().len();
+            SimplePolicy::script(&script, n_actions).context("--script")?
+        }
     };
-    let n_actions = env.action_space().len();
-    let script = match policy {
-        Policy::Script => parse_script(script.as_deref(), n_actions)?,
-        _ => Vec::new(),
-    };
-    let mut rng = SimRng::new(seed ^ 0x0005_eed0_fa11);
-    let mut counts = [0u32; Outcome::ALL.len()];
-    let mut total_return = 0.0f64;
     if !json {
         println!(
             "{:>6} {:>8} {:>18} {:>6} {:>10}",
             "ep", "seed", "outcome", "steps", "return"
         );
     }
-    for ep in 0..episodes {
-        let ep_seed = seed + ep as u64;
-        let mut episode = Episode::begin(env.as_mut(), ep, ep_seed);
-        let mut ret = 0.0f64;
-        let outcome = loop {
-            let t = env.steps() as usize;
-            let obs = episode.obs();
-            let action = match policy {
-                Policy::Random => rng.int_inclusive(0, n_actions as i64 - 1) as usize,
-                Policy::Noop => env.noop_action(),
-                Policy::Script => script[t % script.len()],
-                Policy::Heuristic => match scene {
-                    SceneKind::Lander => {
-                        HeuristicLander.act(obs, env.goal()[0], env.action_space())
-                    }
-                    SceneKind::Quadrotor => HeuristicQuadrotor.act(obs, &env.goal()),
-                },
-            };
-            let tick = episode.step(env.as_mut(), action, None);
-            ret += tick.step.reward.total() as f64;
-            if let Some(o) = tick.step.outcome {
-                break o;
-            }
-        };
-        let idx = Outcome::ALL.iter().position(|o| *o == outcome).unwrap_or(0);
-        counts[idx] += 1;
-        total_return += ret;
+    let summary = experiments::play::play(&cfg, &policy, episodes, seed, |p| {
         if json {
             println!(
                 "{}",
-                serde_json::json!({"episode": ep, "seed": ep_seed, "outcome": outcome.name(),
-                    "steps": env.steps(), "return": ret})
+                serde_json::json!({"episode": p.episode, "seed": p.seed, "outcome": p.outcome.name(),
+                    "steps": p.steps, "return": p.ret})
             );
         } else {
             println!(
                 "{:>6} {:>8} {:>18} {:>6} {:>10.2}",
-                ep,
-                ep_seed,
-                outcome.name(),
-                env.steps(),
-                ret
+                p.episode,
+                p.seed,
+                p.outcome.name(),
+                p.steps,
+                p.ret
             );
         }
-    }
+    })?;
     if !json {
-        let n = episodes.max(1) as f64;
-        let summary: Vec<String> = Outcome::ALL
+        let shares: Vec<String> = summary
+            .shares
             .iter()
-            .zip(counts)
-            .map(|(o, c)| format!("{} {:.3}", o.name(), c as f64 / n))
+            .map(|(o, s)| format!("{} {s:.3}", o.name()))
             .collect();
         println!(
             "{} episodes, mean return {:.2}; {}",
-            episodes,
-            total_return / n,
-            summary.join(", ")
+            summary.episodes,
+            summary.mean_return,
+            shares.join(", ")
         );
     }
     Ok(())

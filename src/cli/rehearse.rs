@@ -1,5 +1,5 @@
-//! `sa rehearse`: arguments, the parallel loop with its progress bar, and the files; the
-//! protocol, the participants and the statistics are the library's (`game::rehearsal`,
+//! `sa rehearse`: arguments, the progress bar and the files; the protocol, the parallel
+//! cohort, the replay's check and the statistics are the library's (`game::rehearsal`,
 //! `game::protocol`, `study::power`).
 
 use std::path::{Path, PathBuf};
@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 
-use shared_autonomy::game::protocol::{StoredLearner, replay_session};
-use shared_autonomy::game::rehearsal::{Model, participant};
+use shared_autonomy::files::write_atomic;
+use shared_autonomy::game::protocol::verify_session;
+use shared_autonomy::game::rehearsal::{Model, cohort};
 use shared_autonomy::game::solo::{simulate, study_copilot};
 use shared_autonomy::study::record::Session;
 use shared_autonomy::study::{StudyDef, analysis, power};
@@ -56,7 +56,7 @@ fn read_study(path: &Path) -> Result<StudyDef> {
     StudyDef::parse(&text).with_context(|| format!("{} is not a valid study file", path.display()))
 }
 
-/// Runs participants `from..from + n` in parallel, with a progress bar and its ETA.
+/// A cohort of `n` with a progress bar and its ETA.
 fn run_cohort(
     def: &StudyDef,
     model: &Model,
@@ -73,14 +73,7 @@ fn run_cohort(
         .expect("a valid template")
         .progress_chars("=> "),
     );
-    let sessions: Result<Vec<Session>, _> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let s = participant(def, model, spec, seed, i);
-            bar.inc(1);
-            s
-        })
-        .collect();
+    let sessions = cohort(def, model, spec, seed, n, &|| bar.inc(1));
     bar.finish_and_clear();
     Ok(sessions?)
 }
@@ -127,11 +120,10 @@ pub fn rehearse(args: RehearseArgs) -> Result<()> {
     let took = started.elapsed().as_secs_f64();
     std::fs::create_dir_all(&dir).with_context(|| format!("making {}", dir.display()))?;
     for s in &sessions {
-        let path = dir.join(format!("{}.json", s.participant));
-        let tmp = dir.join(format!(".{}.json.tmp", s.participant));
-        std::fs::write(&tmp, serde_json::to_vec(s)?)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        write_atomic(
+            &dir.join(format!("{}.json", s.participant)),
+            &serde_json::to_vec(s)?,
+        )?;
     }
     let episodes: usize = sessions.iter().map(|s| s.episodes.len()).sum();
     println!(
@@ -171,24 +163,7 @@ fn replay(file: &Path) -> Result<()> {
         std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
     let s = Session::parse(&text)
         .with_context(|| format!("{} is not a session export", file.display()))?;
-    let Some(start) = study_copilot(&s.study)? else {
-        bail!("the session's copilot is a file only a page fetches");
-    };
-    let again = replay_session(&s, start, 0)?;
-    if again.episodes != s.episodes {
-        let i = (0..s.episodes.len())
-            .find(|&i| again.episodes.get(i) != s.episodes.get(i))
-            .unwrap_or(0);
-        bail!("episode {i} replays with a different record");
-    }
-    if again.snapshots != s.copilots {
-        bail!(
-            "the copilot kept at the blocks' ends differs ({} replayed, {} recorded)",
-            again.snapshots.len(),
-            s.copilots.len()
-        );
-    }
-    let learner = StoredLearner::of(&s, &again.copilot);
+    let learner = verify_session(&s)?;
     println!(
         "{}: {} episodes and {} copilot snapshots replay bit for bit; learner {}",
         s.session_id,

@@ -11,11 +11,11 @@ use shared_autonomy::agent::encoder::Recurrence;
 use shared_autonomy::agent::sharing::SharingRule;
 use shared_autonomy::agent::weights;
 use shared_autonomy::episode::EpisodeRecord;
-use shared_autonomy::experiments::store::write_atomic;
 use shared_autonomy::experiments::{
     CopilotSpec, Rates, RunSpec, Selection, copilot_for, intervention_rate, learner_config,
     run_with, train_optimal_pilot,
 };
+use shared_autonomy::files::write_weights;
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha};
 use shared_autonomy::sim::{Preset, SceneKind};
@@ -363,16 +363,7 @@ fn save_copilot(
     path: &std::path::Path,
 ) -> Result<()> {
     let (body, meta) = weights::save(copilot, scene.name(), seed, alpha);
-    let (st, js) = (
-        path.with_extension("safetensors"),
-        path.with_extension("json"),
-    );
-    if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    // Each file whole or not at all, as the experiments' records are written.
-    write_atomic(&st, &body)?;
-    write_atomic(&js, meta.as_bytes())?;
+    let (st, js) = write_weights(path, &body, &meta)?;
     eprintln!("saved {} and {}", st.display(), js.display());
     Ok(())
 }
@@ -528,16 +519,7 @@ pub fn train_goal_decoder(a: GoalDecoderArgs) -> Result<()> {
             );
         })?;
     let body = weights::save_goal_decoder(&net, &meta);
-    let (st, js) = (
-        a.save.with_extension("safetensors"),
-        a.save.with_extension("json"),
-    );
-    if let Some(dir) = st.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(&st, body).with_context(|| format!("writing {}", st.display()))?;
-    std::fs::write(&js, serde_json::to_string_pretty(&meta)?)
-        .with_context(|| format!("writing {}", js.display()))?;
+    let (st, _) = write_weights(&a.save, &body, &serde_json::to_string_pretty(&meta)?)?;
     println!(
         "goal decoder for the {} pilot ({} scene, {} preset): held-out mean squared error {:.4}{}; saved {} in {:.0} s",
         a.pilot,

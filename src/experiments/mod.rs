@@ -11,6 +11,7 @@ pub mod goal_decoder;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod output;
 pub mod plan;
+pub mod play;
 pub mod speed;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod store;

@@ -281,23 +281,12 @@ fn read_complete(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
     })
 }
 
-/// Writes `bytes` to `path` whole or not at all: a temporary file in the same folder,
-/// renamed into place (a reader on a shared folder never sees half a file).
+/// [`crate::files::write_atomic`], with the store's error.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    use std::io::Write;
-    let err = |source| StoreError::Write {
-        path: path.to_path_buf(),
-        source,
-    };
-    let folder = path.parent().unwrap_or(Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".")
-        .suffix(".tmp")
-        .tempfile_in(folder)
-        .map_err(err)?;
-    tmp.write_all(bytes).map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
-    Ok(())
+    crate::files::write_atomic(path, bytes).map_err(|e| StoreError::Write {
+        path: e.path,
+        source: e.source,
+    })
 }
 
 /// Writes a run's records, then its provenance.

@@ -299,6 +299,44 @@ pub fn replay_session(s: &Session, copilot: Copilot, from: usize) -> Result<Repl
     })
 }
 
+/// Why a recorded session does not replay to its own record.
+#[derive(Debug, Error)]
+pub enum VerifyError {
+    #[error("the session's copilot is a file only a page fetches")]
+    CopilotFile,
+    #[error("the session's copilot cannot be built: {0}")]
+    Copilot(#[from] crate::pilots::decoding::DecodingError),
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error("episode {0} replays with a different record")]
+    Episode(usize),
+    #[error(
+        "the copilot kept at the blocks' ends differs ({replayed} replayed, {recorded} recorded)"
+    )]
+    Snapshots { replayed: usize, recorded: usize },
+}
+
+/// Replays a recorded session from its study's starting copilot and checks that every
+/// episode's record and every copilot kept at a block's end come out as recorded; returns
+/// the learner as the page would have stored it at the end.
+pub fn verify_session(s: &Session) -> Result<StoredLearner, VerifyError> {
+    let start = super::solo::study_copilot(&s.study)?.ok_or(VerifyError::CopilotFile)?;
+    let again = replay_session(s, start, 0)?;
+    if again.episodes != s.episodes {
+        let i = (0..s.episodes.len().max(again.episodes.len()))
+            .find(|&i| again.episodes.get(i) != s.episodes.get(i))
+            .unwrap_or(0);
+        return Err(VerifyError::Episode(i));
+    }
+    if again.snapshots != s.copilots {
+        return Err(VerifyError::Snapshots {
+            replayed: again.snapshots.len(),
+            recorded: s.copilots.len(),
+        });
+    }
+    Ok(StoredLearner::of(s, &again.copilot))
+}
+
 /// The learner as a study page stores it once an episode's training has ended: how many of
 /// the session's recorded episodes it has taken in, and its checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -534,6 +572,38 @@ mod tests {
             matches!(e, ReplayError::Diverged { index, .. } if index == i),
             "{e}"
         );
+    }
+
+    /// `sa rehearse --replay`'s check: a session verifies to the learner it ended with, and
+    /// a forged outcome or a dropped block-end snapshot is named.
+    #[test]
+    fn a_forged_record_or_a_missing_snapshot_does_not_verify() {
+        use crate::sim::Outcome;
+        let def = short_study();
+        let (s, copilot) = rehearsed(&def);
+        let learner = verify_session(&s).unwrap();
+        assert_eq!(learner, StoredLearner::of(&s, &copilot));
+        let mut forged = s.clone();
+        let last = forged.episodes.len() - 1;
+        forged.episodes[last].outcome = if forged.episodes[last].outcome == Outcome::Success {
+            Outcome::Crash
+        } else {
+            Outcome::Success
+        };
+        let e = verify_session(&forged).unwrap_err();
+        assert!(
+            matches!(e, VerifyError::Replay(ReplayError::Diverged { index, .. }) if index == last),
+            "{e}"
+        );
+        let mut dropped = s.clone();
+        dropped.copilots.clear();
+        assert!(matches!(
+            verify_session(&dropped),
+            Err(VerifyError::Snapshots {
+                replayed: 1,
+                recorded: 0
+            })
+        ));
     }
 
     #[test]

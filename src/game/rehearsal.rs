@@ -302,6 +302,28 @@ pub fn participant(
     Ok(s)
 }
 
+/// Participants `0..n` of a rehearsal under `seed`, in parallel on the cores, in
+/// participant order; `done` is called as each finishes (a progress bar's tick).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn cohort(
+    def: &StudyDef,
+    model: &Model,
+    model_spec: &str,
+    seed: u64,
+    n: u32,
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<Session>, RehearsalError> {
+    use rayon::prelude::*;
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let s = participant(def, model, model_spec, seed, i);
+            done();
+            s
+        })
+        .collect()
+}
+
 /// The wall-clock stamp of every rehearsed session (a rehearsal has no wall clock; a fixed
 /// stamp keeps its files reproducible).
 pub const REHEARSAL_TIME: &str = "2000-01-01T00:00:00.000Z";

@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::{Dqn, Priorities};
+use super::Dqn;
 use crate::agent::adam::Adam;
 use crate::agent::lstm::Lstm;
 use crate::agent::priority::SumTree;
@@ -126,7 +126,7 @@ impl Dqn {
             q: self.q.params().to_vec(),
             target: self.target.params().to_vec(),
             adam: adam_state(&self.adam),
-            encoder: self.encoder.as_ref().map(|e| EncoderState {
+            encoder: self.stage.encoder().map(|e| EncoderState {
                 online: e.online.params().to_vec(),
                 target: e.target.params().to_vec(),
                 adam: adam_state(&e.adam),
@@ -134,9 +134,9 @@ impl Dqn {
             replay: items.to_vec(),
             replay_next: next,
             priorities: self
-                .priorities
-                .as_ref()
-                .map(|p| (p.tree.nodes().to_vec(), p.max)),
+                .sampler
+                .state()
+                .map(|(tree, max)| (tree.nodes().to_vec(), max)),
             rng: self.rng.clone(),
             env_steps: self.env_steps,
             updates: self.updates,
@@ -160,7 +160,7 @@ impl Dqn {
         finite("the online network", &s.q)?;
         finite("the target network", &s.target)?;
         let adam = checked_adam("Adam's moments", s.adam, &self.adam)?;
-        let encoder = match (&self.encoder, s.encoder) {
+        let encoder = match (self.stage.encoder(), s.encoder) {
             (None, None) => None,
             (Some(e), Some(es)) => Some((
                 checked_lstm("the online encoder", es.online, &e.online)?,
@@ -196,7 +196,7 @@ impl Dqn {
                 s.replay_next
             ))
         })?;
-        let priorities = match (&self.priorities, s.priorities) {
+        let sampler = match (self.sampler.state(), s.priorities) {
             (None, None) => None,
             (Some(_), Some((nodes, max))) => {
                 let tree = SumTree::from_nodes(capacity, nodes).ok_or_else(|| {
@@ -205,7 +205,7 @@ impl Dqn {
                 if !(max.is_finite() && max > 0.0) {
                     return Err(CheckpointError::NotFinite("the largest priority"));
                 }
-                Some(Priorities { tree, max })
+                self.sampler.with_state(tree, max)
             }
             _ => {
                 return Err(CheckpointError::Shape(
@@ -217,13 +217,15 @@ impl Dqn {
         self.q.params_mut().copy_from_slice(&s.q);
         self.target.params_mut().copy_from_slice(&s.target);
         self.adam = adam;
-        if let (Some(e), Some((online, target, adam))) = (self.encoder.as_mut(), encoder) {
+        if let (Some(e), Some((online, target, adam))) = (self.stage.encoder_mut(), encoder) {
             e.online = online;
             e.target = target;
             e.adam = adam;
         }
         self.replay = replay;
-        self.priorities = priorities;
+        if let Some(sampler) = sampler {
+            self.sampler = sampler;
+        }
         self.rng = s.rng;
         self.env_steps = s.env_steps;
         self.updates = s.updates;

@@ -8,6 +8,8 @@
 
 mod checkpoint;
 mod config;
+mod input;
+mod sampler;
 mod stats;
 
 pub use checkpoint::CheckpointError;
@@ -17,11 +19,12 @@ pub use stats::{LearnStats, ReplaySummary};
 
 use super::adam::{Adam, clip_grad_norm};
 use super::argmax;
-use super::encoder::{Encoder, Net};
+use super::encoder::Encoder;
 use super::mlp::{Mlp, Workspace};
-use super::priority::SumTree;
-use super::replay::{Ring, Transition, sample_indices};
+use super::replay::{Ring, Transition};
 use crate::sim::rng::SimRng;
+use input::{InputStage, StageScratch};
+use sampler::Sampler;
 
 /// Buffers reused by every update so training allocates nothing per step.
 #[derive(Default)]
@@ -29,16 +32,7 @@ struct Scratch {
     idx: Vec<usize>,
     inputs: Vec<f32>,
     next_inputs: Vec<f32>,
-    /// A recurrent learner's head inputs: for the current inputs, the next ones as the
-    /// online encoder reads them and as the target encoder does.
-    head_inputs: Vec<f32>,
-    head_next: Vec<f32>,
-    head_next_target: Vec<f32>,
-    /// The loss's gradient with respect to the head's input, and its hidden-state part
-    /// (recurrent learners only).
-    d_input: Vec<f32>,
-    d_h: Vec<f32>,
-    head_input: Vec<f32>,
+    stage: StageScratch,
     next_online: Vec<f32>,
     d_out: Vec<f32>,
     grad: Vec<f32>,
@@ -49,26 +43,16 @@ struct Scratch {
     td: Vec<f32>,
 }
 
-/// Prioritised replay's state: the sum tree over the replay's slots, and the largest
-/// priority given so far (what a new transition starts with, so each is replayed at least
-/// once soon after it is seen).
-struct Priorities {
-    tree: SumTree,
-    max: f64,
-}
-
-/// Keeps a transition whose TD error is 0 sampleable.
-const PRIORITY_FLOOR: f32 = 1e-3;
-
 pub struct Dqn {
     pub cfg: DqnConfig,
     pub q: Mlp,
     pub target: Mlp,
     pub adam: Adam,
     replay: Ring<Transition>,
-    priorities: Option<Priorities>,
-    /// A recurrent learner's encoder (`DqnConfig::recurrent`); `q` is then its head.
-    encoder: Option<Encoder>,
+    sampler: Sampler,
+    /// What `q` reads: the input itself, or a recurrent encoder's reading of it; `q` is
+    /// then the encoder's head.
+    stage: InputStage,
     rng: SimRng,
     /// Environment steps observed.
     pub env_steps: u64,
@@ -84,38 +68,18 @@ impl Dqn {
     /// input and its window (`Recurrence::input_dim`).
     pub fn new(input_dim: usize, n_actions: usize, cfg: DqnConfig, seed: u64) -> Self {
         let mut rng = SimRng::new(seed);
-        let chunk = cfg.recurrent.map(|r| {
-            let chunk = input_dim / (1 + r.window);
-            assert_eq!(
-                r.input_dim(chunk),
-                input_dim,
-                "a recurrent learner's input is the current input and {} past ones",
-                r.window
-            );
-            chunk
-        });
-        let head_in = match (cfg.recurrent, chunk) {
-            (Some(r), Some(c)) => c + r.hidden,
-            _ => input_dim,
-        };
-        let mut sizes = vec![head_in];
+        let mut sizes = vec![InputStage::head_dim(&cfg, input_dim)];
         sizes.extend(&cfg.hidden);
         sizes.push(n_actions);
         let q = Mlp::new(&sizes, || rng.unit());
         let adam = Adam::new(q.params().len(), cfg.lr);
         // Drawn after the head's weights, so a feed-forward learner's stream is unchanged.
-        let encoder = cfg
-            .recurrent
-            .zip(chunk)
-            .map(|(r, c)| Encoder::new(c, r, cfg.lr, || rng.unit()));
+        let stage = InputStage::new(&cfg, input_dim, || rng.unit());
         Dqn {
-            encoder,
+            stage,
             target: q.clone(),
             replay: Ring::new(cfg.buffer_size),
-            priorities: (cfg.priority_exponent > 0.0).then(|| Priorities {
-                tree: SumTree::new(cfg.buffer_size),
-                max: 1.0,
-            }),
+            sampler: Sampler::new(&cfg),
             q,
             adam,
             rng,
@@ -129,29 +93,26 @@ impl Dqn {
     }
 
     pub fn input_dim(&self) -> usize {
-        match &self.encoder {
-            Some(e) => e.input_dim(),
-            None => self.q.input_size(),
-        }
+        self.stage.input_dim(&self.q)
     }
 
     /// Whether this learner reads a window of past inputs (`DqnConfig::recurrent`).
     pub fn is_recurrent(&self) -> bool {
-        self.encoder.is_some()
+        self.stage.encoder().is_some()
     }
 
     /// A recurrent learner's encoder (its networks and optimizer), for saving and loading.
     pub fn encoder(&self) -> Option<&Encoder> {
-        self.encoder.as_ref()
+        self.stage.encoder()
     }
 
     pub fn encoder_mut(&mut self) -> Option<&mut Encoder> {
-        self.encoder.as_mut()
+        self.stage.encoder_mut()
     }
 
     /// A recurrent learner's online encoder weights.
     pub fn encoder_params(&self) -> Option<&[f32]> {
-        self.encoder.as_ref().map(|e| e.online.params())
+        self.stage.encoder().map(|e| e.online.params())
     }
 
     pub fn n_actions(&self) -> usize {
@@ -169,22 +130,14 @@ impl Dqn {
 
     /// Q values of one input.
     pub fn q_values(&mut self, input: &[f32]) -> Vec<f32> {
-        match &mut self.encoder {
-            Some(e) => {
-                let head = &mut self.scratch.head_input;
-                e.head_inputs(Net::Online, input, 1, false, head);
-                self.q.forward(head, 1, &mut self.single).to_vec()
-            }
-            None => self.q.forward(input, 1, &mut self.single).to_vec(),
-        }
+        let head = self.stage.one(input, &mut self.scratch.stage);
+        self.q.forward(head, 1, &mut self.single).to_vec()
     }
 
     /// Copies the online networks into the target networks.
     fn sync_target(&mut self) {
         self.target.params_mut().copy_from_slice(self.q.params());
-        if let Some(e) = &mut self.encoder {
-            e.target.params_mut().copy_from_slice(e.online.params());
-        }
+        self.stage.sync_target();
     }
 
     /// The exploration rate at the current step.
@@ -237,9 +190,7 @@ impl Dqn {
         } else {
             self.replay.push(t);
         }
-        if let Some(p) = &mut self.priorities {
-            p.tree.set(self.replay.last_slot(), p.max);
-        }
+        self.sampler.stored(self.replay.last_slot());
         self.env_steps += 1;
         if self.cfg.target_period == TargetPeriod::EnvSteps
             && self.env_steps > self.cfg.learning_starts as u64
@@ -299,34 +250,19 @@ impl Dqn {
     fn update(&mut self) -> f32 {
         if self.cfg.lr_end.is_some() {
             self.adam.lr = self.learning_rate();
-            if let Some(e) = &mut self.encoder {
-                e.adam.lr = self.adam.lr;
-            }
+            self.stage.set_learning_rate(self.adam.lr);
         }
         let b = self.cfg.batch_size;
         let s = &mut self.scratch;
-        s.is_weights.clear();
-        match &self.priorities {
-            None => sample_indices(self.replay.len(), b, &mut self.rng, &mut s.idx),
-            Some(p) => {
-                p.tree.sample(b, &mut self.rng, &mut s.idx);
-                let frac = (self.env_steps as f32 / self.cfg.total_steps.max(1) as f32).min(1.0);
-                let beta =
-                    f64::from(self.cfg.priority_beta + frac * (1.0 - self.cfg.priority_beta));
-                let (n, total) = (self.replay.len() as f64, p.tree.total());
-                s.is_weights.extend(
-                    s.idx
-                        .iter()
-                        .map(|&i| (n * p.tree.priority(i) / total).powf(-beta) as f32),
-                );
-                let top = s.is_weights.iter().copied().fold(0.0f32, f32::max);
-                if top.is_finite() && top > 0.0 {
-                    s.is_weights.iter_mut().for_each(|w| *w /= top);
-                } else {
-                    s.is_weights.iter_mut().for_each(|w| *w = 1.0);
-                }
-            }
-        }
+        let progress = (self.env_steps as f32 / self.cfg.total_steps.max(1) as f32).min(1.0);
+        self.sampler.sample(
+            self.replay.len(),
+            b,
+            progress,
+            &mut self.rng,
+            &mut s.idx,
+            &mut s.is_weights,
+        );
         let loss = self.batch_loss_and_grad();
         let s = &mut self.scratch;
         let n_head = self.q.params().len();
@@ -347,20 +283,10 @@ impl Dqn {
             {
                 *g += k * (w - w0);
             }
-            if let Some(e) = &self.encoder {
-                for ((g, w), w0) in s.grad[n_head..]
-                    .iter_mut()
-                    .zip(e.online.params())
-                    .zip(e.target.params())
-                {
-                    *g += k * (w - w0);
-                }
-            }
+            self.stage.anchor(k, &mut s.grad[n_head..]);
         }
         self.adam.step(self.q.params_mut(), &s.grad[..n_head]);
-        if let Some(e) = &mut self.encoder {
-            e.adam.step(e.online.params_mut(), &s.grad[n_head..]);
-        }
+        self.stage.step(&s.grad[n_head..]);
         self.updates += 1;
         if self.cfg.target_period == TargetPeriod::Updates
             && self.updates.is_multiple_of(self.cfg.target_update.max(1))
@@ -372,7 +298,8 @@ impl Dqn {
 
     /// The loss of the minibatch in `scratch.idx` (with the importance weights in
     /// `scratch.is_weights`, if any) and its gradient in `scratch.grad`, head first, then the
-    /// encoder's, before clipping; returns the loss over the batch's size. Moves no weight (prioritised replay's priorities are updated from the batch's TD errors).
+    /// encoder's, before clipping; returns the loss over the batch's size. Moves no
+    /// weight (prioritised replay's priorities are updated from the batch's TD errors).
     fn batch_loss_and_grad(&mut self) -> f32 {
         let b = self.cfg.batch_size;
         let n_act = self.n_actions();
@@ -385,21 +312,8 @@ impl Dqn {
             s.inputs.extend_from_slice(&t.input);
             s.next_inputs.extend_from_slice(&t.next_input);
         }
-        let (inputs, next_online, next_target) = match &mut self.encoder {
-            None => (&s.inputs, &s.next_inputs, &s.next_inputs),
-            Some(e) => {
-                e.head_inputs(Net::Online, &s.inputs, b, true, &mut s.head_inputs);
-                e.head_inputs(Net::Online, &s.next_inputs, b, false, &mut s.head_next);
-                e.head_inputs(
-                    Net::Target,
-                    &s.next_inputs,
-                    b,
-                    false,
-                    &mut s.head_next_target,
-                );
-                (&s.head_inputs, &s.head_next, &s.head_next_target)
-            }
-        };
+        let (inputs, next_online, next_target) =
+            self.stage.batch(&s.inputs, &s.next_inputs, b, &mut s.stage);
         // Double Q-learning: the online network picks the next action, the target values it.
         s.next_online.clear();
         s.next_online
@@ -448,34 +362,20 @@ impl Dqn {
             loss += l;
             s.d_out[r * n_act + t.action as usize] = g / b as f32;
         }
-        if let Some(p) = &mut self.priorities {
-            for (&i, &err) in s.idx.iter().zip(&s.td) {
-                let priority =
-                    f64::from((err.abs() + PRIORITY_FLOOR).powf(self.cfg.priority_exponent));
-                p.tree.set(i, priority);
-                if priority.is_finite() {
-                    p.max = p.max.max(priority);
-                }
-            }
-        }
+        self.sampler.learned(&s.idx, &s.td);
         let n_head = self.q.params().len();
-        let n_enc = self.encoder.as_ref().map_or(0, |e| e.online.params().len());
         s.grad.clear();
-        s.grad.resize(n_head + n_enc, 0.0);
-        let (head_grad, enc_grad) = s.grad.split_at_mut(n_head);
-        match &mut self.encoder {
-            None => self.q.backward(&s.d_out, &mut s.ws, head_grad),
-            Some(e) => {
-                self.q
-                    .backward_to_input(&s.d_out, &mut s.ws, head_grad, &mut s.d_input);
-                let (c, w) = (e.chunk, e.head_dim());
-                s.d_h.clear();
-                for r in 0..b {
-                    s.d_h.extend_from_slice(&s.d_input[r * w + c..(r + 1) * w]);
-                }
-                e.backward(&s.d_h, enc_grad);
-            }
-        }
+        s.grad.resize(n_head + self.stage.n_params(), 0.0);
+        let (head_grad, own_grad) = s.grad.split_at_mut(n_head);
+        self.stage.backward(
+            &self.q,
+            &s.d_out,
+            b,
+            &mut s.ws,
+            head_grad,
+            own_grad,
+            &mut s.stage,
+        );
         loss / b as f32
     }
 }
@@ -555,7 +455,7 @@ mod tests {
             ..small_cfg()
         };
         let dqn = learn_the_chain(cfg);
-        let tree = &dqn.priorities.as_ref().expect("prioritised").tree;
+        let tree = dqn.sampler.state().expect("prioritised").0;
         assert!(tree.total() > 0.0 && tree.total().is_finite());
     }
 
@@ -584,7 +484,7 @@ mod tests {
         for _ in 0..20 {
             dqn.train(100);
         }
-        let tree = &dqn.priorities.as_ref().expect("prioritised").tree;
+        let tree = dqn.sampler.state().expect("prioritised").0;
         let mut all: Vec<f64> = (0..dqn.replay_len()).map(|i| tree.priority(i)).collect();
         all.sort_by(f64::total_cmp);
         let median = all[all.len() / 2];
@@ -869,7 +769,7 @@ mod tests {
         }
         // Some learning first, so the head's weights carry gradient to every encoder unit.
         dqn.train(200);
-        sample_indices(dqn.replay_len(), 32, &mut rng, &mut dqn.scratch.idx);
+        crate::agent::replay::sample_indices(dqn.replay_len(), 32, &mut rng, &mut dqn.scratch.idx);
         dqn.scratch.is_weights.clear();
         dqn.batch_loss_and_grad();
         let n_head = dqn.q.params().len();
@@ -881,9 +781,9 @@ mod tests {
         let eps = 3e-3;
         let (mut checked, mut moved) = (0, 0);
         for (i, &g) in grad.iter().enumerate() {
-            let p0 = dqn.encoder.as_ref().unwrap().online.params()[i];
+            let p0 = dqn.encoder().unwrap().online.params()[i];
             let mut at = |v: f32| {
-                dqn.encoder.as_mut().unwrap().online.params_mut()[i] = v;
+                dqn.encoder_mut().unwrap().online.params_mut()[i] = v;
                 dqn.batch_loss_and_grad()
             };
             let (up, down, here) = (at(p0 + eps), at(p0 - eps), at(p0));
