@@ -23,6 +23,31 @@ step() {
   _step_start=$SECONDS
   printf '\n==> %s\n' "$*"
 }
+# Runs "NAME=command" pairs at once, each into its own log; prints the logs in the order given,
+# each with its time, and fails naming those that failed. For checks that mostly wait on real
+# time (the browser tests play the page's frames at 60 Hz), not for builds.
+run_together() {
+  local dir names=() pids=() starts=() ends=() i failed=()
+  dir=$(mktemp -d)
+  for i in "$@"; do
+    local name="${i%%=*}" cmd="${i#*=}"
+    names+=("$name")
+    ( start=$SECONDS; bash -c "$cmd" >"$dir/$name.log" 2>&1; rc=$?; echo $((SECONDS - start)) >"$dir/$name.time"; exit $rc ) &
+    pids+=($!)
+  done
+  for i in "${!pids[@]}"; do
+    wait "${pids[$i]}" || failed+=("${names[$i]}")
+  done
+  for i in "${!names[@]}"; do
+    printf '\n--- %s (%ss)\n' "${names[$i]}" "$(cat "$dir/${names[$i]}.time" 2>/dev/null || echo '?')"
+    cat "$dir/${names[$i]}.log"
+  done
+  rm -rf "$dir"
+  if [ "${#failed[@]}" -gt 0 ]; then
+    echo "failed: ${failed[*]}" >&2
+    return 1
+  fi
+}
 step_times() {
   _step_close
   printf '\n==> wall time per step\n'

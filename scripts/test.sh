@@ -79,11 +79,15 @@ fi
 step "wasm32 tests (Node): golden trajectory and learner hashes"
 cargo test --profile web --target wasm32-unknown-unknown --test golden --locked
 
-# The native `sa` is the test build above: one native build for the whole script.
-step "browser tests (Playwright, headless Chromium, WebGPU and WebGL2)"
-SA_BIN=target/debug/sa node web/tests/browser.mjs
+# The native `sa` is the test build above: one native build for the whole script. The two
+# backends run at once, since each mostly waits on the page's real-time frames (one after
+# the other they took 201 s on a fresh 2-core machine); the study test runs alone after
+# them, as its pauses are timed against the page's clock.
+step "browser tests (Playwright, headless Chromium: WebGPU and WebGL2 at once)"
+export SA_BIN=target/debug/sa
+run_together "webgpu=node web/tests/browser.mjs webgpu" "webgl2=node web/tests/browser.mjs webgl2"
 
 step "study test (Playwright: three participants, a reload, upload to sa receive, sa analyze)"
-SA_BIN=target/debug/sa node web/tests/study.mjs
+node web/tests/study.mjs
 
 step "all checks passed"

@@ -177,7 +177,9 @@ pub struct Ctx {
     /// [`super::input::Devices`]).
     pub devices: super::input::Devices,
     pub stats: FrameStats,
-    last_time: Option<f64>,
+    /// The running frame's `requestAnimationFrame` timestamp (the page clock), from which
+    /// the next frame's `dt` is measured.
+    pub last_time: Option<f64>,
     hud_countdown: u32,
     /// Whether the last tick executed another action than the pilot's.
     pub overrode: bool,

@@ -1,9 +1,11 @@
 // Browser tests: the Trunk build in `dist/`, served on localhost, driven by Playwright in
 // Debian's headless Chromium, once on WebGPU (SwiftShader) and once on the WebGL2 fallback.
 //
-//   node web/tests/browser.mjs            (SA_BIN: the native `sa`, default target/release/sa;
-//                                          scripts/test.sh passes its test build, so the printed
-//                                          wasm/native speed ratio is against that build)
+//   node web/tests/browser.mjs [webgpu|webgl2]
+//                                         (one backend, or both in turn; SA_BIN: the native
+//                                          `sa`, default target/release/sa; scripts/test.sh
+//                                          passes its test build, so the printed wasm/native
+//                                          speed ratio is against that build)
 //
 // Prints the frame-time figures and time to first frame; exits non-zero on the first failure.
 
@@ -85,7 +87,8 @@ async function runBackend(backend, base, figures) {
     let page = await open(browser, `${base}?mode=human&seed=1`, errors);
     let s = await state(page);
     check(s.backend === backend.expect, `backend is ${backend.expect} (got ${s.backend})`);
-    await page.waitForTimeout(500);
+    // Presenting starts at once; the wait allows for a machine busy starting other browsers.
+    await waitFor(page, () => JSON.parse(window.saState()).presented > 10, 'frames to be presented', 15000);
     const presented = (await state(page)).presented;
     check(presented > 10, `frames are presented (${presented})`);
     if (backend.pixels) {
@@ -136,19 +139,28 @@ async function runBackend(backend, base, figures) {
       console.log(`  known limitation: no pixel readback on headless SwiftShader WebGPU (${readback})`);
     }
 
-    // 2. The up arrow fires the main engine: vertical speed after 40 ticks, with and without.
-    const vyAfter40 = async (hold) => {
+    // 2. The up arrow fires the main engine: the change in vertical speed over the 40 ticks
+    // from the moment the key goes down (or would), with and without it. Counted from the
+    // press, since the game ticks from its first frame and a busy machine delays the press.
+    // The change in vertical speed over the 40 ticks after `press` runs, and the state then.
+    const change40 = async (p, press) => {
+      const before = await state(p);
+      await press();
+      await waitFor(p, (n) => JSON.parse(window.saState()).steps >= n, '40 ticks', 60000, before.steps + 40);
+      const after = await state(p);
+      return { change: after.obs[3] - before.obs[3], after };
+    };
+    const vyChange40 = async (hold) => {
       const p = await open(browser, `${base}?mode=human&seed=1`, errors);
       await p.locator('#game').focus();
-      if (hold) await p.keyboard.down('ArrowUp');
-      await waitFor(p, () => JSON.parse(window.saState()).steps >= 40, '40 ticks');
-      const vy = (await state(p)).obs[3];
+      const { change } = await change40(p, async () => { if (hold) await p.keyboard.down('ArrowUp'); });
       if (hold) await p.keyboard.up('ArrowUp');
       await p.close();
-      return vy;
+      return change;
     };
-    const [free, thrust] = [await vyAfter40(false), await vyAfter40(true)];
-    check(thrust > free + 0.1, `the up arrow changes the motion (vy ${free.toFixed(3)} -> ${thrust.toFixed(3)})`);
+    const [freeChange, thrustChange] = [await vyChange40(false), await vyChange40(true)];
+    check(thrustChange > freeChange + 0.1,
+      `the up arrow changes the motion (vy over 40 ticks ${freeChange.toFixed(3)} -> ${thrustChange.toFixed(3)})`);
 
     // 2b. A gamepad (a mocked navigator.getGamepads, standard mapping) through the same
     // controls table: d-pad up (button 12) fires the main engine.
@@ -163,11 +175,10 @@ async function runBackend(backend, base, figures) {
       Object.defineProperty(navigator, 'getGamepads', { value: () => [window.__pad] });
     });
     const pp = await open(padCtx, `${base}?mode=human&seed=1`, errors);
-    await pp.evaluate(() => { window.__pad.buttons[12].pressed = true; });
-    await waitFor(pp, () => JSON.parse(window.saState()).steps >= 40, '40 ticks');
-    const padState = await state(pp);
-    check(padState.obs[3] > free + 0.1 && padState.devices.includes('gamepad'),
-      `a gamepad's d-pad up fires the main engine through the controls table (vy ${free.toFixed(3)} -> ${padState.obs[3].toFixed(3)}; devices ${padState.devices})`);
+    const pad = await change40(pp, () => pp.evaluate(() => { window.__pad.buttons[12].pressed = true; }));
+    const padState = pad.after;
+    check(pad.change > freeChange + 0.1 && padState.devices.includes('gamepad'),
+      `a gamepad's d-pad up fires the main engine through the controls table (vy over 40 ticks ${freeChange.toFixed(3)} -> ${pad.change.toFixed(3)}; devices ${padState.devices})`);
     await padCtx.close();
 
     // 2c. A phone: on-screen buttons labelled with their controls, driven by pointer events,
@@ -178,11 +189,10 @@ async function runBackend(backend, base, figures) {
     check(await engine.isVisible(), 'a touch screen shows an on-screen "main engine" button');
     const labels = await tp.$$eval('#touch button', (bs) => bs.map((b) => b.getAttribute('aria-label')));
     check(labels.length === 4 && labels.includes('steer left'), `one button per control (${labels.join(', ')})`);
-    await engine.dispatchEvent('pointerdown', { pointerId: 1, pointerType: 'touch', isPrimary: true });
-    await waitFor(tp, () => JSON.parse(window.saState()).steps >= 40, '40 ticks');
-    const held = await state(tp);
-    check(held.obs[3] > free + 0.1 && held.devices.includes('touch') && (held.keys & 4) === 4,
-      `holding the on-screen button fires the main engine (vy ${held.obs[3].toFixed(3)}; devices ${held.devices})`);
+    const touch = await change40(tp, () => engine.dispatchEvent('pointerdown', { pointerId: 1, pointerType: 'touch', isPrimary: true }));
+    const held = touch.after;
+    check(touch.change > freeChange + 0.1 && held.devices.includes('touch') && (held.keys & 4) === 4,
+      `holding the on-screen button fires the main engine (vy over 40 ticks ${touch.change.toFixed(3)}; devices ${held.devices})`);
     await engine.dispatchEvent('pointerup', { pointerId: 1, pointerType: 'touch', isPrimary: true });
     check(((await state(tp)).keys & 4) === 0, 'lifting the finger releases it');
     await phone.close();
@@ -395,17 +405,25 @@ async function runBackend(backend, base, figures) {
   }
 }
 
+// scripts/test.sh runs each backend in its own process, beside the study test: the checks
+// mostly wait on the page's real-time frames, so three browsers share two cores.
+const only = process.argv[2];
+const chosen = only ? BACKENDS.filter((b) => b.name === only) : BACKENDS;
+if (chosen.length === 0) {
+  console.error(`unknown backend '${only}': webgpu or webgl2 (or none, for both)`);
+  process.exit(2);
+}
 const server = await serve();
 const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
 const figures = {};
 let failed = false;
 try {
-  for (const b of BACKENDS) await runBackend(b, base, figures);
+  for (const b of chosen) await runBackend(b, base, figures);
 } catch (e) {
   console.error(e.message);
   failed = true;
 } finally {
   server.close();
 }
-await writeFile(join(tmpdir(), 'sa-browser-figures.json'), JSON.stringify(figures, null, 2));
+await writeFile(join(tmpdir(), `sa-browser-figures${only ? `-${only}` : ''}.json`), JSON.stringify(figures, null, 2));
 process.exit(failed ? 1 : 0);

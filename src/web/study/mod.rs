@@ -269,6 +269,13 @@ impl Driver for StudyRun {
     }
 
     fn before_frame(&mut self, ctx: &mut Ctx) {
+        if self.playing && ctx.game.between() && self.episode_started_ms > 0.0 {
+            // The next episode starts after the pause, in this frame or a later one: stamped
+            // before the frame runs, it is the start of the frame that starts it, not of the
+            // one before (a whole frame early on a slow machine: recorded pauses came out
+            // shorter than they were).
+            self.episode_started_ms = now();
+        }
         let events = std::mem::take(&mut *self.events.borrow_mut());
         for e in events {
             match e {
@@ -311,11 +318,18 @@ impl Driver for StudyRun {
             &ctx.game,
         );
         log.devices = ctx.devices.take();
-        ctx.game.set_pause(protocol::pause_s(
-            &self.session.study,
-            protocol::episode_limit(&ctx.game),
-            self.ms_per_update,
-        ));
+        // The game counts the pause down by frame times, the next of which runs from this
+        // frame's timestamp, before the end was stamped (this frame's work, longer on a busy
+        // machine): the pause is lengthened by that, so it runs its whole length from the
+        // recorded end.
+        let stamped_late_s = ctx.last_time.map_or(0.0, |t| (clock - t).max(0.0) / 1000.0);
+        ctx.game.set_pause(
+            protocol::pause_s(
+                &self.session.study,
+                protocol::episode_limit(&ctx.game),
+                self.ms_per_update,
+            ) + stamped_late_s,
+        );
         if ctx.game.training().pending > 0 {
             self.training_since = Some((clock, ctx.game.copilot.updates()));
         }
@@ -344,10 +358,6 @@ impl Driver for StudyRun {
     /// Saves the copilot once training ends, closes a finished block, refreshes the bar.
     fn after_frame(&mut self, ctx: &mut Ctx) {
         let pending = ctx.game.training().pending;
-        if self.playing && ctx.game.between() && self.episode_started_ms > 0.0 {
-            // The next episode starts after the pause: time it from there.
-            self.episode_started_ms = now();
-        }
         if pending == 0
             && let Some((since, before)) = self.training_since.take()
         {
