@@ -6,7 +6,12 @@ Prints, for random actions drawn before timing (so only the environments are tim
 - ours, ``shared_autonomy/LunarLander-v0`` (the same task on the Rust core), one environment
   through ``gymnasium.make`` (with Gymnasium's wrappers) and unwrapped;
 - ours, the vector environment of N scenes on 1 and 2 threads;
-- EnvPool's LunarLander on 1 and 2 threads, when EnvPool is installed.
+- EnvPool's LunarLander on 1 and 2 threads, when EnvPool is installed;
+- Gymnasium's SyncVectorEnv of N LunarLander-v3, the reference for the vector env;
+- the floor: what any environment reaches through the same path, with no simulation. A
+  trivial Python environment through ``gymnasium.make`` and unwrapped, and ``_core._Floor``,
+  a Rust step that returns what ours returns (a fresh observation array and an info with the
+  same keys) through PyO3. Ours is printed as a share of the floor of its path.
 
 Targets (issue: Python package): one environment at least 20x Gymnasium; the vector
 environment on two threads at least as fast as EnvPool's best. Each figure is the best of
@@ -23,6 +28,46 @@ import gymnasium as gym
 import numpy as np
 
 import shared_autonomy
+
+
+class TrivialEnv(gym.Env):
+    """The Python floor: a LunarLander-shaped environment that simulates nothing."""
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (8,), np.float32)
+        self.action_space = gym.spaces.Discrete(4)
+        self._obs = np.zeros(8, dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self._obs, {}
+
+    def step(self, action):
+        return self._obs, 0.0, False, False, {}
+
+
+class FloorEnv(gym.Env):
+    """The PyO3 floor: our env's Python layer over a Rust step that simulates nothing."""
+
+    def __init__(self):
+        from shared_autonomy import _core
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (8,), np.float32)
+        self.action_space = gym.spaces.Discrete(4)
+        self._core = _core._Floor(8)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self._core.reset(seed)
+
+    def step(self, action):
+        from shared_autonomy.envs import action_index
+        return self._core.step(action_index(action))
+
+
+gym.register("bench/Trivial-v0", entry_point=TrivialEnv, max_episode_steps=1000,
+             disable_env_checker=True)
+gym.register("bench/Floor-v0", entry_point=FloorEnv, max_episode_steps=1000,
+             disable_env_checker=True)
 
 
 def best_of(repeats, fn):
@@ -103,11 +148,23 @@ def main():
     rows = []
     gym_single = best_of(args.repeats, single(gym.make("LunarLander-v3"), args.steps, args.seed))
     rows.append(("Gymnasium LunarLander-v3, gymnasium.make", gym_single))
+    floors = {}
+    for name, env_id in (("trivial Python env", "bench/Trivial-v0"), ("PyO3 floor", "bench/Floor-v0")):
+        made = gym.make(env_id, disable_env_checker=False)
+        floors[(name, "make")] = best_of(args.repeats, single(made, args.steps, args.seed))
+        floors[(name, "unwrapped")] = best_of(args.repeats, single(made.unwrapped, args.steps, args.seed))
+        rows.append((f"floor: {name}, gymnasium.make", floors[(name, "make")]))
+        rows.append((f"floor: {name}, unwrapped", floors[(name, "unwrapped")]))
     ours = gym.make("shared_autonomy/LunarLander-v0")
     rows.append(("ours, gymnasium.make (wrappers included)",
                  best_of(args.repeats, single(ours, args.steps, args.seed))))
     rows.append(("ours, unwrapped",
                  best_of(args.repeats, single(ours.unwrapped, args.steps, args.seed))))
+    ours_make, ours_bare = rows[-2][1], rows[-1][1]
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make("LunarLander-v3") for _ in range(args.num_envs)])
+    sync_batches = max(1, args.batches // 10)
+    gym_sync = best_of(args.repeats, vector(sync, args.num_envs, sync_batches, args.seed, 4))
+    rows.append((f"Gymnasium SyncVectorEnv, {args.num_envs} LunarLander-v3", gym_sync))
     vec = {}
     for threads in (1, 2):
         env = shared_autonomy.SharedAutonomyVectorEnv(args.num_envs, scene="gym-lander", threads=threads)
@@ -125,9 +182,16 @@ def main():
     print("|---|---|---|")
     for name, v in rows:
         print(f"| {name} | {v:,.0f} | {v / gym_single:.1f} |")
-    wrapped = rows[1][1]
-    print(f"\none environment through gymnasium.make: {wrapped / gym_single:.1f}x Gymnasium "
-          f"(target 20x: {'met' if wrapped >= 20 * gym_single else 'missed'})")
+    for path, ours_v in (("make", ours_make), ("unwrapped", ours_bare)):
+        floor = floors[("PyO3 floor", path)]
+        print(f"\none environment, {path}: {ours_v / gym_single:.1f}x Gymnasium "
+              f"(target 20x: {'met' if ours_v >= 20 * gym_single else 'missed'}); "
+              f"the PyO3 floor of this path is {floor / gym_single:.1f}x, ours {ours_v / floor:.0%} of it "
+              f"(the trivial Python env: {floors[('trivial Python env', path)] / gym_single:.1f}x)")
+    best_vec = max(vec.values())
+    print(f"vector env: {best_vec / gym_sync:.1f}x Gymnasium's SyncVectorEnv "
+          f"(target 20x: {'met' if best_vec >= 20 * gym_sync else 'missed'}); "
+          f"2 threads {vec[2] / vec[1]:.2f}x 1 thread")
     if pool:
         best_pool = max(pool.values())
         print(f"vector env on 2 threads: {vec[2]:,.0f} steps/s against EnvPool's best "

@@ -3,6 +3,7 @@
 
 import json
 import operator
+import os
 
 import gymnasium
 import numpy as np
@@ -29,6 +30,17 @@ def _scene_name(scene, preset):
     return scene
 
 
+def _quiet_headless_vulkan():
+    """Mesa's device-select Vulkan layer looks for a Wayland display to pick the GPU it
+    shows, and where there is none (no valid ``XDG_RUNTIME_DIR``: a headless machine, a
+    container) libwayland prints an error on stderr. Without a display there is nothing for
+    it to match, so the layer is switched off (its own ``NODEVICE_SELECT``) before the first
+    frame; a user's explicit setting stays."""
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if not (runtime and os.path.isdir(runtime)):
+        os.environ.setdefault("NODEVICE_SELECT", "1")
+
+
 def action_index(action):
     """An action as an int, or Gymnasium's InvalidAction for anything that is not an integer."""
     try:
@@ -46,6 +58,10 @@ class SharedAutonomyEnv(gymnasium.Env):
     ``outcome``, the reward split (``reward_general``, ``reward_feedback``,
     ``reward_goal_shaping``), the hidden ``goal``, the episode ``seed`` and, assisted, the
     ``pilot_action``.
+
+    Environments pickle and deep-copy: a copy is rebuilt from the same arguments and
+    replays the running episode in the core, so it continues bit for bit as the original
+    would (the seed stream included).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -85,4 +101,5 @@ class SharedAutonomyEnv(gymnasium.Env):
         if self.render_mode != "rgb_array":
             return None
         width, height = self.render_size
+        _quiet_headless_vulkan()
         return self._core.render_rgb(width, height)

@@ -15,9 +15,11 @@ from .envs import _fps, _scene_name
 
 class SharedAutonomyVectorEnv(VectorEnv):
     """``num_envs`` copies of one scene. ``reset(seed=s)`` seeds environment ``i`` with
-    ``s + i``; an environment whose episode ended is reset by the next ``step`` (its action
+    ``s + i``, ``reset(seed=[s0, s1, ...])`` each with its own (``None``: the next of its
+    stream); an environment whose episode ended is reset by the next ``step`` (its action
     ignored, reward 0, neither flag set; ``infos["reset"]`` marks it). ``threads`` worker
-    threads share the environments (results are identical for any count)."""
+    threads share the environments (results are identical for any count). It pickles and
+    deep-copies as the single environment does."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
@@ -39,8 +41,16 @@ class SharedAutonomyVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         if options:
             raise ValueError(f"reset takes no options, got {options!r}")
-        if isinstance(seed, (list, tuple)):
-            raise ValueError("give one integer seed: environment i gets seed + i")
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = [None if s is None else int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
+            if not self._seeded:
+                # A first reset's missing seeds come from this env's own generator.
+                super().reset(seed=next((s for s in seeds if s is not None), None))
+                seeds = [int(self.np_random.integers(2**63)) if s is None else s for s in seeds]
+            self._seeded = True
+            return self._core.reset(None, seeds)
         super().reset(seed=seed)
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(2**62))

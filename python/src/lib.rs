@@ -8,7 +8,7 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyDict, PyString, PyTuple};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -22,7 +22,8 @@ use shared_autonomy::agent::weights;
 use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
 use shared_autonomy::golden;
 use shared_autonomy::gym::assisted::Assisted;
-use shared_autonomy::gym::vector::VectorEnv as RustVector;
+use shared_autonomy::gym::recorded::{Recorded, Snapshot};
+use shared_autonomy::gym::vector::{VectorEnv as RustVector, VectorSnapshot};
 use shared_autonomy::gym::{Bare, GymEnv, GymError, GymStep, SceneId, SceneOptions};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::pilots::decoding::DecoderKind;
@@ -46,30 +47,59 @@ fn value_err(e: impl ToString) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// One environment of either kind, from the package's arguments.
-fn build(
-    scene: &str,
-    pilot: Option<&str>,
-    decoder: &str,
+/// The package's arguments for one environment, kept so that a pickled environment is
+/// rebuilt from them before its state is put back (`__reduce__`).
+#[derive(Clone)]
+struct Args {
+    scene: String,
+    pilot: Option<String>,
+    decoder: String,
     beta: f32,
-    options: &str,
-) -> PyResult<Box<dyn GymEnv>> {
-    let id: SceneId = scene.parse().map_err(gym_err)?;
-    let opts: SceneOptions = serde_json::from_str(options)
-        .map_err(|e| value_err(format!("bad environment options: {e}")))?;
-    Ok(match pilot {
-        None if decoder != "raw" => {
-            return Err(value_err(
-                "decoder is an option of the assisted environments (give a pilot)",
-            ));
-        }
-        None => Box::new(Bare::new(id, &opts).map_err(gym_err)?),
-        Some(p) => {
-            let pilot: PilotKind = p.parse().map_err(value_err)?;
-            let decoder: DecoderKind = decoder.parse().map_err(value_err)?;
-            Box::new(Assisted::new(id, &opts, pilot, decoder, beta).map_err(gym_err)?)
-        }
-    })
+    options: String,
+}
+
+type ArgsTuple = (String, Option<String>, String, f32, String);
+/// What `VectorEnv.__reduce__` hands `_restore_vector`: the count, the threads asked for,
+/// the arguments and the state.
+type VectorReduced = (usize, usize, ArgsTuple, String);
+
+impl Args {
+    fn tuple(&self) -> ArgsTuple {
+        (
+            self.scene.clone(),
+            self.pilot.clone(),
+            self.decoder.clone(),
+            self.beta,
+            self.options.clone(),
+        )
+    }
+
+    /// One environment of either kind, recording its state for copies.
+    fn build(&self) -> PyResult<Box<dyn GymEnv>> {
+        let id: SceneId = self.scene.parse().map_err(gym_err)?;
+        let opts: SceneOptions = serde_json::from_str(&self.options)
+            .map_err(|e| value_err(format!("bad environment options: {e}")))?;
+        Ok(match self.pilot.as_deref() {
+            None if self.decoder != "raw" => {
+                return Err(value_err(
+                    "decoder is an option of the assisted environments (give a pilot)",
+                ));
+            }
+            None => Box::new(Recorded::new(Bare::new(id, &opts).map_err(gym_err)?)),
+            Some(p) => {
+                let pilot: PilotKind = p.parse().map_err(value_err)?;
+                let decoder: DecoderKind = self.decoder.parse().map_err(value_err)?;
+                Box::new(Recorded::new(
+                    Assisted::new(id, &opts, pilot, decoder, self.beta).map_err(gym_err)?,
+                ))
+            }
+        })
+    }
+}
+
+/// A saved state from `__reduce__` that does not read back.
+fn bad_state(e: serde_json::Error) -> PyErr {
+    value_err(format!("not a saved environment state: {e}"))
 }
 
 /// `[low, high]` pairs as Gymnasium's two `Box` arrays.
@@ -91,6 +121,7 @@ struct Env(Mutex<EnvState>);
 struct EnvState {
     inner: Box<dyn GymEnv>,
     offscreen: Option<Offscreen>,
+    args: Args,
 }
 
 /// An episode seed as `numpy.uint64`. Unseeded episodes draw full 64-bit seeds, and
@@ -128,7 +159,8 @@ fn info<'py>(
     }
     d.set_item(intern!(py, "goal"), PyTuple::new(py, env.goal())?)?;
     d.set_item(intern!(py, "seed"), seed_scalar(py, env.episode_seed())?)?;
-    if let Some(a) = env.pilot_action() {
+    // A step's own (the final state's included), else the state's.
+    if let Some(a) = s.and_then(|s| s.pilot_action).or(env.pilot_action()) {
         d.set_item(intern!(py, "pilot_action"), a)?;
     }
     Ok(d)
@@ -145,10 +177,36 @@ impl Env {
         beta: f32,
         options: &str,
     ) -> PyResult<Self> {
+        let args = Args {
+            scene: scene.into(),
+            pilot: pilot.map(Into::into),
+            decoder: decoder.into(),
+            beta,
+            options: options.into(),
+        };
         Ok(Env(Mutex::new(EnvState {
-            inner: build(scene, pilot, decoder, beta, options)?,
+            inner: args.build()?,
             offscreen: None,
+            args,
         })))
+    }
+
+    /// Pickling and deep copy: rebuilt from the same arguments, then the running episode
+    /// replayed (`shared_autonomy::gym::recorded`), so the copy continues bit for bit.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (ArgsTuple, String))> {
+        let st = lock(&self.0);
+        let snap = st
+            .inner
+            .snapshot()
+            .expect("the package's environments record");
+        let state = serde_json::to_string(&snap).map_err(value_err)?;
+        let restore = py
+            .import("shared_autonomy._core")?
+            .getattr("_restore_env")?;
+        Ok((restore, (st.args.tuple(), state)))
     }
 
     #[getter]
@@ -247,28 +305,62 @@ impl Env {
 
 /// Many environments stepped in one call from Rust, with the GIL released.
 #[pyclass(module = "shared_autonomy._core")]
-struct VectorEnv(Mutex<RustVector>);
+struct VectorEnv {
+    inner: Mutex<RustVector>,
+    args: Args,
+    asked_threads: usize,
+}
 
+/// Sets `info[key]` and Gymnasium's mask `info["_" + key]` (which environments have it).
+fn masked<'py>(
+    d: &Bound<'py, PyDict>,
+    key: &str,
+    value: impl IntoPyObject<'py>,
+    mask: Vec<bool>,
+) -> PyResult<()> {
+    d.set_item(key, value)?;
+    d.set_item(format!("_{key}"), PyArray1::from_vec(d.py(), mask))
+}
+
+/// A step's infos in Gymnasium's vector layout: one array per key, with its `_key` mask
+/// (`outcome` an object array, `None` where the episode goes on; `pilot_action` -1 where
+/// there is none).
 fn batch_info<'py>(
     py: Python<'py>,
     b: &shared_autonomy::gym::vector::Batch,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    let outcome: Vec<String> = b
+    let n = b.reward.len();
+    let outcome: Vec<Py<PyAny>> = b
         .outcome
         .iter()
-        .map(|o| o.map_or(String::new(), |o| o.name().to_string()))
+        .map(|o| match o {
+            Some(o) => PyString::new(py, o.name()).into_any().unbind(),
+            None => py.None(),
+        })
         .collect();
-    d.set_item("outcome", outcome)?;
+    let ended = b.outcome.iter().map(Option::is_some).collect();
+    masked(&d, "outcome", PyArray1::from_vec(py, outcome), ended)?;
     for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
         .iter()
         .enumerate()
     {
         let col: Vec<f32> = b.parts.iter().map(|p| p[i]).collect();
-        d.set_item(*name, PyArray1::from_vec(py, col))?;
+        masked(&d, name, PyArray1::from_vec(py, col), vec![true; n])?;
     }
-    d.set_item("pilot_action", PyArray1::from_slice(py, &b.pilot_action))?;
-    d.set_item("reset", PyArray1::from_slice(py, &b.reset))?;
+    let asked = b.pilot_action.iter().map(|&a| a >= 0).collect();
+    masked(
+        &d,
+        "pilot_action",
+        PyArray1::from_slice(py, &b.pilot_action),
+        asked,
+    )?;
+    masked(
+        &d,
+        "reset",
+        PyArray1::from_slice(py, &b.reset),
+        vec![true; n],
+    )?;
     Ok(d)
 }
 
@@ -289,29 +381,53 @@ impl VectorEnv {
         if !(1..=65_536).contains(&num_envs) {
             return Err(value_err("num_envs must be in 1..=65536"));
         }
+        let args = Args {
+            scene: scene.into(),
+            pilot: pilot.map(Into::into),
+            decoder: decoder.into(),
+            beta,
+            options: options.into(),
+        };
         let envs = (0..num_envs)
-            .map(|_| build(scene, pilot, decoder, beta, options))
+            .map(|_| args.build())
             .collect::<PyResult<Vec<_>>>()?;
-        Ok(VectorEnv(Mutex::new(
-            RustVector::new(envs, threads).map_err(gym_err)?,
-        )))
+        Ok(VectorEnv {
+            inner: Mutex::new(RustVector::new(envs, threads).map_err(gym_err)?),
+            args,
+            asked_threads: threads,
+        })
+    }
+
+    /// Pickling and deep copy, as for `Env`: every environment's running episode and
+    /// whether its autoreset is due.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, VectorReduced)> {
+        let v = lock(&self.inner);
+        let snap = v.snapshot().expect("the package's environments record");
+        let state = serde_json::to_string(&snap).map_err(value_err)?;
+        let restore = py
+            .import("shared_autonomy._core")?
+            .getattr("_restore_vector")?;
+        Ok((
+            restore,
+            (v.num_envs(), self.asked_threads, self.args.tuple(), state),
+        ))
     }
 
     #[getter]
     fn num_envs(&self) -> usize {
-        lock(&self.0).num_envs()
+        lock(&self.inner).num_envs()
     }
     #[getter]
     fn obs_dim(&self) -> usize {
-        lock(&self.0).obs_dim()
+        lock(&self.inner).obs_dim()
     }
     #[getter]
     fn n_actions(&self) -> usize {
-        lock(&self.0).n_actions()
+        lock(&self.inner).n_actions()
     }
     #[getter]
     fn threads(&self) -> usize {
-        lock(&self.0).threads()
+        lock(&self.inner).threads()
     }
 
     fn obs_bounds<'py>(
@@ -319,7 +435,7 @@ impl VectorEnv {
         py: Python<'py>,
     ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
         let mut out = None;
-        lock(&self.0).for_each(|i, e| {
+        lock(&self.inner).for_each(|i, e| {
             if i == 0 {
                 out = Some(e.obs_bounds());
             }
@@ -327,19 +443,28 @@ impl VectorEnv {
         bounds(py, &out.expect("at least one environment"))
     }
 
-    #[pyo3(signature = (seed=None))]
+    /// One seed (environment `i` gets `seed + i`), or one per environment (`None`: the
+    /// next of that environment's stream).
+    #[pyo3(signature = (seed=None, each=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
+        each: Option<Vec<Option<u64>>>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyDict>)> {
-        let mut inner = lock(&self.0);
+        let mut inner = lock(&self.inner);
         let (n, d) = (inner.num_envs(), inner.obs_dim());
         let v = &mut *inner;
-        let (obs, pilot) = py.detach(|| v.reset(seed)).map_err(gym_err)?;
+        let (obs, pilot) = py
+            .detach(|| match &each {
+                Some(seeds) => v.reset_each(seeds),
+                None => v.reset(seed),
+            })
+            .map_err(gym_err)?;
         let obs = PyArray1::from_vec(py, obs).reshape([n, d])?;
         let info = PyDict::new(py);
-        info.set_item("pilot_action", PyArray1::from_vec(py, pilot))?;
+        let asked = pilot.iter().map(|&a| a >= 0).collect();
+        masked(&info, "pilot_action", PyArray1::from_vec(py, pilot), asked)?;
         Ok((obs, info))
     }
 
@@ -356,7 +481,7 @@ impl VectorEnv {
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyDict>,
     )> {
-        let mut inner = lock(&self.0);
+        let mut inner = lock(&self.inner);
         let (n, d) = (inner.num_envs(), inner.obs_dim());
         if actions.len() != n {
             return Err(value_err(format!(
@@ -376,6 +501,100 @@ impl VectorEnv {
             info,
         ))
     }
+}
+
+/// The benchmark's floor (`python/bench/speed.py`): a step that does no simulation but
+/// returns what `Env.step` returns (a fresh float32 observation of the lander's size and an
+/// info with the same keys), so it measures what any environment bound like ours costs at
+/// the Python boundary.
+#[pyclass(module = "shared_autonomy._core")]
+struct _Floor {
+    obs_dim: usize,
+    steps: u32,
+}
+
+#[pymethods]
+impl _Floor {
+    #[new]
+    fn new(obs_dim: usize) -> Self {
+        _Floor { obs_dim, steps: 0 }
+    }
+
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+        self.steps = 0;
+        let d = PyDict::new(py);
+        d.set_item(intern!(py, "seed"), seed.unwrap_or(0))?;
+        Ok((PyArray1::from_vec(py, vec![0.0; self.obs_dim]), d))
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f32,
+        bool,
+        bool,
+        Bound<'py, PyDict>,
+    )> {
+        self.steps += 1;
+        let d = PyDict::new(py);
+        d.set_item(intern!(py, "outcome"), py.None())?;
+        d.set_item(intern!(py, "reward_general"), 0.0f32)?;
+        d.set_item(intern!(py, "reward_feedback"), 0.0f32)?;
+        d.set_item(intern!(py, "reward_goal_shaping"), 0.0f32)?;
+        d.set_item(intern!(py, "steps"), self.steps)?;
+        d.set_item(intern!(py, "goal"), PyTuple::new(py, [0.0f32])?)?;
+        d.set_item(intern!(py, "seed"), seed_scalar(py, 0)?)?;
+        let obs = vec![action as f32; self.obs_dim];
+        Ok((
+            PyArray1::from_vec(py, obs),
+            0.0,
+            false,
+            self.steps >= 1000,
+            d,
+        ))
+    }
+}
+
+/// `pickle`'s way back to an `Env` (see `Env.__reduce__`).
+#[pyfunction]
+fn _restore_env(args: ArgsTuple, state: &str) -> PyResult<Env> {
+    let (scene, pilot, decoder, beta, options) = args;
+    let env = Env::new(&scene, pilot.as_deref(), &decoder, beta, &options)?;
+    let snap: Snapshot = serde_json::from_str(state).map_err(bad_state)?;
+    lock(&env.0).inner.restore(&snap).map_err(gym_err)?;
+    Ok(env)
+}
+
+/// `pickle`'s way back to a `VectorEnv`.
+#[pyfunction]
+fn _restore_vector(
+    num_envs: usize,
+    threads: usize,
+    args: ArgsTuple,
+    state: &str,
+) -> PyResult<VectorEnv> {
+    let (scene, pilot, decoder, beta, options) = args;
+    let v = VectorEnv::new(
+        num_envs,
+        threads,
+        &scene,
+        pilot.as_deref(),
+        &decoder,
+        beta,
+        &options,
+    )?;
+    let snap: VectorSnapshot = serde_json::from_str(state).map_err(bad_state)?;
+    lock(&v.inner).restore(&snap).map_err(gym_err)?;
+    Ok(v)
 }
 
 fn space_of(scene: &str) -> PyResult<&'static ActionSpace> {
@@ -561,12 +780,15 @@ fn scene_timing(scene: &str) -> PyResult<(u32, u32)> {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<VectorEnv>()?;
+    m.add_class::<_Floor>()?;
     m.add_function(wrap_pyfunction!(shared_action, m)?)?;
     m.add_function(wrap_pyfunction!(authors_cascade, m)?)?;
     m.add_function(wrap_pyfunction!(golden_actions, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_copilot, m)?)?;
     m.add_function(wrap_pyfunction!(goal_decoder_outputs, m)?)?;
     m.add_function(wrap_pyfunction!(scene_timing, m)?)?;
+    m.add_function(wrap_pyfunction!(_restore_env, m)?)?;
+    m.add_function(wrap_pyfunction!(_restore_vector, m)?)?;
     let g = PyDict::new(m.py());
     for (name, committed) in [
         ("PAPER_LANDER", golden::PAPER_LANDER),

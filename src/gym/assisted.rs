@@ -6,7 +6,8 @@
 //!   pilot's action (the paper's raw embedding) or a goal decoder's estimate (Bayesian or
 //!   LSTM, as the Rust copilot would see it).
 //! - [`GymEnv::pilot_action`] is the action the pilot asks for in that state, the one an
-//!   agent hands to control sharing (`shared_action`). Under the authors' preset the pilot is
+//!   agent hands to control sharing (`shared_action`); a step's `pilot_action` is that of
+//!   the state it reached, the final one included (asked once more, embedded nowhere). Under the authors' preset the pilot is
 //!   asked twice per step, as their harness did: once for the embedded action, once for this
 //!   one; under the paper's, once for both.
 //! - `step(action)` executes `action` through [`Episode::step_decided`] (an override when it
@@ -164,7 +165,11 @@ impl GymEnv for Assisted {
             self.ask(&step.obs);
             step.pilot_action = Some(self.asked);
         } else {
-            // The episode is over: the one-hot of a pilot that is not asked again is empty.
+            // The episode is over and no decision follows, but the pilot is asked once about
+            // the final state, so that every step reports the pilot's action (a logger's
+            // column never misses it). Nothing is embedded: the one-hot is empty.
+            let goal = self.env.goal();
+            step.pilot_action = Some(self.pilot.act(&step.obs, &goal, self.env.action_space()));
             let n = self.env.obs_dim();
             self.obs.truncate(n);
             self.obs.copy_from_slice(&step.obs);

@@ -16,6 +16,7 @@
 //!   [`vector::VectorEnv`] steps many of either in one call.
 
 pub mod assisted;
+pub mod recorded;
 pub mod vector;
 
 use core::str::FromStr;
@@ -85,6 +86,16 @@ pub trait GymEnv: Send {
         None
     }
     fn view(&self) -> SceneView;
+    /// The state a copy needs, for an environment that keeps it ([`recorded::Recorded`]).
+    fn snapshot(&self) -> Option<recorded::Snapshot> {
+        None
+    }
+    /// Puts a snapshot back: see [`recorded::Recorded`].
+    fn restore(&mut self, _: &recorded::Snapshot) -> Result<(), GymError> {
+        Err(GymError::Config(
+            "this environment keeps no state to restore".into(),
+        ))
+    }
 }
 
 /// The environments the package registers, by the name it gives them.
@@ -186,11 +197,11 @@ impl SceneId {
 
 /// The seeds of one environment's episodes: the one asked for, else the next of a stream
 /// seeded by the last one asked for.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Seeds(Option<SimRng>);
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Seeds(Option<SimRng>);
 
 impl Seeds {
-    pub(crate) fn next(&mut self, seed: Option<u64>) -> Result<u64, GymError> {
+    pub fn next(&mut self, seed: Option<u64>) -> Result<u64, GymError> {
         match seed {
             Some(s) => {
                 self.0 = Some(SimRng::new(s ^ 0x5eed_5eed_5eed_5eed));

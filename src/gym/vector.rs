@@ -19,6 +19,13 @@ use std::time::{Duration, Instant};
 use super::{GymEnv, GymError, GymStep, action_index};
 use crate::sim::Outcome;
 
+/// A vector environment's state: each environment's snapshot, and whether its next step is
+/// its autoreset.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VectorSnapshot {
+    pub envs: Vec<(super::recorded::Snapshot, bool)>,
+}
+
 /// One step of every environment, as flat columns.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Batch {
@@ -63,6 +70,7 @@ struct Chunk {
 impl Chunk {
     fn step(&mut self, obs_dim: usize) -> Result<(), GymError> {
         for (i, gym) in self.envs.iter_mut().enumerate() {
+            let pilot;
             let obs = if self.done[i] {
                 let obs = gym.reset(None)?;
                 self.done[i] = false;
@@ -72,6 +80,7 @@ impl Chunk {
                 self.out.parts[i] = [0.0; 3];
                 self.out.outcome[i] = None;
                 self.out.reset[i] = true;
+                pilot = gym.pilot_action();
                 obs
             } else {
                 let s: GymStep = gym.step(self.actions[i] as i64)?;
@@ -82,9 +91,10 @@ impl Chunk {
                 self.out.parts[i] = [s.parts.general, s.parts.feedback, s.parts.goal_shaping];
                 self.out.outcome[i] = s.outcome;
                 self.out.reset[i] = false;
+                pilot = s.pilot_action;
                 s.obs
             };
-            self.out.pilot_action[i] = gym.pilot_action().map_or(-1, |a| a as i64);
+            self.out.pilot_action[i] = pilot.map_or(-1, |a| a as i64);
             self.out.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
         }
         Ok(())
@@ -266,19 +276,70 @@ impl VectorEnv {
         }
     }
 
-    /// Resets every environment: `(obs, pilot_action)` columns.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<f32>, Vec<i64>), GymError> {
-        let mut obs = Vec::with_capacity(self.num_envs * self.obs_dim);
-        let mut pilot = Vec::with_capacity(self.num_envs);
-        let mut i = 0u64;
+    /// Every environment's state (see [`super::recorded`]) and whether its next step is its
+    /// autoreset; `None` if one keeps no state.
+    pub fn snapshot(&self) -> Option<VectorSnapshot> {
+        let mut envs = Vec::with_capacity(self.num_envs);
+        for c in &self.chunks {
+            let c = lock(c);
+            for (e, &d) in c.envs.iter().zip(&c.done) {
+                envs.push((e.snapshot()?, d));
+            }
+        }
+        Some(VectorSnapshot { envs })
+    }
+
+    /// Puts a [`VectorEnv::snapshot`] back, on environments freshly built with the same
+    /// arguments; refused, changing nothing that matters, if its count differs.
+    pub fn restore(&mut self, s: &VectorSnapshot) -> Result<(), GymError> {
+        if s.envs.len() != self.num_envs {
+            return Err(GymError::Config(format!(
+                "the saved state holds {} environments, this one {}",
+                s.envs.len(),
+                self.num_envs
+            )));
+        }
+        let mut saved = s.envs.iter();
         for c in &self.chunks {
             let mut c = lock(c);
             let Chunk { envs, done, .. } = &mut *c;
             for (e, d) in envs.iter_mut().zip(done.iter_mut()) {
-                obs.extend(e.reset(seed.map(|s| s.wrapping_add(i)))?);
+                let (snap, due) = saved.next().expect("counted above");
+                e.restore(snap)?;
+                *d = *due;
+            }
+        }
+        Ok(())
+    }
+
+    /// Resets every environment: `(obs, pilot_action)` columns.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<f32>, Vec<i64>), GymError> {
+        let seeds: Vec<_> = (0..self.num_envs as u64)
+            .map(|i| seed.map(|s| s.wrapping_add(i)))
+            .collect();
+        self.reset_each(&seeds)
+    }
+
+    /// Resets environment `i` with `seeds[i]` (`None`: the next of its own stream), as
+    /// Gymnasium's `reset(seed=[...])`. A wrong count is refused before any reset.
+    pub fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<(Vec<f32>, Vec<i64>), GymError> {
+        if seeds.len() != self.num_envs {
+            return Err(GymError::Config(format!(
+                "{} seeds for {} environments",
+                seeds.len(),
+                self.num_envs
+            )));
+        }
+        let mut obs = Vec::with_capacity(self.num_envs * self.obs_dim);
+        let mut pilot = Vec::with_capacity(self.num_envs);
+        let mut seeds = seeds.iter();
+        for c in &self.chunks {
+            let mut c = lock(c);
+            let Chunk { envs, done, .. } = &mut *c;
+            for (e, d) in envs.iter_mut().zip(done.iter_mut()) {
+                obs.extend(e.reset(*seeds.next().expect("counted above"))?);
                 pilot.push(e.pilot_action().map_or(-1, |a| a as i64));
                 *d = false;
-                i += 1;
             }
         }
         Ok((obs, pilot))
@@ -387,6 +448,48 @@ mod tests {
                 v.step(&a).unwrap()
             })
             .collect()
+    }
+
+    #[test]
+    fn a_restored_vector_env_continues_bit_for_bit_with_its_pending_autoresets() {
+        use crate::gym::recorded::Recorded;
+        let recorded = |n: usize| -> Vec<Box<dyn GymEnv>> {
+            (0..n)
+                .map(|_| {
+                    Box::new(Recorded::new(
+                        Bare::new(SceneId::Lander(Preset::Paper), &SceneOptions::default())
+                            .unwrap(),
+                    )) as Box<dyn GymEnv>
+                })
+                .collect()
+        };
+        let mut a = VectorEnv::new(recorded(4), 2).unwrap();
+        a.reset(Some(3)).unwrap();
+        let mut rng = SimRng::new(8);
+        let mut actions = || -> Vec<i64> { (0..4).map(|_| rng.int_inclusive(0, 5)).collect() };
+        let mut pending = false;
+        for _ in 0..400 {
+            let b = a.step(&actions()).unwrap();
+            pending = b.terminated.iter().zip(&b.truncated).any(|(t, u)| *t || *u);
+            if pending {
+                break;
+            }
+        }
+        assert!(pending, "an episode ended, so an autoreset is due");
+        let json = serde_json::to_string(&a.snapshot().unwrap()).unwrap();
+        let mut b = VectorEnv::new(recorded(4), 1).unwrap();
+        b.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+        for _ in 0..600 {
+            let acts = actions();
+            assert_eq!(a.step(&acts).unwrap(), b.step(&acts).unwrap());
+        }
+        assert!(VectorEnv::new(envs(2), 1).unwrap().snapshot().is_none());
+        assert!(
+            VectorEnv::new(recorded(3), 1)
+                .unwrap()
+                .restore(&a.snapshot().unwrap())
+                .is_err()
+        );
     }
 
     #[test]

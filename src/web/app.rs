@@ -13,6 +13,7 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+use super::error::PageError;
 use super::gpu::{self, Gpu};
 use super::{now, window};
 use crate::episode::EpisodeRecord;
@@ -407,12 +408,12 @@ pub fn start_loop(app: Rc<RefCell<App>>) {
 /// Hooks the browser tests read: frame statistics, the game's counters, the driver's state,
 /// a trajectory hash computed by the same code the native tests use, the speed figures, and
 /// the offscreen pixel check.
-pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
+pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), PageError> {
     let w = window();
     let set = |name: &str, f: &JsValue| {
         js_sys::Reflect::set(&w, &JsValue::from_str(name), f)
             .map(|_| ())
-            .map_err(|_| format!("cannot set window.{name}"))
+            .map_err(|_| PageError::cannot(format!("set window.{name}")))
     };
     let a = app.clone();
     let stats = Closure::<dyn Fn() -> String>::new(move || a.borrow().ctx.stats.json());
@@ -471,8 +472,8 @@ pub fn install_test_hooks(app: &Rc<RefCell<App>>) -> Result<(), String> {
 }
 
 /// The same hash as `sa hash`: reset with `seed`, step the comma-separated actions.
-pub fn trajectory_hash(scene: &str, seed: u64, actions: &str) -> Result<u64, String> {
-    let scene: crate::sim::SceneKind = scene.parse().map_err(|e| format!("scene: {e}"))?;
-    let actions = crate::sim::hash::parse_actions(actions).map_err(|e| e.to_string())?;
+pub fn trajectory_hash(scene: &str, seed: u64, actions: &str) -> Result<u64, PageError> {
+    let scene: crate::sim::SceneKind = scene.parse()?;
+    let actions = crate::sim::hash::parse_actions(actions)?;
     Ok(crate::sim::hash::episode_hash(scene, seed, &actions))
 }

@@ -1,21 +1,22 @@
 //! Small helpers over the page's HTML: text, messages, buttons, file pickers, downloads.
 //!
 //! Contract: every element the game touches has an id in `web/index.html`; a missing one is
-//! an error string, never a panic.
+//! a [`PageError`], never a panic.
 
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+use super::error::PageError;
 use crate::sim::{Preset, SceneKind};
 
 fn document() -> Option<web_sys::Document> {
     web_sys::window()?.document()
 }
 
-pub fn by_id(id: &str) -> Result<web_sys::Element, String> {
+pub fn by_id(id: &str) -> Result<web_sys::Element, PageError> {
     document()
         .and_then(|d| d.get_element_by_id(id))
-        .ok_or_else(|| format!("the page has no #{id} element"))
+        .ok_or_else(|| PageError::NoElement(id.to_string()))
 }
 
 pub fn set_text(id: &str, text: &str) {
@@ -68,20 +69,19 @@ pub fn error(text: &str) {
     }
 }
 
-pub fn on_click(id: &str, f: impl FnMut() + 'static) -> Result<(), String> {
+pub fn on_click(id: &str, f: impl FnMut() + 'static) -> Result<(), PageError> {
     let cb = Closure::<dyn FnMut()>::new(f);
     by_id(id)?
         .add_event_listener_with_callback("click", cb.as_ref().unchecked_ref())
-        .map_err(|_| format!("cannot listen to #{id}"))?;
+        .map_err(|_| PageError::cannot(format!("listen to #{id}")))?;
     cb.forget();
     Ok(())
 }
 
 /// Calls `f` with the names and bytes of the files picked in the `<input type=file>` `id`.
-pub fn on_files(id: &str, f: impl Fn(Vec<(String, Vec<u8>)>) + 'static) -> Result<(), String> {
-    let input: web_sys::HtmlInputElement = by_id(id)?
-        .dyn_into()
-        .map_err(|_| format!("#{id} is not an input"))?;
+pub fn on_files(id: &str, f: impl Fn(Vec<(String, Vec<u8>)>) + 'static) -> Result<(), PageError> {
+    let input: web_sys::HtmlInputElement =
+        by_id(id)?.dyn_into().map_err(|_| wrong(id, "an input"))?;
     let f = std::rc::Rc::new(f);
     let input2 = input.clone();
     let cb = Closure::<dyn FnMut()>::new(move || {
@@ -107,9 +107,16 @@ pub fn on_files(id: &str, f: impl Fn(Vec<(String, Vec<u8>)>) + 'static) -> Resul
     });
     input
         .add_event_listener_with_callback("change", cb.as_ref().unchecked_ref())
-        .map_err(|_| format!("cannot listen to #{id}"))?;
+        .map_err(|_| PageError::cannot(format!("listen to #{id}")))?;
     cb.forget();
     Ok(())
+}
+
+pub fn wrong(id: &str, kind: &'static str) -> PageError {
+    PageError::WrongElement {
+        id: id.to_string(),
+        kind,
+    }
 }
 
 /// Offers `bytes` as a download named `name`.
@@ -143,16 +150,12 @@ pub fn init_controls(
     alpha: f32,
     seed: u64,
     assist: crate::agent::sharing::SharingRule,
-) -> Result<(), String> {
-    let select = |id: &str| -> Result<web_sys::HtmlSelectElement, String> {
-        by_id(id)?
-            .dyn_into()
-            .map_err(|_| format!("#{id} is not a select"))
+) -> Result<(), PageError> {
+    let select = |id: &str| -> Result<web_sys::HtmlSelectElement, PageError> {
+        by_id(id)?.dyn_into().map_err(|_| wrong(id, "a select"))
     };
-    let input = |id: &str| -> Result<web_sys::HtmlInputElement, String> {
-        by_id(id)?
-            .dyn_into()
-            .map_err(|_| format!("#{id} is not an input"))
+    let input = |id: &str| -> Result<web_sys::HtmlInputElement, PageError> {
+        by_id(id)?.dyn_into().map_err(|_| wrong(id, "an input"))
     };
     select("scene")?.set_value(scene.name());
     select("mode")?.set_value(mode);

@@ -9,13 +9,14 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use super::app::{Ctx, Driver};
+use super::error::PageError;
 use super::{dom, storage};
 use crate::agent::copilot::Copilot;
 use crate::agent::dqn::DqnConfig;
 use crate::agent::weights;
 use crate::game::{load_copilot, shipped_copilot};
 use crate::pilots::decoding::{
-    CopilotPlan, DEFAULT_BETA, DecoderKind, assisted_copilot, attach_decoder,
+    CopilotPlan, DEFAULT_BETA, DecoderKind, DecodingError, assisted_copilot, attach_decoder,
 };
 use crate::sim::{Preset, SceneKind};
 
@@ -44,9 +45,9 @@ fn fresh_copilot(
     preset: Preset,
     decoder: DecoderKind,
     recurrent: bool,
-) -> Result<Copilot, String> {
+) -> Result<Copilot, DecodingError> {
     if recurrent {
-        return crate::game::recurrent_copilot(scene, preset, decoder).map_err(|e| e.to_string());
+        return crate::game::recurrent_copilot(scene, preset, decoder);
     }
     match decoder {
         DecoderKind::Raw => Ok(shipped_copilot(scene)),
@@ -57,7 +58,6 @@ fn fresh_copilot(
                 ..CopilotPlan::default()
             };
             assisted_copilot(scene, preset, plan, DqnConfig::fine_tuning(), 0)
-                .map_err(|e| e.to_string())
         }
     }
 }
@@ -69,7 +69,7 @@ pub fn start_copilot(
     preset: Preset,
     decoder: DecoderKind,
     recurrent: bool,
-) -> Result<(Copilot, &'static str), String> {
+) -> Result<(Copilot, &'static str), PageError> {
     let fresh = match (decoder, recurrent) {
         (DecoderKind::Raw, false) => "shipped (pretrained with the no-op pilot)",
         (DecoderKind::Raw, true) => "recurrent, from scratch (nothing is shipped for it)",
@@ -85,7 +85,7 @@ pub fn start_copilot(
     let stored = storage::load_copilot(scene, decoder, recurrent).and_then(|c| match c {
         Some(c) => attach_decoder(c, scene, preset, decoder, DEFAULT_BETA)
             .map(Some)
-            .map_err(|e| e.to_string()),
+            .map_err(PageError::from),
         None => Ok(None),
     });
     match stored {
@@ -107,7 +107,7 @@ impl FreePlay {
         preset: Preset,
         decoder: DecoderKind,
         recurrent: bool,
-    ) -> Result<FreePlay, String> {
+    ) -> Result<FreePlay, PageError> {
         let requests: Rc<RefCell<Vec<Request>>> = Rc::default();
         let q = requests.clone();
         dom::on_click("export", move || q.borrow_mut().push(Request::Export))?;

@@ -7,6 +7,7 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
+use super::error::PageError;
 use crate::render::{Frame, Renderer};
 
 pub struct Gpu {
@@ -23,7 +24,7 @@ pub struct Gpu {
     pub backend: String,
 }
 
-pub async fn init(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
+pub async fn init(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, PageError> {
     let instance = wgpu::util::new_instance_with_webgpu_detection(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::BROWSER_WEBGPU | wgpu::Backends::GL,
         ..wgpu::InstanceDescriptor::new_without_display_handle()
@@ -32,14 +33,14 @@ pub async fn init(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
     let (w, h) = (canvas.width(), canvas.height());
     let surface = instance
         .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
-        .map_err(|e| format!("This browser offers neither WebGPU nor WebGL2 ({e})."))?;
+        .map_err(|e| PageError::NoGraphics(e.to_string()))?;
     let adapter = instance
         .request_adapter(&wgpu::RequestAdapterOptions {
             compatible_surface: Some(&surface),
             ..Default::default()
         })
         .await
-        .map_err(|e| format!("This browser offers neither WebGPU nor WebGL2 ({e})."))?;
+        .map_err(|e| PageError::NoGraphics(e.to_string()))?;
     let info = adapter.get_info();
     let (device, queue) = adapter
         .request_device(&wgpu::DeviceDescriptor {
@@ -49,7 +50,7 @@ pub async fn init(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
             ..Default::default()
         })
         .await
-        .map_err(|e| format!("The graphics device could not be opened: {e}"))?;
+        .map_err(|e| PageError::NoDevice(e.to_string()))?;
     let caps = surface.get_capabilities(&adapter);
     // Colours are authored for a plain (non-sRGB) target.
     // The browser's preferred canvas format is bgra8unorm; headless Chromium's compositor
@@ -59,7 +60,7 @@ pub async fn init(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, String> {
         .find(|f| caps.formats.contains(f))
         .or_else(|| caps.formats.iter().copied().find(|f| !f.is_srgb()))
         .or_else(|| caps.formats.first().copied())
-        .ok_or("The canvas offers no surface format.")?;
+        .ok_or(PageError::NoSurfaceFormat)?;
     let config = wgpu::SurfaceConfiguration {
         usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
         format,
@@ -151,7 +152,7 @@ impl Gpu {
 pub fn pixel_check(
     gpu: &Gpu,
     frame_for: impl FnOnce(u32, u32) -> Frame,
-) -> impl std::future::Future<Output = Result<String, String>> + 'static {
+) -> impl std::future::Future<Output = Result<String, PageError>> + 'static {
     let (device, target, scope) = {
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (w, h) = (gpu.config.width.min(480), gpu.config.height.min(320));
@@ -169,7 +170,10 @@ pub fn pixel_check(
             .slice(..)
             .map_async(wgpu::MapMode::Read, move |r| *d.borrow_mut() = Some(r));
         if let Some(e) = scope.pop().await {
-            return Err(format!("drawing the readback frame: {e}"));
+            return Err(PageError::Readback {
+                stage: "drawing the readback frame",
+                detail: e.to_string(),
+            });
         }
         for _ in 0..500 {
             let _ = device.poll(wgpu::PollType::Poll);
@@ -181,17 +185,29 @@ pub fn pixel_check(
         let result = done.borrow_mut().take();
         match result {
             Some(Ok(())) => {}
-            Some(Err(e)) => return Err(format!("mapping the readback failed: {e}")),
-            None => return Err("the readback did not complete in 5 s".into()),
+            Some(Err(e)) => {
+                return Err(PageError::Readback {
+                    stage: "mapping the readback failed",
+                    detail: e.to_string(),
+                });
+            }
+            None => {
+                return Err(PageError::Readback {
+                    stage: "the readback",
+                    detail: "it did not complete in 5 s".into(),
+                });
+            }
         }
-        let pixels = {
-            let data = target
-                .buffer
-                .slice(..)
-                .get_mapped_range()
-                .map_err(|e| e.to_string())?;
-            target.unpad(&data)
-        };
+        let pixels =
+            {
+                let data = target.buffer.slice(..).get_mapped_range().map_err(|e| {
+                    PageError::Readback {
+                        stage: "reading the mapped readback",
+                        detail: e.to_string(),
+                    }
+                })?;
+                target.unpad(&data)
+            };
         target.buffer.unmap();
         let lit = pixels
             .chunks_exact(4)

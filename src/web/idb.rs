@@ -3,11 +3,13 @@
 //!
 //! Contract: `put` resolves only once its transaction has completed (the browser has
 //! committed the write), so a record reported saved survives closing the tab; every failure
-//! is an error string, never a panic.
+//! is a [`PageError`], never a panic.
 
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 use wasm_bindgen_futures::JsFuture;
+
+use super::error::PageError;
 
 const DB_NAME: &str = "shared-autonomy";
 const STORE: &str = "records";
@@ -15,13 +17,8 @@ const STORE: &str = "records";
 #[derive(Clone)]
 pub struct Db(web_sys::IdbDatabase);
 
-fn js_err(what: &str, e: JsValue) -> String {
-    let detail = e
-        .dyn_ref::<js_sys::Error>()
-        .map(|e| String::from(e.message()))
-        .or_else(|| e.as_string())
-        .unwrap_or_else(|| format!("{e:?}"));
-    format!("{what}: {detail}")
+fn js_err(what: &'static str, e: JsValue) -> PageError {
+    PageError::browser(what, e)
 }
 
 /// Resolves with the request's result on success, rejects on error.
@@ -73,12 +70,12 @@ async fn committed(tx: &web_sys::IdbTransaction) -> Result<(), JsValue> {
 }
 
 impl Db {
-    pub async fn open() -> Result<Db, String> {
+    pub async fn open() -> Result<Db, PageError> {
         let factory = web_sys::window()
-            .ok_or("no window")?
+            .ok_or(PageError::NoIndexedDb)?
             .indexed_db()
             .map_err(|e| js_err("IndexedDB is not available", e))?
-            .ok_or("IndexedDB is not available in this browser (private mode?)")?;
+            .ok_or(PageError::NoIndexedDb)?;
         let req = factory
             .open_with_u32(DB_NAME, 1)
             .map_err(|e| js_err("opening IndexedDB", e))?;
@@ -102,7 +99,7 @@ impl Db {
     fn store(
         &self,
         mode: web_sys::IdbTransactionMode,
-    ) -> Result<(web_sys::IdbTransaction, web_sys::IdbObjectStore), String> {
+    ) -> Result<(web_sys::IdbTransaction, web_sys::IdbObjectStore), PageError> {
         let tx = self
             .0
             .transaction_with_str_and_mode(STORE, mode)
@@ -114,7 +111,7 @@ impl Db {
     }
 
     /// Stores `value` under `key` and waits for the commit.
-    pub async fn put(&self, key: &str, value: &str) -> Result<(), String> {
+    pub async fn put(&self, key: &str, value: &str) -> Result<(), PageError> {
         let (tx, store) = self.store(web_sys::IdbTransactionMode::Readwrite)?;
         store
             .put_with_key(&JsValue::from_str(value), &JsValue::from_str(key))
@@ -122,7 +119,7 @@ impl Db {
         committed(&tx).await.map_err(|e| js_err("saving", e))
     }
 
-    pub async fn get(&self, key: &str) -> Result<Option<String>, String> {
+    pub async fn get(&self, key: &str) -> Result<Option<String>, PageError> {
         let (_tx, store) = self.store(web_sys::IdbTransactionMode::Readonly)?;
         let req = store
             .get(&JsValue::from_str(key))
@@ -132,7 +129,7 @@ impl Db {
     }
 
     /// Every (key, value) whose key starts with `prefix`, in key order.
-    pub async fn with_prefix(&self, prefix: &str) -> Result<Vec<(String, String)>, String> {
+    pub async fn with_prefix(&self, prefix: &str) -> Result<Vec<(String, String)>, PageError> {
         let (_tx, store) = self.store(web_sys::IdbTransactionMode::Readonly)?;
         // Every key with the prefix sorts between the prefix and the prefix + U+FFFF.
         let range = web_sys::IdbKeyRange::bound(

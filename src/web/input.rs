@@ -15,6 +15,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 use super::app::App;
+use super::error::PageError;
 use super::window;
 use crate::game::Keys;
 use crate::game::input::{controls, key_for, pad_keys};
@@ -97,8 +98,10 @@ pub fn touch_only() -> bool {
 
 /// The on-screen buttons under the game, one per control of the scene; shown on touch
 /// screens only.
-pub fn install_touch(app: &Rc<RefCell<App>>, scene: SceneKind) -> Result<(), String> {
-    let doc = window().document().ok_or("no document")?;
+pub fn install_touch(app: &Rc<RefCell<App>>, scene: SceneKind) -> Result<(), PageError> {
+    let Some(doc) = window().document() else {
+        return Ok(());
+    };
     let Some(bar) = doc.get_element_by_id("touch") else {
         return Ok(());
     };
@@ -108,7 +111,7 @@ pub fn install_touch(app: &Rc<RefCell<App>>, scene: SceneKind) -> Result<(), Str
     for control in controls(scene) {
         let b = doc
             .create_element("button")
-            .map_err(|_| "cannot make a button")?;
+            .map_err(|_| PageError::cannot("make a button"))?;
         b.set_text_content(Some(control.label));
         let _ = b.set_attribute("aria-label", control.does);
         let _ = b.set_attribute("type", "button");
@@ -133,7 +136,7 @@ pub fn install_touch(app: &Rc<RefCell<App>>, scene: SceneKind) -> Result<(), Str
                 },
             );
             b.add_event_listener_with_callback(event, cb.as_ref().unchecked_ref())
-                .map_err(|_| "cannot listen to a button")?;
+                .map_err(|_| PageError::cannot("listen to a button"))?;
             cb.forget();
         }
         let _ = bar.append_child(&b);
@@ -142,7 +145,7 @@ pub fn install_touch(app: &Rc<RefCell<App>>, scene: SceneKind) -> Result<(), Str
     Ok(())
 }
 
-pub fn install(app: &Rc<RefCell<App>>) -> Result<(), String> {
+pub fn install(app: &Rc<RefCell<App>>) -> Result<(), PageError> {
     let w = window();
     for (event, down) in [("keydown", true), ("keyup", false)] {
         let app = app.clone();
@@ -166,7 +169,7 @@ pub fn install(app: &Rc<RefCell<App>>) -> Result<(), String> {
                 }
             });
         w.add_event_listener_with_callback(event, cb.as_ref().unchecked_ref())
-            .map_err(|_| "cannot listen to the keyboard")?;
+            .map_err(|_| PageError::cannot("listen to the keyboard"))?;
         cb.forget();
     }
     let app2 = app.clone();
@@ -174,7 +177,7 @@ pub fn install(app: &Rc<RefCell<App>>) -> Result<(), String> {
         app2.borrow_mut().ctx.keys = Keys::default();
     });
     w.add_event_listener_with_callback("blur", blur.as_ref().unchecked_ref())
-        .map_err(|_| "cannot listen to blur")?;
+        .map_err(|_| PageError::cannot("listen to blur"))?;
     blur.forget();
     Ok(())
 }

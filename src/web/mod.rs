@@ -8,6 +8,7 @@
 
 mod app;
 mod dom;
+mod error;
 mod fetch;
 mod free_play;
 mod gpu;
@@ -30,6 +31,7 @@ use crate::study::definition::Device;
 
 use app::{App, Driver};
 use dom::{by_id, set_text, show_fatal};
+use error::PageError;
 
 /// Called by the binary's `main` on wasm32.
 pub fn start() {
@@ -38,7 +40,7 @@ pub fn start() {
     }));
     wasm_bindgen_futures::spawn_local(async {
         if let Err(e) = run().await {
-            show_fatal(&e);
+            show_fatal(&e.to_string());
         }
     });
 }
@@ -55,23 +57,27 @@ fn now() -> f64 {
         .unwrap_or(0.0)
 }
 
-async fn run() -> Result<(), String> {
+/// Why the page did not start: a study link's refusal, or anything else.
+#[derive(Debug, thiserror::Error)]
+enum StartError {
+    #[error(transparent)]
+    Study(#[from] study::PrepareError),
+    #[error(transparent)]
+    Page(#[from] PageError),
+}
+
+async fn run() -> Result<(), StartError> {
     let search = window()
         .location()
         .search()
-        .map_err(|_| "cannot read the URL")?;
+        .map_err(|_| PageError::cannot("read the URL"))?;
     let params = crate::study::query_pairs(&search);
     let has = |k: &str| params.iter().any(|(n, _)| n == k);
     if has("researcher") {
-        return study::researcher::show().await;
+        return Ok(study::researcher::show().await?);
     }
     let prepared = if has("study") {
-        Some(study::prepare(&search).await.map_err(|e| match e {
-            study::PrepareError::Researcher(e) => {
-                format!("This study link cannot start (a message for the researcher): {e}")
-            }
-            study::PrepareError::Participant(e) => e,
-        })?)
+        Some(study::prepare(&search).await?)
     } else {
         None
     };
@@ -90,11 +96,11 @@ async fn run() -> Result<(), String> {
                 recurrent: false,
             }
         }
-        None => settings(&params).map_err(|e| e.to_string())?,
+        None => settings(&params).map_err(PageError::from)?,
     };
     let canvas: web_sys::HtmlCanvasElement = by_id("game")?
         .dyn_into()
-        .map_err(|_| "#game is not a canvas")?;
+        .map_err(|_| dom::wrong("game", "a canvas"))?;
     let ratio = web_sys::window().map_or(1.0, |w| w.device_pixel_ratio());
     canvas.set_width(((canvas.client_width().max(1) as f64) * ratio) as u32);
     canvas.set_height(((canvas.client_height().max(1) as f64) * ratio) as u32);
@@ -107,9 +113,9 @@ async fn run() -> Result<(), String> {
             s.decoder,
             !s.assist.takes_alpha(),
         );
-        fetch::networks(&needed).await.map_err(|e| {
-            format!("the game's networks did not load ({e}); check the connection and reload")
-        })?;
+        fetch::networks(&needed)
+            .await
+            .map_err(|e| PageError::Networks(Box::new(e)))?;
     }
     let devices = prepared.as_ref().map_or(Device::ALL.to_vec(), |p| {
         p.run.session.study.devices.clone()
@@ -118,7 +124,7 @@ async fn run() -> Result<(), String> {
         .as_ref()
         .is_some_and(|p| p.run.session.study.outcome_colors);
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
-        Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note)?)),
+        Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note))),
         None => {
             let (c, source) = free_play::start_copilot(s.scene, s.preset, s.decoder, s.recurrent)?;
             let fp = free_play::FreePlay::install(c.updates(), s.preset, s.decoder, s.recurrent)?;
@@ -127,7 +133,7 @@ async fn run() -> Result<(), String> {
     };
     let copilot = crate::pilots::decoding::share_by(copilot, s.scene, s.preset, s.assist);
     let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)
-        .map_err(|e| e.to_string())?;
+        .map_err(PageError::from)?;
     dom::init_controls(s.scene, s.preset, &s.mode.name(), s.alpha, s.seed, s.assist)?;
     set_text("hud-copilot", source);
     let app = Rc::new(RefCell::new(App::new(

@@ -5,6 +5,7 @@
 //! `load_copilot` returns `Ok(None)` when nothing is stored and an error for a stored value
 //! that does not load, which the caller reports before falling back to the shipped copilot.
 
+use super::error::PageError;
 use crate::agent::copilot::Copilot;
 use crate::agent::weights;
 use crate::game::load_copilot as load_body;
@@ -48,16 +49,14 @@ pub fn load_copilot(
     scene: SceneKind,
     decoder: DecoderKind,
     recurrent: bool,
-) -> Result<Option<Copilot>, String> {
+) -> Result<Option<Copilot>, PageError> {
     let Some(text) =
         storage().and_then(|s| s.get_item(&key(scene, decoder, recurrent)).ok().flatten())
     else {
         return Ok(None);
     };
-    let body = crate::base64::decode(&text).ok_or("stored copilot is not base64")?;
-    load_body(scene, &body, None)
-        .map(Some)
-        .map_err(|e| e.to_string())
+    let body = crate::base64::decode(&text).ok_or(PageError::StoredNotBase64)?;
+    Ok(Some(load_body(scene, &body, None)?))
 }
 
 pub fn forget_copilot(scene: SceneKind, decoder: DecoderKind, recurrent: bool) {

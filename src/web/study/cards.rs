@@ -40,7 +40,7 @@ pub fn hide_card() {
 
 pub fn click(id: &str, f: impl FnMut() + 'static) {
     if let Err(e) = dom::on_click(id, f) {
-        dom::error(&e);
+        dom::error(&e.to_string());
     }
 }
 

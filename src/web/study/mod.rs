@@ -147,13 +147,8 @@ impl StudyRun {
     }
 
     /// Shows the first card and wires the panel; the run then drives the page's frames.
-    pub fn install(self, note: Option<String>) -> Result<StudyRun, String> {
-        if let Ok(b) = window()
-            .document()
-            .ok_or("no document")?
-            .body()
-            .ok_or("no body")
-        {
+    pub fn install(self, note: Option<String>) -> StudyRun {
+        if let Some(b) = window().document().and_then(|d| d.body()) {
             let _ = b.class_list().add_1("study-mode");
         }
         render_stage(&self, note.as_deref());
@@ -161,7 +156,7 @@ impl StudyRun {
         cards::click("study-save-now", move || {
             q.borrow_mut().push(Event::DownloadJson)
         });
-        Ok(self)
+        self
     }
 
     fn start_block(&mut self, ctx: &mut Ctx, block: usize, episode: u32) {

@@ -24,6 +24,7 @@ use crate::study::progress::{
 use crate::study::record::{NumberSource, Platform, Session};
 use crate::study::{Plan, StudyDef, query_pairs};
 use crate::web::dom;
+use crate::web::error::{FetchProblem, PageError};
 use crate::web::idb::Db;
 use crate::web::window;
 
@@ -55,7 +56,7 @@ impl Store {
                     dom::error(&format!(
                         "Your data could not be saved in this browser ({e}). Please download it from the end screen, or now with the button below."
                     ));
-                    s.failed = Some(e);
+                    s.failed = Some(e.to_string());
                 }
             }
         });
@@ -63,10 +64,20 @@ impl Store {
 }
 
 /// Why a study page cannot start: a link or file the researcher must fix, or something the
-/// participant can act on (another tab, a browser that cannot store the study).
+/// participant can act on (another tab, a browser that cannot store the study). Each holds
+/// the sentence its reader is shown.
+#[derive(Debug, thiserror::Error)]
 pub enum PrepareError {
+    #[error("This study link cannot start (a message for the researcher): {0}")]
     Researcher(String),
+    #[error("{0}")]
     Participant(String),
+}
+
+impl From<PageError> for PrepareError {
+    fn from(e: PageError) -> PrepareError {
+        PrepareError::Researcher(e.to_string())
+    }
 }
 
 impl From<String> for PrepareError {
@@ -145,7 +156,7 @@ fn ask_persistence(out: Rc<RefCell<Option<bool>>>) {
 
 /// The receiver's counterbalancing number for a participant, or why there is none (within
 /// five seconds).
-async fn assigned_number(url: &str, study: &str, participant: &str) -> Result<u64, String> {
+async fn assigned_number(url: &str, study: &str, participant: &str) -> Result<u64, PageError> {
     let enc = |s: &str| String::from(js_sys::encode_uri_component(s));
     let sep = if url.contains('?') { '&' } else { '?' };
     let full = format!(
@@ -165,27 +176,32 @@ async fn assigned_number(url: &str, study: &str, participant: &str) -> Result<u6
         &fetch, &timeout,
     )))
     .await
-    .map_err(|_| format!("{full} could not be reached"))?;
+    .map_err(|_| PageError::fetch(&full, FetchProblem::Unreachable))?;
     if first.as_string().as_deref() == Some("timeout") {
-        return Err(format!("{full} did not answer within 5 s"));
+        return Err(PageError::fetch(&full, FetchProblem::Timeout));
     }
     let resp: web_sys::Response = first.unchecked_into();
-    let text = wasm_bindgen_futures::JsFuture::from(resp.text().map_err(|_| "no body")?)
-        .await
-        .ok()
-        .and_then(|t| t.as_string())
-        .unwrap_or_default();
+    let text = wasm_bindgen_futures::JsFuture::from(
+        resp.text()
+            .map_err(|_| PageError::fetch(&full, FetchProblem::NoBody))?,
+    )
+    .await
+    .ok()
+    .and_then(|t| t.as_string())
+    .unwrap_or_default();
     if !resp.ok() {
-        return Err(format!(
-            "{full} answered {}: {}",
-            resp.status(),
-            text.chars().take(200).collect::<String>()
+        return Err(PageError::fetch(
+            &full,
+            FetchProblem::Refused {
+                status: resp.status(),
+                body: text.chars().take(200).collect(),
+            },
         ));
     }
     serde_json::from_str::<serde_json::Value>(&text)
         .ok()
         .and_then(|v| v.get("number").and_then(|n| n.as_u64()))
-        .ok_or_else(|| format!("{full} answered without a number"))
+        .ok_or_else(|| PageError::fetch(&full, FetchProblem::NoNumber))
 }
 
 /// Everything a study page needs before the first frame: the checked definition, the
@@ -336,6 +352,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
                 (None, Some(url)) => match assigned_number(url, &def.id, &participant).await {
                     Ok(n) => (n, NumberSource::Receiver),
                     Err(error) => {
+                        let error = error.to_string();
                         web_sys::console::warn_1(&format!("assign: {error}").into());
                         (
                             participant_number(&participant, None),
@@ -369,7 +386,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
             s
         }
     };
-    session.study.validate().map_err(|e| e.to_string())?;
+    session.study.validate().map_err(PageError::from)?;
     let def = session.study.clone();
     // Before consent: a phone participant of a study it cannot fly is told so.
     if let Some(n) = crate::study::cards::device_note(&def, crate::web::input::touch_only()) {
@@ -401,8 +418,8 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
                 .await
                 .map_err(|e| format!("The study's copilot could not be loaded: {e}."))?;
             load_copilot(def.scene, &body, None)
-                .map_err(|e| e.to_string())
-                .and_then(|c| with_decoder(c, &def))
+                .map_err(PageError::from)
+                .and_then(|c| with_decoder(c, &def).map_err(PageError::from))
                 .map_err(|e| format!("The study's copilot {} does not load: {e}.", def.copilot))?
         }
     };
@@ -460,15 +477,19 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
 
 /// Reads a session back from its parts; a part that does not parse is an error (shown to
 /// the researcher), never skipped.
-async fn load_session(db: &Db, sid: &str) -> Result<Option<Session>, String> {
+async fn load_session(db: &Db, sid: &str) -> Result<Option<Session>, PageError> {
     let Some(meta) = db.get(&meta_key(sid)).await? else {
         return Ok(None);
     };
     assemble(db, sid, &meta).await.map(Some)
 }
 
-async fn assemble(db: &Db, sid: &str, meta: &str) -> Result<Session, String> {
-    let bad = |what: &str, e: String| format!("The stored session {sid} is damaged ({what}: {e}).");
+async fn assemble(db: &Db, sid: &str, meta: &str) -> Result<Session, PageError> {
+    let bad = |part: &str, detail: String| PageError::Damaged {
+        sid: sid.to_string(),
+        part: part.to_string(),
+        detail,
+    };
     let value: serde_json::Value =
         serde_json::from_str(meta).map_err(|e| bad("meta", e.to_string()))?;
     let mut s = Session::from_value(value).map_err(|e| bad("meta", e.to_string()))?;
@@ -487,14 +508,14 @@ async fn assemble(db: &Db, sid: &str, meta: &str) -> Result<Session, String> {
 /// Every session stored in this browser that can be read back, and for each one that
 /// cannot, its id and why (the researcher page lists both: one damaged session never hides
 /// the others).
-pub async fn all_sessions(db: &Db) -> Result<(Vec<Session>, Vec<(String, String)>), String> {
+pub async fn all_sessions(db: &Db) -> Result<(Vec<Session>, Vec<(String, String)>), PageError> {
     let all = db.with_prefix("").await?;
     let (mut out, mut damaged) = (Vec::new(), Vec::new());
     for (k, v) in &all {
         if let Some(sid) = session_of_meta_key(k) {
             match assemble(db, sid, v).await {
                 Ok(s) => out.push(s),
-                Err(e) => damaged.push((sid.to_string(), e)),
+                Err(e) => damaged.push((sid.to_string(), e.to_string())),
             }
         }
     }
@@ -505,7 +526,6 @@ pub async fn all_sessions(db: &Db) -> Result<(Vec<Session>, Vec<(String, String)
 fn with_decoder(
     c: crate::agent::copilot::Copilot,
     def: &crate::study::StudyDef,
-) -> Result<crate::agent::copilot::Copilot, String> {
+) -> Result<crate::agent::copilot::Copilot, crate::pilots::decoding::DecodingError> {
     attach_decoder(c, def.scene, Preset::Paper, def.decoder, DEFAULT_BETA)
-        .map_err(|e| e.to_string())
 }

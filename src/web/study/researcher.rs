@@ -8,14 +8,15 @@ use super::persistence::all_sessions;
 use crate::study::cards::esc;
 use crate::study::record::{Session, file_safe};
 use crate::web::dom::{self, by_id};
+use crate::web::error::PageError;
 use crate::web::idb::Db;
 
 /// The researcher page (`?researcher`): the sessions stored in this browser, with exports.
-pub async fn show() -> Result<(), String> {
+pub async fn show() -> Result<(), PageError> {
     let db = Db::open().await?;
     let (sessions, damaged) = all_sessions(&db).await?;
     let Ok(root) = by_id("researcher") else {
-        return Err("the page has no #researcher element".into());
+        return Err(PageError::NoElement("researcher".into()));
     };
     let mut html = format!(
         "<h2>Study sessions stored in this browser ({})</h2>\
