@@ -59,11 +59,31 @@ struct Args {
 }
 
 type ArgsTuple = (String, Option<String>, String, f32, String);
+/// Gymnasium's `(obs, info)`.
+type Reset<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>);
+/// Gymnasium's `(obs, reward, terminated, truncated, info)`.
+type Stepped<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    f32,
+    bool,
+    bool,
+    Bound<'py, PyDict>,
+);
 /// What `VectorEnv.__reduce__` hands `_restore_vector`: the count, the threads asked for,
 /// the arguments and the state.
 type VectorReduced = (usize, usize, ArgsTuple, String);
 
 impl Args {
+    fn new(scene: &str, pilot: Option<&str>, decoder: &str, beta: f32, options: &str) -> Args {
+        Args {
+            scene: scene.into(),
+            pilot: pilot.map(Into::into),
+            decoder: decoder.into(),
+            beta,
+            options: options.into(),
+        }
+    }
+
     fn tuple(&self) -> ArgsTuple {
         (
             self.scene.clone(),
@@ -177,13 +197,7 @@ impl Env {
         beta: f32,
         options: &str,
     ) -> PyResult<Self> {
-        let args = Args {
-            scene: scene.into(),
-            pilot: pilot.map(Into::into),
-            decoder: decoder.into(),
-            beta,
-            options: options.into(),
-        };
+        let args = Args::new(scene, pilot, decoder, beta, options);
         Ok(Env(Mutex::new(EnvState {
             inner: args.build()?,
             offscreen: None,
@@ -228,11 +242,7 @@ impl Env {
     }
 
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Reset<'py>> {
         let mut st = lock(&self.0);
         let obs = st.inner.reset(seed).map_err(gym_err)?;
         Ok((
@@ -242,18 +252,7 @@ impl Env {
     }
 
     /// `(obs, reward, terminated, truncated, info)`.
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: i64,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f32,
-        bool,
-        bool,
-        Bound<'py, PyDict>,
-    )> {
+    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Stepped<'py>> {
         let mut st = lock(&self.0);
         let s = st.inner.step(action).map_err(gym_err)?;
         let d = info(py, st.inner.as_ref(), Some(&s))?;
@@ -381,13 +380,7 @@ impl VectorEnv {
         if !(1..=65_536).contains(&num_envs) {
             return Err(value_err("num_envs must be in 1..=65536"));
         }
-        let args = Args {
-            scene: scene.into(),
-            pilot: pilot.map(Into::into),
-            decoder: decoder.into(),
-            beta,
-            options: options.into(),
-        };
+        let args = Args::new(scene, pilot, decoder, beta, options);
         let envs = (0..num_envs)
             .map(|_| args.build())
             .collect::<PyResult<Vec<_>>>()?;
@@ -521,29 +514,14 @@ impl _Floor {
     }
 
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Reset<'py>> {
         self.steps = 0;
         let d = PyDict::new(py);
         d.set_item(intern!(py, "seed"), seed.unwrap_or(0))?;
         Ok((PyArray1::from_vec(py, vec![0.0; self.obs_dim]), d))
     }
 
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: i64,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f32,
-        bool,
-        bool,
-        Bound<'py, PyDict>,
-    )> {
+    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Stepped<'py>> {
         self.steps += 1;
         let d = PyDict::new(py);
         d.set_item(intern!(py, "outcome"), py.None())?;
