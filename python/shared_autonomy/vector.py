@@ -14,7 +14,9 @@ from .envs import _fps, _scene_name
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
-    """``num_envs`` copies of one scene. ``reset(seed=s)`` seeds environment ``i`` with
+    """``num_envs`` copies of one scene, with Gymnasium's ``autoreset_mode`` ``NEXT_STEP``
+    (the default) or ``SAME_STEP`` (the step that ends an episode returns the next one's first
+    observation, the last one in ``infos["final_obs"]``, masked by ``infos["_final_obs"]``). ``reset(seed=s)`` seeds environment ``i`` with
     ``s + i``, ``reset(seed=[s0, s1, ...])`` each with its own (``None``: the next of its
     stream); an environment whose episode ended is reset by the next ``step`` (its action
     ignored, reward 0, neither flag set; ``infos["reset"]`` marks it). ``threads`` worker
@@ -24,18 +26,20 @@ class SharedAutonomyVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs, scene="lander", preset="paper", pilot=None, decoder="raw",
-                 beta=3.0, threads=2, render_mode=None, **options):
+                 beta=3.0, threads=2, render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP,
+                 **options):
         if render_mode is not None:
             raise ValueError("the vector environment does not render")
+        mode = AutoresetMode(autoreset_mode)
         self._core = _core.VectorEnv(int(num_envs), int(threads), _scene_name(scene, preset),
-                                     pilot, decoder, float(beta), json.dumps(options))
+                                     pilot, decoder, float(beta), json.dumps(options), mode.value)
         self.num_envs = self._core.num_envs
         low, high = self._core.obs_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = spaces.Discrete(self._core.n_actions)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {**self.metadata, "render_fps": _fps(scene)}
+        self.metadata = {**self.metadata, "render_fps": _fps(scene), "autoreset_mode": mode}
         self._seeded = False
 
     def reset(self, *, seed=None, options=None):

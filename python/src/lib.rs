@@ -23,7 +23,7 @@ use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
 use shared_autonomy::golden;
 use shared_autonomy::gym::assisted::Assisted;
 use shared_autonomy::gym::recorded::{Recorded, Snapshot};
-use shared_autonomy::gym::vector::{VectorEnv as RustVector, VectorSnapshot};
+use shared_autonomy::gym::vector::{Autoreset, VectorEnv as RustVector, VectorSnapshot};
 use shared_autonomy::gym::{Bare, GymEnv, GymError, GymStep, SceneId, SceneOptions};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::pilots::decoding::DecoderKind;
@@ -70,8 +70,19 @@ type Stepped<'py> = (
     Bound<'py, PyDict>,
 );
 /// What `VectorEnv.__reduce__` hands `_restore_vector`: the count, the threads asked for,
-/// the arguments and the state.
-type VectorReduced = (usize, usize, ArgsTuple, String);
+/// the autoreset mode, the arguments and the state.
+type VectorReduced = (usize, usize, String, ArgsTuple, String);
+
+/// Gymnasium's autoreset mode by its value (`AutoresetMode.NEXT_STEP.value`).
+fn autoreset(mode: &str) -> PyResult<Autoreset> {
+    match mode {
+        "NextStep" => Ok(Autoreset::NextStep),
+        "SameStep" => Ok(Autoreset::SameStep),
+        other => Err(value_err(format!(
+            "autoreset mode '{other}': the vector environment offers NextStep and SameStep"
+        ))),
+    }
+}
 
 impl Args {
     fn new(scene: &str, pilot: Option<&str>, decoder: &str, beta: f32, options: &str) -> Args {
@@ -308,6 +319,7 @@ struct VectorEnv {
     inner: Mutex<RustVector>,
     args: Args,
     asked_threads: usize,
+    mode: String,
 }
 
 /// Sets `info[key]` and Gymnasium's mask `info["_" + key]` (which environments have it).
@@ -360,13 +372,24 @@ fn batch_info<'py>(
         PyArray1::from_slice(py, &b.reset),
         vec![true; n],
     )?;
+    if !b.final_obs.is_empty() {
+        // Same-step autoreset: the ended episodes' last observations, rows of the batch.
+        let ended = b
+            .terminated
+            .iter()
+            .zip(&b.truncated)
+            .map(|(t, u)| *t || *u)
+            .collect();
+        let rows = PyArray1::from_slice(py, &b.final_obs).reshape([n, b.final_obs.len() / n])?;
+        masked(&d, "final_obs", rows, ended)?;
+    }
     Ok(d)
 }
 
 #[pymethods]
 impl VectorEnv {
     #[new]
-    #[pyo3(signature = (num_envs, threads, scene, pilot=None, decoder="raw", beta=3.0, options="{}"))]
+    #[pyo3(signature = (num_envs, threads, scene, pilot=None, decoder="raw", beta=3.0, options="{}", autoreset_mode="NextStep"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -376,7 +399,9 @@ impl VectorEnv {
         decoder: &str,
         beta: f32,
         options: &str,
+        autoreset_mode: &str,
     ) -> PyResult<Self> {
+        let mode = autoreset(autoreset_mode)?;
         if !(1..=65_536).contains(&num_envs) {
             return Err(value_err("num_envs must be in 1..=65536"));
         }
@@ -385,9 +410,10 @@ impl VectorEnv {
             .map(|_| args.build())
             .collect::<PyResult<Vec<_>>>()?;
         Ok(VectorEnv {
-            inner: Mutex::new(RustVector::new(envs, threads).map_err(gym_err)?),
+            inner: Mutex::new(RustVector::with_autoreset(envs, threads, mode).map_err(gym_err)?),
             args,
             asked_threads: threads,
+            mode: autoreset_mode.to_string(),
         })
     }
 
@@ -402,7 +428,13 @@ impl VectorEnv {
             .getattr("_restore_vector")?;
         Ok((
             restore,
-            (v.num_envs(), self.asked_threads, self.args.tuple(), state),
+            (
+                v.num_envs(),
+                self.asked_threads,
+                self.mode.clone(),
+                self.args.tuple(),
+                state,
+            ),
         ))
     }
 
@@ -557,6 +589,7 @@ fn _restore_env(args: ArgsTuple, state: &str) -> PyResult<Env> {
 fn _restore_vector(
     num_envs: usize,
     threads: usize,
+    mode: &str,
     args: ArgsTuple,
     state: &str,
 ) -> PyResult<VectorEnv> {
@@ -569,6 +602,7 @@ fn _restore_vector(
         &decoder,
         beta,
         &options,
+        mode,
     )?;
     let snap: VectorSnapshot = serde_json::from_str(state).map_err(bad_state)?;
     lock(&v.inner).restore(&snap).map_err(gym_err)?;

@@ -143,3 +143,48 @@ def test_rendering_headless_leaves_stderr_quiet(tmp_path):
         pytest.skip("no graphics adapter here")
     assert r.returncode == 0, r.stderr
     assert r.stderr == "", r.stderr
+
+
+@pytest.mark.parametrize("env_id", ["shared_autonomy/LunarLanderPaper-v0", "shared_autonomy/AssistedQuadrotor-v0"])
+def test_same_step_autoreset_matches_gymnasiums_sync_vector_env(env_id):
+    n = 3
+    ours = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    assert ours.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    theirs = gym.vector.SyncVectorEnv([lambda: gym.make(env_id) for _ in range(n)],
+                                      autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    a, _ = ours.reset(seed=12)
+    b, _ = theirs.reset(seed=12)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(5)
+    ended = 0
+    for _ in range(700):
+        actions = rng.integers(0, ours.single_action_space.n, size=n)
+        o1, r1, t1, u1, i1 = ours.step(actions)
+        o2, r2, t2, u2, i2 = theirs.step(actions)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2.astype(np.float32))
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(u1, u2)
+        done = t1 | u1
+        np.testing.assert_array_equal(i1["_final_obs"], done)
+        for k in np.flatnonzero(done):
+            np.testing.assert_array_equal(i1["final_obs"][k], i2["final_obs"][k])
+            ended += 1
+    assert ended > 0
+    theirs.close()
+
+
+def test_gymnasiums_vector_wrappers_wrap_the_vector_env():
+    # The documented way to use wrappers: wrap the vector env make_vec returns.
+    vec = gym.wrappers.vector.RecordEpisodeStatistics(
+        gym.make_vec("shared_autonomy/LunarLander-v0", num_envs=4, vectorization_mode="vector_entry_point"))
+    vec.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(1500):
+        _, _, term, trunc, info = vec.step(rng.integers(0, 4, size=4))
+        if "episode" in info:
+            done = info["_episode"]
+            assert done.any() and (info["episode"]["l"][done] > 0).all()
+            return
+    pytest.fail("no episode statistics in 1500 steps")

@@ -1,5 +1,5 @@
-//! Many environments stepped in one call, on worker threads, with Gymnasium's next-step
-//! autoreset.
+//! Many environments stepped in one call, on worker threads, with Gymnasium's next-step or
+//! same-step autoreset.
 //!
 //! Contract:
 //! - `reset(Some(s))` resets environment `i` with seed `s + i` (Gymnasium's vector rule);
@@ -7,7 +7,9 @@
 //! - `step(actions)` checks every action before any environment moves (a bad one is refused
 //!   and nothing changes). An environment whose episode ended on the previous step is reset
 //!   instead of stepped, its action ignored, with reward 0 and neither flag set (Gymnasium's
-//!   `AutoresetMode.NEXT_STEP`).
+//!   `AutoresetMode.NEXT_STEP`). With [`Autoreset::SameStep`] it is reset in the step that
+//!   ended it instead: that step's reward and flags, the new episode's first observation, and
+//!   the last one in [`Batch::final_obs`] (Gymnasium's `SAME_STEP`).
 //! - The environments are split into contiguous chunks, one per thread; the results are the
 //!   same bit for bit whatever the thread count, since each environment is stepped alone.
 
@@ -26,6 +28,15 @@ pub struct VectorSnapshot {
     pub envs: Vec<(super::recorded::Snapshot, bool)>,
 }
 
+/// Gymnasium's autoreset modes (`gymnasium.vector.AutoresetMode`) that the vector
+/// environment offers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Autoreset {
+    #[default]
+    NextStep,
+    SameStep,
+}
+
 /// One step of every environment, as flat columns.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Batch {
@@ -39,13 +50,21 @@ pub struct Batch {
     pub outcome: Vec<Option<Outcome>>,
     /// The assisted pilot's next action (`-1`: none, a bare scene or the episode's end).
     pub pilot_action: Vec<i64>,
-    /// Whether the environment was reset by this call instead of stepped.
+    /// Whether the environment was reset by this call (instead of stepped, or, same-step,
+    /// after the step that ended its episode).
     pub reset: Vec<bool>,
+    /// Same-step autoreset: an ended episode's last observation (`num_envs * obs_dim`,
+    /// zeros where none ended); empty under next-step autoreset.
+    pub final_obs: Vec<f32>,
 }
 
 impl Batch {
-    fn sized(n: usize, obs_dim: usize) -> Batch {
+    fn sized(n: usize, obs_dim: usize, mode: Autoreset) -> Batch {
         Batch {
+            final_obs: match mode {
+                Autoreset::NextStep => Vec::new(),
+                Autoreset::SameStep => vec![0.0; n * obs_dim],
+            },
             obs: vec![0.0; n * obs_dim],
             reward: vec![0.0; n],
             terminated: vec![false; n],
@@ -65,6 +84,7 @@ struct Chunk {
     done: Vec<bool>,
     actions: Vec<usize>,
     out: Batch,
+    mode: Autoreset,
 }
 
 impl Chunk {
@@ -84,15 +104,27 @@ impl Chunk {
                 obs
             } else {
                 let s: GymStep = gym.step(self.actions[i] as i64)?;
-                self.done[i] = s.terminated || s.truncated;
+                let ended = s.terminated || s.truncated;
                 self.out.reward[i] = s.reward;
                 self.out.terminated[i] = s.terminated;
                 self.out.truncated[i] = s.truncated;
                 self.out.parts[i] = [s.parts.general, s.parts.feedback, s.parts.goal_shaping];
                 self.out.outcome[i] = s.outcome;
-                self.out.reset[i] = false;
-                pilot = s.pilot_action;
-                s.obs
+                if ended && self.mode == Autoreset::SameStep {
+                    self.out.final_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&s.obs);
+                    let obs = gym.reset(None)?;
+                    self.out.reset[i] = true;
+                    pilot = gym.pilot_action();
+                    obs
+                } else {
+                    if self.mode == Autoreset::SameStep {
+                        self.out.final_obs[i * obs_dim..(i + 1) * obs_dim].fill(0.0);
+                    }
+                    self.done[i] = ended;
+                    self.out.reset[i] = false;
+                    pilot = s.pilot_action;
+                    s.obs
+                }
             };
             self.out.pilot_action[i] = pilot.map_or(-1, |a| a as i64);
             self.out.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
@@ -181,6 +213,14 @@ impl VectorEnv {
     /// `envs` must agree on their sizes; `threads` is capped at the number of environments
     /// (and falls back to fewer where the platform cannot start a thread).
     pub fn new(envs: Vec<Box<dyn GymEnv>>, threads: usize) -> Result<VectorEnv, GymError> {
+        Self::with_autoreset(envs, threads, Autoreset::NextStep)
+    }
+
+    pub fn with_autoreset(
+        envs: Vec<Box<dyn GymEnv>>,
+        threads: usize,
+        mode: Autoreset,
+    ) -> Result<VectorEnv, GymError> {
         let Some(first) = envs.first() else {
             return Err(GymError::Config(
                 "a vector environment needs at least one".into(),
@@ -210,7 +250,8 @@ impl VectorEnv {
                 envs,
                 done: vec![false; n],
                 actions: vec![0; n],
-                out: Batch::sized(n, obs_dim),
+                out: Batch::sized(n, obs_dim, mode),
+                mode,
             })));
         }
         let mut workers = Vec::new();
@@ -400,6 +441,7 @@ impl VectorEnv {
             out.outcome.extend_from_slice(&b.outcome);
             out.pilot_action.extend_from_slice(&b.pilot_action);
             out.reset.extend_from_slice(&b.reset);
+            out.final_obs.extend_from_slice(&b.final_obs);
         }
         Ok(out)
     }
@@ -490,6 +532,54 @@ mod tests {
                 .restore(&a.snapshot().unwrap())
                 .is_err()
         );
+    }
+
+    #[test]
+    fn same_step_autoreset_returns_the_new_episode_and_keeps_the_last_observation() {
+        let run = |mode| {
+            // One action held throughout, so that the two modes' steps line up.
+            let mut v = VectorEnv::with_autoreset(envs(3), 2, mode).unwrap();
+            v.reset(Some(12)).unwrap();
+            (0..900)
+                .map(|_| v.step(&[0, 1, 2]).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let (next, same) = (run(Autoreset::NextStep), run(Autoreset::SameStep));
+        let d = 8;
+        let mut ended = 0;
+        // Environment 0 under both modes: same-step folds next-step's reset step into the
+        // step that ended the episode, so its steps run one ahead after each end.
+        let mut j = 0;
+        for b in &same[..600] {
+            while next[j].reset[0] {
+                j += 1;
+            }
+            let n = &next[j];
+            assert_eq!(
+                (b.reward[0], b.terminated[0], b.truncated[0]),
+                (n.reward[0], n.terminated[0], n.truncated[0])
+            );
+            if b.terminated[0] || b.truncated[0] {
+                ended += 1;
+                assert!(b.reset[0]);
+                assert_eq!(
+                    &b.final_obs[..d],
+                    &n.obs[..d],
+                    "the last observation is kept"
+                );
+                assert_eq!(
+                    &b.obs[..d],
+                    &next[j + 1].obs[..d],
+                    "the new episode's first"
+                );
+            } else {
+                assert!(!b.reset[0]);
+                assert_eq!(&b.obs[..d], &n.obs[..d]);
+            }
+            j += 1;
+        }
+        assert!(ended > 2, "episodes ended ({ended})");
+        assert!(next.iter().all(|b| b.final_obs.is_empty()));
     }
 
     #[test]
