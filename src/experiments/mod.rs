@@ -201,6 +201,30 @@ pub struct RunResult {
 }
 
 impl RunSpec {
+    /// `episodes` episodes of `pilot` (with `copilot`, if any) from `seed`, with no step
+    /// budget and no evaluation: what a caller outside the experiments' plans runs.
+    pub fn episodes(
+        scene: SceneKind,
+        preset: Preset,
+        pilot: PilotKind,
+        copilot: Option<CopilotSpec>,
+        episodes: u32,
+        seed: u64,
+    ) -> RunSpec {
+        RunSpec {
+            scene,
+            preset,
+            pilot,
+            copilot,
+            episodes,
+            steps: None,
+            seed,
+            solo_asked_twice: false,
+            eval: vec![],
+            eval_episodes: 0,
+        }
+    }
+
     /// A short unique name for files: `laggy-copilot-a0.80-seed3`.
     pub fn name(&self) -> String {
         let mode = match self.copilot {

@@ -817,18 +817,14 @@ mod tests {
             ..DqnConfig::default()
         };
         // Through the experiments' runner.
-        let spec = RunSpec {
+        let spec = RunSpec::episodes(
             scene,
-            preset: Preset::Paper,
+            Preset::Paper,
             pilot,
-            copilot: Some(CopilotSpec::raw(0.5)),
+            Some(CopilotSpec::raw(0.5)),
             episodes,
-            steps: None,
             seed,
-            solo_asked_twice: false,
-            eval: vec![],
-            eval_episodes: 0,
-        };
+        );
         let mut by_run = Copilot::new(
             scene.spec().obs_dim,
             scene.spec().actions,
