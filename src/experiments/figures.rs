@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 
 use super::RunResult;
 use super::assistance;
-use super::store::{StoreError, write_atomic};
 use super::tables::SweepRow;
 use crate::agent::sharing::SharingRule;
 use crate::episode::EpisodeRecord;
+use crate::files::{WriteError, write_atomic};
 use crate::pilots::PilotKind;
 use crate::plot::{PlotError, Series, grouped_bars, line_chart};
 use crate::stats::{band, moving_average};
@@ -22,7 +22,7 @@ pub enum FigureError {
     #[error(transparent)]
     Plot(#[from] PlotError),
     #[error(transparent)]
-    Store(#[from] StoreError),
+    Write(#[from] WriteError),
 }
 
 /// Figure 2: reward and success against training episode, moving average of 20, mean and

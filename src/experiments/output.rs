@@ -13,15 +13,18 @@ use serde::Serialize;
 
 use super::figures::{self, FigureError};
 use super::plan::{Alphas, ExperimentKind, Plan};
-use super::store::{Maker, Ran, StoreError, run_all, write_atomic};
+use super::store::{Maker, Ran, StoreError, run_all};
 use super::tables::{self, ChosenRow, SweepRow, Table1Row, Table2Row};
 use super::{RunResult, RunSpec, assistance};
+use crate::files::{WriteError, write_atomic};
 use crate::sim::{Preset, SceneKind};
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
     #[error(transparent)]
     Figure(#[from] FigureError),
 }

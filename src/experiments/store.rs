@@ -9,7 +9,7 @@
 //! it vouches for are there. Records are reused only when the crate version, the checkout's
 //! commit (when both are known), the learner's hyperparameters and the run's spec all match.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -19,16 +19,14 @@ use serde::{Deserialize, Serialize};
 use super::{RunError, RunResult, RunSpec, learner_config, run};
 use crate::agent::dqn::DqnConfig;
 use crate::episode::EpisodeRecord;
+use crate::files::{WriteError, write_atomic};
 use crate::sim::Preset;
 
 /// Why records could not be read or written, or a run could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("writing {}: {source}", path.display())]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Write(#[from] WriteError),
     #[error("starting {threads} worker threads: {source}")]
     Threads {
         threads: usize,
@@ -142,7 +140,7 @@ pub fn run_all(
     made_by: &Maker,
 ) -> Result<Ran, StoreError> {
     let runs = dir.join("runs");
-    std::fs::create_dir_all(&runs).map_err(|source| StoreError::Write {
+    std::fs::create_dir_all(&runs).map_err(|source| WriteError {
         path: runs.clone(),
         source,
     })?;
@@ -281,14 +279,6 @@ fn read_complete(spec: &RunSpec, dir: &Path) -> Option<RunResult> {
     })
 }
 
-/// [`crate::files::write_atomic`], with the store's error.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    crate::files::write_atomic(path, bytes).map_err(|e| StoreError::Write {
-        path: e.path,
-        source: e.source,
-    })
-}
-
 /// Writes a run's records, then its provenance.
 pub fn write_records(r: &RunResult, dir: &Path, provenance: &Provenance) -> Result<(), StoreError> {
     let runs = dir.join("runs");
@@ -312,7 +302,8 @@ pub fn write_records(r: &RunResult, dir: &Path, provenance: &Provenance) -> Resu
     write_atomic(
         &runs.join(format!("{name}.provenance.json")),
         prov.as_bytes(),
-    )
+    )?;
+    Ok(())
 }
 
 #[cfg(test)]
