@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::copilot::Copilot;
 use crate::pilots::{Pilot, PilotCalls};
-use crate::sim::{Env, Outcome, Step};
+use crate::sim::{Env, Outcome, Step, Throttle};
 
 /// The seed of episode `ep` of the run seeded `seed`: distinct runs never share episodes.
 pub fn episode_seed(seed: u64, ep: u32) -> u64 {
@@ -229,6 +229,23 @@ impl Episode {
         self.advance(env, pilot, action, 0.0, None)
     }
 
+    /// One tick on a continuous engine command (Gymnasium's continuous lander), which no
+    /// pilot or copilot of the library takes: the scene steps and the sums move.
+    pub fn step_throttle(&mut self, env: &mut dyn Env, throttle: Throttle) -> Step {
+        let step = env.step_throttle(throttle);
+        self.count(&step);
+        self.obs.clone_from(&step.obs);
+        self.outcome = step.outcome;
+        step
+    }
+
+    fn count(&mut self, step: &Step) {
+        self.ticks += 1;
+        self.general += f64::from(step.reward.general);
+        self.feedback += f64::from(step.reward.feedback);
+        self.shaping += f64::from(step.reward.goal_shaping);
+    }
+
     /// The part of a tick after the executed action is known: the scene steps, the sums
     /// move, and a learning copilot stores the transition.
     fn advance(
@@ -240,10 +257,7 @@ impl Episode {
         copilot: Option<(&mut Copilot, Vec<f32>)>,
     ) -> Tick {
         let step = env.step(action);
-        self.ticks += 1;
-        self.general += f64::from(step.reward.general);
-        self.feedback += f64::from(step.reward.feedback);
-        self.shaping += f64::from(step.reward.goal_shaping);
+        self.count(&step);
         let overrode = action != pilot;
         self.overrides += u32::from(overrode);
         if let Some((copilot, input)) = copilot {

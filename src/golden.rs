@@ -12,9 +12,9 @@ use crate::agent::dqn::{Dqn, DqnConfig};
 use crate::agent::encoder::Recurrence;
 use crate::agent::lstm::Lstm;
 use crate::agent::replay::Transition;
-use crate::sim::hash::{TrajectoryHash, hash_episode};
+use crate::sim::hash::{TrajectoryHash, hash_episode, hash_episode_with};
 use crate::sim::rng::SimRng;
-use crate::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Wind};
+use crate::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig, Throttle, Wind};
 
 /// Plays `episodes` episodes from consecutive seeds with actions from a seeded stream, biased
 /// toward the main engine so the lander reaches the ground and rests sometimes.
@@ -40,6 +40,38 @@ pub fn gym_lander_with_wind() -> u64 {
         ..LanderConfig::gym()
     };
     trajectory_hash(&mut Lander::new(cfg), 5, 4, 1000)
+}
+
+/// Gymnasium's continuous lander, throttles drawn uniformly (the main one biased up so that
+/// episodes last), dead zones and clipping included: three episodes of the paper's task,
+/// then three of Gymnasium's under a lighter gravity.
+pub fn continuous_landers() -> u64 {
+    let mut h = TrajectoryHash::default();
+    let mut throttles = continuous_throttles();
+    let light = LanderConfig {
+        gravity: -6.5,
+        ..LanderConfig::gym()
+    };
+    for (cfg, seed) in [(LanderConfig::default(), 21), (light, 31)] {
+        let mut env = Lander::new(cfg);
+        for ep in 0..3 {
+            hash_episode_with(&mut h, &mut env, seed + ep, 1000, |env| {
+                let [main, lateral] = throttles();
+                env.step_throttle(Throttle { main, lateral })
+            });
+        }
+    }
+    h.finish()
+}
+
+/// The throttles [`continuous_landers`] steps, `[main, lateral]`, in order (the Python
+/// package replays them through Gymnasium's API).
+pub fn continuous_throttles() -> impl FnMut() -> [f32; 2] {
+    let mut rng = SimRng::new(21 ^ 0xa5a5);
+    move || {
+        let main = rng.uniform(-0.7, 1.2);
+        [main, rng.uniform(-1.2, 1.2)]
+    }
 }
 
 pub fn quadrotor() -> u64 {
@@ -203,12 +235,18 @@ pub const PAGE_RECURRENT_COPILOT: u64 = 0xeeb021b7bad5dce0;
 pub const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 pub const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
 pub const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
+pub const CONTINUOUS_LANDERS: u64 = 0x0e79b48d19b5ab09;
 
 /// Every golden hash with its name, its value now and the committed one.
-pub fn all() -> [(&'static str, u64, u64); 7] {
+pub fn all() -> [(&'static str, u64, u64); 8] {
     [
         ("PAPER_LANDER", paper_lander(), PAPER_LANDER),
         ("GYM_LANDER_WIND", gym_lander_with_wind(), GYM_LANDER_WIND),
+        (
+            "CONTINUOUS_LANDERS",
+            continuous_landers(),
+            CONTINUOUS_LANDERS,
+        ),
         ("QUADROTOR", quadrotor(), QUADROTOR),
         ("LEARNER", learner(), LEARNER),
         ("GOAL_DECODER", goal_decoder(), GOAL_DECODER),

@@ -4,8 +4,8 @@
 //! constants for `src/golden.rs`.
 
 use shared_autonomy::golden::{
-    self, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAGE_RECURRENT_COPILOT, PAPER_LANDER, QUADROTOR,
-    RECURRENT_LEARNER,
+    self, CONTINUOUS_LANDERS, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAGE_RECURRENT_COPILOT,
+    PAPER_LANDER, QUADROTOR, RECURRENT_LEARNER,
 };
 
 #[cfg(target_arch = "wasm32")]
@@ -31,6 +31,16 @@ fn golden_gym_lander_with_wind() {
         "gym lander with wind",
         golden::gym_lander_with_wind(),
         GYM_LANDER_WIND,
+    );
+}
+
+/// Gymnasium's continuous lander on both tasks, the second under a lighter gravity.
+#[test]
+fn golden_continuous_landers() {
+    check(
+        "continuous landers",
+        golden::continuous_landers(),
+        CONTINUOUS_LANDERS,
     );
 }
 

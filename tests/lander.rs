@@ -5,7 +5,7 @@
 use shared_autonomy::episode::run_episode;
 use shared_autonomy::pilots::HeuristicLander;
 use shared_autonomy::sim::lander::{ResetOptions, W};
-use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView};
+use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView, Step, Throttle};
 
 fn no_dispersion_gym() -> Lander {
     Lander::new(LanderConfig {
@@ -493,4 +493,128 @@ fn a_spinning_landers_legs_stay_on_their_joints() {
         worst.1,
         worst.2
     );
+}
+
+/// Gymnasium 1.4.0 LunarLander-v3 with `continuous=True`, driven as in
+/// `matches_gymnasium_in_flight_from_the_same_push` (push (600, -400) N, dispersion zeroed):
+/// 30 ticks of throttle [0.5, 0.8] (main at 75%, the right-hand engine at 80%), under
+/// Gymnasium's gravity and under -6.5.
+const GYM_CONTINUOUS_AFTER_30: [(f32, [f32; 6]); 2] = [
+    (-10.0, [0.22063, 1.31338, 1.18154, -0.13080, -0.91524, -1.09454]),
+    (-6.5, [0.22063, 1.41754, 1.18154, 0.15853, -0.91523, -1.09454]),
+];
+
+#[test]
+fn the_continuous_lander_and_gravity_match_gymnasium_in_flight() {
+    for (gravity, want) in GYM_CONTINUOUS_AFTER_30 {
+        let mut env = Lander::new(LanderConfig {
+            dispersion: false,
+            gravity,
+            ..LanderConfig::gym()
+        });
+        let push = ResetOptions {
+            push: Some([600.0, -400.0]),
+            pad_chunk: None,
+        };
+        env.reset_with(0, push);
+        let mut last = Vec::new();
+        for _ in 0..30 {
+            last = env
+                .step_throttle(Throttle {
+                    main: 0.5,
+                    lateral: 0.8,
+                })
+                .obs;
+        }
+        assert_close(
+            &last,
+            &want,
+            &[2.5e-3, 1e-3, 2e-2, 1e-2, 2e-2, 3e-2],
+            &format!("continuous, gravity {gravity}, after 30 ticks"),
+        );
+    }
+}
+
+/// Plays seeds 0..3 with a seeded action stream, stepping each action as `step` would.
+fn bits_of(env: &mut Lander, mut step: impl FnMut(&mut Lander, usize) -> Step) -> Vec<u32> {
+    let mut actions = shared_autonomy::sim::rng::SimRng::new(8);
+    let n = env.action_space().len() as i64;
+    let mut out = Vec::new();
+    for seed in 0..3 {
+        out.extend(env.reset(seed).iter().map(|v| v.to_bits()));
+        loop {
+            let s = step(env, actions.int_inclusive(0, n - 1) as usize);
+            out.extend(s.obs.iter().map(|v| v.to_bits()));
+            out.push(s.reward.total().to_bits());
+            if s.outcome.is_some() {
+                break;
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_discrete_action_is_its_throttle_corner_bit_for_bit() {
+    for cfg in [LanderConfig::default(), LanderConfig::gym()] {
+        let discrete = bits_of(&mut Lander::new(cfg), |e, a| e.step(a));
+        let corners = bits_of(&mut Lander::new(cfg), |e, a| {
+            let t = Throttle::of_components(e.action_space().components(a));
+            e.step_throttle(t)
+        });
+        assert_eq!(discrete, corners, "{:?}", cfg.task);
+    }
+}
+
+#[test]
+fn throttles_in_the_dead_zones_fire_nothing_and_outside_the_square_are_clipped() {
+    let cfg = LanderConfig::gym();
+    let noop = bits_of(&mut Lander::new(cfg), |e, _| e.step(0));
+    let dead = bits_of(&mut Lander::new(cfg), |e, a| {
+        // Main at or below 0, lateral within +-0.5: no engine, whatever the value.
+        let main = -(a as f32) / 3.0;
+        let lateral = (a as f32 - 1.5) / 3.0;
+        e.step_throttle(Throttle { main, lateral })
+    });
+    assert_eq!(noop, dead);
+    let full = bits_of(&mut Lander::new(cfg), |e, _| {
+        e.step_throttle(Throttle {
+            main: 1.0,
+            lateral: -1.0,
+        })
+    });
+    let beyond = bits_of(&mut Lander::new(cfg), |e, _| {
+        e.step_throttle(Throttle {
+            main: 7.0,
+            lateral: -1e9,
+        })
+    });
+    assert_eq!(full, beyond);
+}
+
+#[test]
+fn a_throttle_fires_its_engines_at_gymnasiums_share_of_power() {
+    let mut env = no_dispersion_gym();
+    env.reset(4);
+    env.step_throttle(Throttle {
+        main: 0.5,
+        lateral: -0.6,
+    });
+    let SceneView::Lander(v) = env.view() else {
+        unreachable!()
+    };
+    // Main: (0.5 + 1) / 2 of full power; sides: the throttle's size, left of -0.5.
+    assert_eq!((v.main_power, v.side_dir), (0.75, -1));
+}
+
+#[test]
+fn gravity_outside_gymnasiums_range_is_refused_by_name() {
+    for g in [0.0, 1.0, -12.0, f32::NAN] {
+        let cfg = LanderConfig {
+            gravity: g,
+            ..LanderConfig::gym()
+        };
+        let e = cfg.check().unwrap_err();
+        assert_eq!(e.field, "gravity", "{g}");
+    }
 }

@@ -49,6 +49,31 @@ def action_index(action):
         raise InvalidAction(f"action {action!r} is not an integer action") from None
 
 
+def throttle(action):
+    """A continuous lander's action as ``(main, lateral)`` floats, or InvalidAction."""
+    try:
+        a = np.asarray(action, dtype=np.float32)
+    except (TypeError, ValueError):
+        raise InvalidAction(f"action {action!r} is not a [main, lateral] throttle") from None
+    if a.shape != (2,):
+        raise InvalidAction(f"a throttle is [main, lateral], got shape {a.shape}")
+    return float(a[0]), float(a[1])
+
+
+RESET_OPTIONS = ("pilot", "decoder")
+
+
+def reset_options(options, assisted):
+    """Gymnasium's ``reset(options=...)``: the assisted environments take ``pilot`` and
+    ``decoder`` (from that episode on); Gymnasium's lander has none, nor have ours bare."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown or (options and not assisted):
+        allowed = "pilot and decoder" if assisted else "none (a bare scene)"
+        raise ValueError(f"reset options {sorted(options)}: this environment takes {allowed}")
+    return options
+
+
 class SharedAutonomyEnv(gymnasium.Env):
     """One scene, bare or with a simulated pilot inside (``pilot=...``).
 
@@ -58,6 +83,11 @@ class SharedAutonomyEnv(gymnasium.Env):
     ``outcome``, the reward split (``reward_general``, ``reward_feedback``,
     ``reward_goal_shaping``), the hidden ``goal``, the episode ``seed`` and, assisted, the
     ``pilot_action``.
+
+    ``continuous=True`` (the lander, bare) makes the action Gymnasium's ``[main, lateral]``
+    throttle in [-1, 1], with its dead zones; ``gravity`` is Gymnasium's, in (-12, 0). The
+    assisted environments take ``reset(options={"pilot": ..., "decoder": ...})`` to switch
+    the pilot, or the decoder for one that shows as many values, from that episode on.
 
     Environments pickle and deep-copy: a copy is rebuilt from the same arguments and
     replays the running episode in the core, so it continues bit for bit as the original
@@ -74,27 +104,31 @@ class SharedAutonomyEnv(gymnasium.Env):
                                json.dumps(options))
         low, high = self._core.obs_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = spaces.Discrete(self._core.n_actions)
+        # Gymnasium's LunarLander-v3 attribute, read by its heuristic controller.
+        self.continuous = self._core.continuous
+        self.action_space = (spaces.Box(-1.0, 1.0, (2,), dtype=np.float32) if self.continuous
+                             else spaces.Discrete(self._core.n_actions))
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
         self.metadata = {**self.metadata, "render_fps": _fps(scene)}
         self._seeded = False
-        # Gymnasium's LunarLander-v3 attribute, read by its heuristic controller.
-        self.continuous = False
+        self._assisted = pilot is not None
 
     def reset(self, *, seed=None, options=None):
         # An info's seed is a numpy.uint64 (a full 64-bit seed); Gymnasium seeds from ints.
         if isinstance(seed, np.integer):
             seed = int(seed)
+        switch = reset_options(options, self._assisted)
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"reset takes no options, got {options!r}")
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(2**63))
+        out = self._core.reset(seed, **switch)
         self._seeded = True
-        return self._core.reset(seed)
+        return out
 
     def step(self, action):
+        if self.continuous:
+            return self._core.step_throttle(*throttle(action))
         return self._core.step(action_index(action))
 
     def render(self):

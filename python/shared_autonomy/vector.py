@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import _fps, _scene_name
+from .envs import _fps, _scene_name, reset_options
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
@@ -36,15 +36,18 @@ class SharedAutonomyVectorEnv(VectorEnv):
         self.num_envs = self._core.num_envs
         low, high = self._core.obs_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = spaces.Discrete(self._core.n_actions)
+        self.continuous = self._core.continuous
+        self.single_action_space = (
+            spaces.Box(-1.0, 1.0, (2,), dtype=np.float32) if self.continuous
+            else spaces.Discrete(self._core.n_actions))
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": _fps(scene), "autoreset_mode": mode}
         self._seeded = False
+        self._assisted = pilot is not None
 
     def reset(self, *, seed=None, options=None):
-        if options:
-            raise ValueError(f"reset takes no options, got {options!r}")
+        switch = reset_options(options, self._assisted)
         if isinstance(seed, (list, tuple, np.ndarray)):
             seeds = [None if s is None else int(s) for s in seed]
             if len(seeds) != self.num_envs:
@@ -53,15 +56,23 @@ class SharedAutonomyVectorEnv(VectorEnv):
                 # A first reset's missing seeds come from this env's own generator.
                 super().reset(seed=next((s for s in seeds if s is not None), None))
                 seeds = [int(self.np_random.integers(2**63)) if s is None else s for s in seeds]
+            out = self._core.reset(None, seeds, **switch)
             self._seeded = True
-            return self._core.reset(None, seeds)
+            return out
         super().reset(seed=seed)
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(2**62))
+        out = self._core.reset(seed, **switch)
         self._seeded = True
-        return self._core.reset(seed)
+        return out
 
     def step(self, actions):
+        if self.continuous:
+            a = np.asarray(actions, dtype=np.float32)
+            if a.shape != (self.num_envs, 2):
+                raise InvalidAction(
+                    f"throttles of shape {a.shape}: expected ({self.num_envs}, 2)")
+            return self._core.step_throttles(a)
         a = np.asarray(actions)
         if a.dtype.kind not in "iu":
             raise InvalidAction(f"actions must be integers, got dtype {a.dtype}")

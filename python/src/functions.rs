@@ -10,6 +10,7 @@ use shared_autonomy::agent::sharing::{
     SharingRule, authors_cascade as cascade, shared_action as eq3,
 };
 use shared_autonomy::agent::weights;
+use shared_autonomy::golden;
 use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
 use shared_autonomy::gym::{SceneId, SceneOptions};
 use shared_autonomy::pilots::PilotKind;
@@ -96,6 +97,17 @@ pub(crate) fn golden_actions(seed: u64, count: usize, n_actions: i64) -> PyResul
     Ok((0..count)
         .map(|_| rng.int_inclusive(0, n_actions - 1))
         .collect())
+}
+
+/// The continuous golden test's throttle stream (`golden::continuous_landers`): `count`
+/// `[main, lateral]` pairs.
+#[pyfunction]
+pub(crate) fn golden_throttles(count: usize) -> PyResult<Vec<[f32; 2]>> {
+    if count > 10_000_000 {
+        return Err(value_err("count must be at most 10,000,000"));
+    }
+    let mut rng = golden::continuous_throttles();
+    Ok((0..count).map(|_| rng()).collect())
 }
 
 /// Plays a saved copilot (a `.safetensors` body with its record embedded, as `sa

@@ -33,7 +33,10 @@ pyo3::import_exception!(gymnasium.error, ResetNeeded);
 
 fn gym_err(e: GymError) -> PyErr {
     match e {
-        GymError::InvalidAction { .. } => InvalidAction::new_err(e.to_string()),
+        GymError::InvalidAction { .. }
+        | GymError::InvalidThrottle(..)
+        | GymError::ContinuousAction
+        | GymError::DiscreteAction => InvalidAction::new_err(e.to_string()),
         GymError::ResetNeeded => ResetNeeded::new_err(e.to_string()),
         GymError::Unseeded | GymError::Config(_) => PyValueError::new_err(e.to_string()),
     }
@@ -84,6 +87,44 @@ impl Args {
             self.beta,
             self.options.clone(),
         )
+    }
+
+    /// These arguments with another pilot or decoder (Gymnasium's reset options of the
+    /// assisted environment); what the agent sees must keep its width (`obs_dim`).
+    fn switched(&self, pilot: Option<&str>, decoder: Option<&str>) -> PyResult<Args> {
+        if self.pilot.is_none() {
+            return Err(value_err(
+                "pilot and decoder are reset options of the assisted environments (built \
+                 with a pilot); a bare scene takes no reset options",
+            ));
+        }
+        Ok(Args {
+            pilot: pilot.map(Into::into).or_else(|| self.pilot.clone()),
+            decoder: decoder.map_or_else(|| self.decoder.clone(), Into::into),
+            ..self.clone()
+        })
+    }
+
+    /// A fresh environment of `self`, carrying on `from`'s stream of unseeded seeds.
+    fn build_after(&self, from: &dyn GymEnv) -> PyResult<Box<dyn GymEnv>> {
+        let mut env = self.build()?;
+        if env.obs_dim() != from.obs_dim() {
+            return Err(value_err(format!(
+                "decoder '{}' shows the agent {} values where this environment's observation \
+                 has {}: the observation space cannot change at reset (make another \
+                 environment)",
+                self.decoder,
+                env.obs_dim(),
+                from.obs_dim()
+            )));
+        }
+        let seeds = from.snapshot().expect("the package's environments record").seeds;
+        env.restore(&Snapshot {
+            seeds,
+            ..Snapshot::default()
+        })
+        .map_err(gym_err)?;
+        Ok(env)
     }
 
     /// One environment of either kind, recording its state for copies.
@@ -178,6 +219,17 @@ fn info<'py>(
     Ok(d)
 }
 
+fn stepped<'py>(py: Python<'py>, env: &dyn GymEnv, s: GymStep) -> PyResult<Stepped<'py>> {
+    let d = info(py, env, Some(&s))?;
+    Ok((
+        PyArray1::from_vec(py, s.obs),
+        s.reward,
+        s.terminated,
+        s.truncated,
+        d,
+    ))
+}
+
 #[pymethods]
 impl Env {
     #[new]
@@ -225,6 +277,12 @@ impl Env {
         lock(&self.0).inner.n_actions()
     }
 
+    /// Gymnasium's `continuous`: the action is the `[main, lateral]` throttle.
+    #[getter]
+    fn continuous(&self) -> bool {
+        lock(&self.0).inner.continuous()
+    }
+
     /// `(low, high)` float32 arrays.
     fn obs_bounds<'py>(
         &self,
@@ -233,10 +291,30 @@ impl Env {
         bounds(py, &lock(&self.0).inner.obs_bounds())
     }
 
-    #[pyo3(signature = (seed=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Reset<'py>> {
+    /// A new episode; `pilot` or `decoder` switch the assisted environment's pilot or what
+    /// the agent is told of it from this episode on (the unseeded seed stream goes on). A
+    /// refused reset changes nothing.
+    #[pyo3(signature = (seed=None, pilot=None, decoder=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        pilot: Option<&str>,
+        decoder: Option<&str>,
+    ) -> PyResult<Reset<'py>> {
         let mut st = lock(&self.0);
-        let obs = st.inner.reset(seed).map_err(gym_err)?;
+        if pilot.is_none() && decoder.is_none() {
+            let obs = st.inner.reset(seed).map_err(gym_err)?;
+            return Ok((
+                PyArray1::from_vec(py, obs),
+                info(py, st.inner.as_ref(), None)?,
+            ));
+        }
+        let args = st.args.switched(pilot, decoder)?;
+        let mut inner = args.build_after(st.inner.as_ref())?;
+        let obs = inner.reset(seed).map_err(gym_err)?;
+        st.inner = inner;
+        st.args = args;
         Ok((
             PyArray1::from_vec(py, obs),
             info(py, st.inner.as_ref(), None)?,
@@ -247,14 +325,19 @@ impl Env {
     fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Stepped<'py>> {
         let mut st = lock(&self.0);
         let s = st.inner.step(action).map_err(gym_err)?;
-        let d = info(py, st.inner.as_ref(), Some(&s))?;
-        Ok((
-            PyArray1::from_vec(py, s.obs),
-            s.reward,
-            s.terminated,
-            s.truncated,
-            d,
-        ))
+        stepped(py, st.inner.as_ref(), s)
+    }
+
+    /// `step` of the continuous lander: the main and lateral throttle.
+    fn step_throttle<'py>(
+        &mut self,
+        py: Python<'py>,
+        main: f32,
+        lateral: f32,
+    ) -> PyResult<Stepped<'py>> {
+        let mut st = lock(&self.0);
+        let s = st.inner.step_throttle([main, lateral]).map_err(gym_err)?;
+        stepped(py, st.inner.as_ref(), s)
     }
 
     /// The scene drawn by the native offscreen renderer as `[height, width, 3]` uint8.
@@ -312,6 +395,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::shared_action, m)?)?;
     m.add_function(wrap_pyfunction!(functions::authors_cascade, m)?)?;
     m.add_function(wrap_pyfunction!(functions::golden_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::golden_throttles, m)?)?;
     m.add_function(wrap_pyfunction!(functions::evaluate_copilot, m)?)?;
     m.add_function(wrap_pyfunction!(functions::goal_decoder_outputs, m)?)?;
     m.add_function(wrap_pyfunction!(functions::scene_timing, m)?)?;
@@ -321,6 +405,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     for (name, committed) in [
         ("PAPER_LANDER", golden::PAPER_LANDER),
         ("GYM_LANDER_WIND", golden::GYM_LANDER_WIND),
+        ("CONTINUOUS_LANDERS", golden::CONTINUOUS_LANDERS),
         ("QUADROTOR", golden::QUADROTOR),
     ] {
         g.set_item(name, committed)?;

@@ -1,7 +1,9 @@
 //! `_core.VectorEnv`: the library's vector environment (`shared_autonomy::gym::vector`) bound
 //! for Python, with Gymnasium's info masks, both autoreset modes and pickling.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use std::sync::Mutex;
@@ -166,6 +168,10 @@ impl VectorEnv {
     fn threads(&self) -> usize {
         lock(&self.inner).threads()
     }
+    #[getter]
+    fn continuous(&self) -> bool {
+        lock(&self.inner).continuous()
+    }
 
     fn obs_bounds<'py>(
         &self,
@@ -181,23 +187,50 @@ impl VectorEnv {
     }
 
     /// One seed (environment `i` gets `seed + i`), or one per environment (`None`: the
-    /// next of that environment's stream).
-    #[pyo3(signature = (seed=None, each=None))]
+    /// next of that environment's stream); `pilot` and `decoder` switch every assisted
+    /// environment's, as `Env.reset` does. A refused reset changes nothing.
+    #[pyo3(signature = (seed=None, each=None, pilot=None, decoder=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
         each: Option<Vec<Option<u64>>>,
+        pilot: Option<&str>,
+        decoder: Option<&str>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyDict>)> {
         let mut inner = lock(&self.inner);
-        let (n, d) = (inner.num_envs(), inner.obs_dim());
-        let v = &mut *inner;
+        let mut switched = if pilot.is_some() || decoder.is_some() {
+            let args = self.args.switched(pilot, decoder)?;
+            let mut envs = Vec::with_capacity(inner.num_envs());
+            let mut failed = None;
+            inner.for_each(|_, e| match args.build_after(e) {
+                Ok(env) => envs.push(env),
+                Err(err) => failed = failed.take().or(Some(err)),
+            });
+            if let Some(err) = failed {
+                return Err(err);
+            }
+            let mode = autoreset(&self.mode)?;
+            let v = RustVector::with_autoreset(envs, self.asked_threads, mode).map_err(gym_err)?;
+            Some((args, v))
+        } else {
+            None
+        };
+        let v = match &mut switched {
+            Some((_, v)) => v,
+            None => &mut *inner,
+        };
+        let (n, d) = (v.num_envs(), v.obs_dim());
         let (obs, pilot) = py
             .detach(|| match &each {
                 Some(seeds) => v.reset_each(seeds),
                 None => v.reset(seed),
             })
             .map_err(gym_err)?;
+        if let Some((args, v)) = switched {
+            *inner = v;
+            self.args = args;
+        }
         let obs = PyArray1::from_vec(py, obs).reshape([n, d])?;
         let info = PyDict::new(py);
         let asked = pilot.iter().map(|&a| a >= 0).collect();
@@ -206,20 +239,13 @@ impl VectorEnv {
     }
 
     /// `(obs, rewards, terminations, truncations, infos)` for int64 actions.
-    #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray1<'py, i64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray1<f32>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyDict>,
-    )> {
+    ) -> PyResult<BatchOut<'py>> {
         let mut inner = lock(&self.inner);
-        let (n, d) = (inner.num_envs(), inner.obs_dim());
+        let n = inner.num_envs();
         if actions.len() != n {
             return Err(value_err(format!(
                 "{} actions for {n} environments",
@@ -229,15 +255,54 @@ impl VectorEnv {
         let actions = actions.as_slice()?.to_vec();
         let v = &mut *inner;
         let b = py.detach(|| v.step(&actions)).map_err(gym_err)?;
-        let info = batch_info(py, &b)?;
-        Ok((
-            PyArray1::from_vec(py, b.obs).reshape([n, d])?,
-            PyArray1::from_vec(py, b.reward),
-            PyArray1::from_vec(py, b.terminated),
-            PyArray1::from_vec(py, b.truncated),
-            info,
-        ))
+        batch_out(py, b, v.obs_dim())
     }
+
+    /// `step` of continuous landers: an `(n, 2)` float32 array of `[main, lateral]`.
+    fn step_throttles<'py>(
+        &mut self,
+        py: Python<'py>,
+        throttles: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<BatchOut<'py>> {
+        let mut inner = lock(&self.inner);
+        let n = inner.num_envs();
+        if throttles.shape() != [n, 2] {
+            return Err(value_err(format!(
+                "throttles of shape {:?} for {n} environments: expected ({n}, 2)",
+                throttles.shape()
+            )));
+        }
+        let flat = throttles.as_array();
+        let throttles: Vec<[f32; 2]> = flat.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        let v = &mut *inner;
+        let b = py.detach(|| v.step_throttles(&throttles)).map_err(gym_err)?;
+        batch_out(py, b, v.obs_dim())
+    }
+}
+
+/// Gymnasium's `(obs, rewards, terminations, truncations, infos)` of a vector step.
+type BatchOut<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyDict>,
+);
+
+fn batch_out(
+    py: Python<'_>,
+    b: shared_autonomy::gym::vector::Batch,
+    obs_dim: usize,
+) -> PyResult<BatchOut<'_>> {
+    let info = batch_info(py, &b)?;
+    let n = b.reward.len();
+    Ok((
+        PyArray1::from_vec(py, b.obs).reshape([n, obs_dim])?,
+        PyArray1::from_vec(py, b.reward),
+        PyArray1::from_vec(py, b.terminated),
+        PyArray1::from_vec(py, b.truncated),
+        info,
+    ))
 }
 
 /// `pickle`'s way back to a `VectorEnv`.

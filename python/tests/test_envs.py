@@ -188,7 +188,7 @@ def test_bad_constructor_arguments_are_refused_with_a_message():
     with pytest.raises(ValueError, match="preset"):
         shared_autonomy.SharedAutonomyEnv("lander", preset="nope")
     with pytest.raises(ValueError, match="unknown field"):
-        shared_autonomy.SharedAutonomyEnv("lander", gravity=-3)
+        shared_autonomy.SharedAutonomyEnv("lander", gravty=-3)
     with pytest.raises(ValueError, match="pilot"):
         shared_autonomy.SharedAutonomyEnv("lander", pilot="ghost")
     with pytest.raises(ValueError, match="wind"):

@@ -62,6 +62,13 @@ impl Assisted {
                 ));
             }
         };
+        if opts.continuous {
+            return Err(GymError::Config(
+                "continuous is an option of the bare lander: the pilots and the copilot of \
+                 the assisted environment choose among discrete actions"
+                    .into(),
+            ));
+        }
         let preset = id.preset();
         let config = |e: String| GymError::Config(e);
         let told = match decoder {
@@ -160,7 +167,7 @@ impl GymEnv for Assisted {
         };
         let tick = ep.step_decided(self.env.as_mut(), self.asked, a);
         let reward = tick.step.reward.general + tick.step.reward.feedback;
-        let mut step = gym_step(tick, reward, self.env.steps());
+        let mut step = gym_step(tick.step, reward, self.env.steps());
         if step.outcome.is_none() {
             self.ask(&step.obs);
             step.pilot_action = Some(self.asked);

@@ -23,10 +23,11 @@ use core::str::FromStr;
 
 use serde::Deserialize;
 
-use crate::episode::{Episode, Tick};
+use crate::episode::Episode;
 use crate::sim::rng::SimRng;
 use crate::sim::{
-    Env, EnvConfig, EnvConfigError, LanderTask, Outcome, Preset, Reward, SceneKind, SceneView, Wind,
+    Env, EnvConfig, EnvConfigError, LanderTask, Outcome, Preset, Reward, SceneKind, SceneView, Step,
+    Throttle, Wind,
 };
 
 /// Why a request was refused.
@@ -34,6 +35,15 @@ use crate::sim::{
 pub enum GymError {
     #[error("action {action} is not in the action space (0..{n})")]
     InvalidAction { action: i64, n: usize },
+    #[error("throttle [{0}, {1}] is not a pair of finite numbers")]
+    InvalidThrottle(f32, f32),
+    #[error(
+        "this environment is continuous (continuous=True): its action is the [main, lateral] \
+         throttle, not an index"
+    )]
+    ContinuousAction,
+    #[error("this environment takes an action index: a throttle needs continuous=True")]
+    DiscreteAction,
     #[error("the episode has ended: call reset() before stepping again")]
     ResetNeeded,
     #[error("reset needs a seed the first time")]
@@ -84,6 +94,15 @@ pub trait GymEnv: Send {
     /// The assisted environment's pilot action for the current observation.
     fn pilot_action(&self) -> Option<usize> {
         None
+    }
+    /// Gymnasium's continuous lander: actions are `[main, lateral]` throttles
+    /// ([`GymEnv::step_throttle`]), and [`GymEnv::step`] is refused.
+    fn continuous(&self) -> bool {
+        false
+    }
+    /// One step on a throttle (see [`Throttle`]), each part clipped to [-1, 1].
+    fn step_throttle(&mut self, _: [f32; 2]) -> Result<GymStep, GymError> {
+        Err(GymError::DiscreteAction)
     }
     fn view(&self) -> SceneView;
     /// The state a copy needs, for an environment that keeps it ([`recorded::Recorded`]).
@@ -138,6 +157,11 @@ pub struct SceneOptions {
     pub enable_wind: bool,
     pub wind_power: Option<f32>,
     pub turbulence_power: Option<f32>,
+    /// Gymnasium's `continuous` (the lander, either task, bare): the action is the
+    /// `[main, lateral]` throttle.
+    pub continuous: bool,
+    /// Gymnasium's `gravity` (the lander, either task), in (-12, 0).
+    pub gravity: Option<f32>,
 }
 
 /// A user's string, cut to what an error message should echo.
@@ -184,14 +208,22 @@ impl SceneId {
             }
             (true, false) => None,
         };
-        EnvConfig {
+        let env = EnvConfig {
             task,
             wind,
+            gravity: opts.gravity,
             max_steps: opts.max_episode_steps,
             ..EnvConfig::new(scene).preset(self.preset())
         }
         .build()
-        .map_err(|e| GymError::Config(e.to_string()))
+        .map_err(|e| GymError::Config(e.to_string()))?;
+        if opts.continuous && !env.steps_throttle() {
+            return Err(GymError::Config(
+                "continuous is an option of the lander: the quadrotor's actions are discrete"
+                    .into(),
+            ));
+        }
+        Ok(env)
     }
 }
 
@@ -225,6 +257,7 @@ pub struct Bare {
     env: Box<dyn Env + Send>,
     episode: Option<Episode>,
     seeds: Seeds,
+    continuous: bool,
 }
 
 impl Bare {
@@ -233,7 +266,16 @@ impl Bare {
             env: id.build(opts)?,
             episode: None,
             seeds: Seeds::default(),
+            continuous: opts.continuous,
         })
+    }
+
+    /// The scene, and the running episode if a step may be taken in it.
+    fn running(&mut self) -> Result<(&mut dyn Env, &mut Episode), GymError> {
+        match &mut self.episode {
+            Some(ep) if ep.outcome().is_none() => Ok((self.env.as_mut(), ep)),
+            _ => Err(GymError::ResetNeeded),
+        }
     }
 
     pub fn env(&self) -> &dyn Env {
@@ -241,16 +283,16 @@ impl Bare {
     }
 }
 
-/// What a tick means to Gymnasium.
-pub(crate) fn gym_step(tick: Tick, reward: f32, steps: u32) -> GymStep {
-    let (terminated, truncated) = ending(tick.step.outcome);
+/// What a scene's step means to Gymnasium.
+pub(crate) fn gym_step(step: Step, reward: f32, steps: u32) -> GymStep {
+    let (terminated, truncated) = ending(step.outcome);
     GymStep {
-        obs: tick.step.obs,
+        obs: step.obs,
         reward,
         terminated,
         truncated,
-        parts: tick.step.reward,
-        outcome: tick.step.outcome,
+        parts: step.reward,
+        outcome: step.outcome,
         pilot_action: None,
         steps,
     }
@@ -274,14 +316,29 @@ impl GymEnv for Bare {
         Ok(obs)
     }
     fn step(&mut self, action: i64) -> Result<GymStep, GymError> {
+        if self.continuous {
+            return Err(GymError::ContinuousAction);
+        }
         let a = action_index(action, self.n_actions())?;
-        let ep = match &mut self.episode {
-            Some(ep) if ep.outcome().is_none() => ep,
-            _ => return Err(GymError::ResetNeeded),
-        };
-        let tick = ep.step(self.env.as_mut(), a, None);
+        let (env, ep) = self.running()?;
+        let tick = ep.step(env, a, None);
         let reward = tick.step.reward.total();
-        Ok(gym_step(tick, reward, self.env.steps()))
+        Ok(gym_step(tick.step, reward, self.env.steps()))
+    }
+    fn continuous(&self) -> bool {
+        self.continuous
+    }
+    fn step_throttle(&mut self, [main, lateral]: [f32; 2]) -> Result<GymStep, GymError> {
+        if !self.continuous {
+            return Err(GymError::DiscreteAction);
+        }
+        if !(main.is_finite() && lateral.is_finite()) {
+            return Err(GymError::InvalidThrottle(main, lateral));
+        }
+        let (env, ep) = self.running()?;
+        let step = ep.step_throttle(env, Throttle { main, lateral });
+        let reward = step.reward.total();
+        Ok(gym_step(step, reward, self.env.steps()))
     }
     fn episode_seed(&self) -> u64 {
         self.episode.as_ref().map_or(0, |e| e.seed)

@@ -22,6 +22,10 @@ pub struct Snapshot {
     pub seeds: Seeds,
     /// The running episode's seed and the actions stepped in it (`None` before any reset).
     pub episode: Option<(u64, Vec<u32>)>,
+    /// A continuous environment's throttles stepped in the running episode, as the bits of
+    /// each `f32` so that a text format carries them exactly.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub throttles: Vec<[u32; 2]>,
 }
 
 pub struct Recorded<E: GymEnv> {
@@ -46,16 +50,24 @@ impl<E: GymEnv> GymEnv for Recorded<E> {
     /// Replays `s` on this environment, which must be freshly built with the arguments of
     /// the one `s` was taken from. An action the replay refuses means it was not.
     fn restore(&mut self, s: &Snapshot) -> Result<(), GymError> {
+        let foreign = |e: GymError| {
+            GymError::Config(format!(
+                "the saved state does not replay on this environment ({e}): it was taken \
+                 from one built with other arguments"
+            ))
+        };
         if let Some((seed, actions)) = &s.episode {
             self.inner.reset(Some(*seed))?;
             for &a in actions {
-                self.inner.step(i64::from(a)).map_err(|e| {
-                    GymError::Config(format!(
-                        "the saved state does not replay on this environment ({e}): it was \
-                         taken from one built with other arguments"
-                    ))
-                })?;
+                self.inner.step(i64::from(a)).map_err(foreign)?;
             }
+            for t in &s.throttles {
+                self.inner
+                    .step_throttle(t.map(f32::from_bits))
+                    .map_err(foreign)?;
+            }
+        } else if !s.throttles.is_empty() {
+            return Err(foreign(GymError::ResetNeeded));
         }
         self.state = s.clone();
         Ok(())
@@ -78,6 +90,7 @@ impl<E: GymEnv> GymEnv for Recorded<E> {
         self.state = Snapshot {
             seeds,
             episode: Some((seed, Vec::new())),
+            throttles: Vec::new(),
         };
         Ok(obs)
     }
@@ -87,6 +100,14 @@ impl<E: GymEnv> GymEnv for Recorded<E> {
             // The inner environment took it, so it is an index of the action space.
             actions.push(action as u32);
         }
+        Ok(s)
+    }
+    fn continuous(&self) -> bool {
+        self.inner.continuous()
+    }
+    fn step_throttle(&mut self, throttle: [f32; 2]) -> Result<GymStep, GymError> {
+        let s = self.inner.step_throttle(throttle)?;
+        self.state.throttles.push(throttle.map(f32::to_bits));
         Ok(s)
     }
     fn episode_seed(&self) -> u64 {
@@ -204,6 +225,7 @@ mod tests {
         let foreign = Snapshot {
             seeds: Seeds::default(),
             episode: Some((1, vec![5, 5, 5])),
+            throttles: Vec::new(),
         };
         let mut r = Recorded::new(Bare::new(SceneId::GymLander, &SceneOptions::default()).unwrap());
         let e = r.restore(&foreign).unwrap_err();

@@ -77,12 +77,20 @@ impl Batch {
     }
 }
 
+/// One environment's action, checked against its space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Action {
+    Index(usize),
+    /// A continuous environment's `[main, lateral]` throttle.
+    Throttle([f32; 2]),
+}
+
 /// A contiguous slice of the environments, owned by one thread at a time.
 struct Chunk {
     envs: Vec<Box<dyn GymEnv>>,
     /// The episode ended on the last step: reset on the next.
     done: Vec<bool>,
-    actions: Vec<usize>,
+    actions: Vec<Action>,
     out: Batch,
     mode: Autoreset,
 }
@@ -103,7 +111,10 @@ impl Chunk {
                 pilot = gym.pilot_action();
                 obs
             } else {
-                let s: GymStep = gym.step(self.actions[i] as i64)?;
+                let s: GymStep = match self.actions[i] {
+                    Action::Index(a) => gym.step(a as i64)?,
+                    Action::Throttle(t) => gym.step_throttle(t)?,
+                };
                 let ended = s.terminated || s.truncated;
                 self.out.reward[i] = s.reward;
                 self.out.terminated[i] = s.terminated;
@@ -207,6 +218,7 @@ pub struct VectorEnv {
     num_envs: usize,
     obs_dim: usize,
     n_actions: usize,
+    continuous: bool,
 }
 
 impl VectorEnv {
@@ -226,11 +238,11 @@ impl VectorEnv {
                 "a vector environment needs at least one".into(),
             ));
         };
-        let (obs_dim, n_actions) = (first.obs_dim(), first.n_actions());
-        if envs
-            .iter()
-            .any(|e| e.obs_dim() != obs_dim || e.n_actions() != n_actions)
-        {
+        let (obs_dim, n_actions, continuous) =
+            (first.obs_dim(), first.n_actions(), first.continuous());
+        if envs.iter().any(|e| {
+            e.obs_dim() != obs_dim || e.n_actions() != n_actions || e.continuous() != continuous
+        }) {
             return Err(GymError::Config(
                 "the environments of a vector environment must have the same spaces".into(),
             ));
@@ -249,7 +261,7 @@ impl VectorEnv {
             chunks.push(Arc::new(Mutex::new(Chunk {
                 envs,
                 done: vec![false; n],
-                actions: vec![0; n],
+                actions: vec![Action::Index(0); n],
                 out: Batch::sized(n, obs_dim, mode),
                 mode,
             })));
@@ -289,7 +301,13 @@ impl VectorEnv {
             num_envs,
             obs_dim,
             n_actions,
+            continuous,
         })
+    }
+
+    /// Whether the environments take throttles ([`VectorEnv::step_throttles`]).
+    pub fn continuous(&self) -> bool {
+        self.continuous
     }
 
     pub fn num_envs(&self) -> usize {
@@ -386,19 +404,51 @@ impl VectorEnv {
         Ok((obs, pilot))
     }
 
+    fn count(&self, n: usize) -> Result<(), GymError> {
+        if n == self.num_envs {
+            Ok(())
+        } else {
+            Err(GymError::Config(format!(
+                "{n} actions for {} environments",
+                self.num_envs
+            )))
+        }
+    }
+
     /// Steps (or autoresets) every environment; see the module contract.
     pub fn step(&mut self, actions: &[i64]) -> Result<Batch, GymError> {
-        if actions.len() != self.num_envs {
-            return Err(GymError::Config(format!(
-                "{} actions for {} environments",
-                actions.len(),
-                self.num_envs
-            )));
+        self.count(actions.len())?;
+        if self.continuous {
+            return Err(GymError::ContinuousAction);
         }
         let checked = actions
             .iter()
-            .map(|&a| action_index(a, self.n_actions))
+            .map(|&a| action_index(a, self.n_actions).map(Action::Index))
             .collect::<Result<Vec<_>, _>>()?;
+        self.run(&checked)
+    }
+
+    /// [`VectorEnv::step`] for continuous environments: one `[main, lateral]` throttle each,
+    /// every one checked finite before any environment moves.
+    pub fn step_throttles(&mut self, throttles: &[[f32; 2]]) -> Result<Batch, GymError> {
+        self.count(throttles.len())?;
+        if !self.continuous {
+            return Err(GymError::DiscreteAction);
+        }
+        let checked = throttles
+            .iter()
+            .map(|&[m, l]| {
+                if m.is_finite() && l.is_finite() {
+                    Ok(Action::Throttle([m, l]))
+                } else {
+                    Err(GymError::InvalidThrottle(m, l))
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        self.run(&checked)
+    }
+
+    fn run(&mut self, checked: &[Action]) -> Result<Batch, GymError> {
         let mut at = 0;
         for c in &self.chunks {
             let mut c = lock(c);

@@ -1,6 +1,6 @@
 //! One way to build a scene: an [`EnvConfig`] names the scene, the preset and whatever
-//! differs from the scene's defaults (the episode time limit, the lander's task, wind and
-//! landing rules), and [`EnvConfig::build`] checks it and builds it. The CLI, the
+//! differs from the scene's defaults (the episode time limit, the lander's task, wind, gravity
+//! and landing rules), and [`EnvConfig::build`] checks it and builds it. The CLI, the
 //! experiments, gym, the study, the game and Python build their scenes through it.
 //!
 //! Contract: `build` either returns a scene every setting of which was applied, or an
@@ -25,6 +25,8 @@ pub struct EnvConfig {
     pub max_steps: Option<u32>,
     /// Gymnasium's wind and turbulence (its task only).
     pub wind: Option<Wind>,
+    /// Gymnasium's `gravity`, m/s^2 (the lander only; either task).
+    pub gravity: Option<f32>,
     /// The lander's human-play rules (a study's `forgiving_legs` and `landing`).
     pub forgiving_legs: Option<bool>,
     pub landing: Option<LandingRule>,
@@ -50,6 +52,7 @@ impl EnvConfig {
             task: LanderTask::Paper,
             max_steps: None,
             wind: None,
+            gravity: None,
             forgiving_legs: None,
             landing: None,
         }
@@ -89,6 +92,9 @@ impl EnvConfig {
                 if let Some(m) = self.max_steps {
                     cfg.max_steps = m;
                 }
+                if let Some(g) = self.gravity {
+                    cfg.gravity = g;
+                }
                 if let Some(f) = self.forgiving_legs {
                     cfg.forgiving_legs = f;
                 }
@@ -102,6 +108,7 @@ impl EnvConfig {
                 for (set, name) in [
                     (self.task != LanderTask::Paper, "task"),
                     (self.wind.is_some(), "wind"),
+                    (self.gravity.is_some(), "gravity"),
                     (self.forgiving_legs.is_some(), "forgiving_legs"),
                     (self.landing.is_some(), "landing"),
                 ] {

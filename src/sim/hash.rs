@@ -65,10 +65,21 @@ pub fn hash_episode(
     max_steps: usize,
     mut next: impl FnMut() -> usize,
 ) {
+    hash_episode_with(h, env, seed, max_steps, |env| env.step(next()));
+}
+
+/// [`hash_episode`] with the caller stepping the scene (a continuous lander's throttles).
+pub fn hash_episode_with(
+    h: &mut TrajectoryHash,
+    env: &mut dyn super::Env,
+    seed: u64,
+    max_steps: usize,
+    mut step: impl FnMut(&mut dyn super::Env) -> super::Step,
+) {
     h.f32s(&env.reset(seed));
     h.f32s(&env.goal());
     for _ in 0..max_steps {
-        let step = env.step(next());
+        let step = step(env);
         h.step(&step);
         if step.outcome.is_some() {
             break;

@@ -24,7 +24,7 @@ pub mod rng;
 
 pub use action::{ActionDim, ActionSpace};
 pub use env_config::{EnvConfig, EnvConfigError};
-pub use lander::{Lander, LanderConfig, LanderTask, LanderView, LandingRule, Wind};
+pub use lander::{Lander, LanderConfig, LanderTask, LanderView, LandingRule, Throttle, Wind};
 pub use preset::Preset;
 pub use quadrotor::{Quadrotor, QuadrotorConfig, QuadrotorView};
 
@@ -223,6 +223,17 @@ pub trait Env {
     /// Advance one tick. `action` must be below `action_space().len()`; an out-of-range
     /// action is treated as the no-op (the driver rejects it before it gets here).
     fn step(&mut self, action: usize) -> Step;
+    /// Whether the scene takes Gymnasium's continuous engine command ([`Env::step_throttle`]):
+    /// the lander does, the quadrotor does not.
+    fn steps_throttle(&self) -> bool {
+        false
+    }
+    /// Advance one tick on a continuous engine command (see [`Throttle`]). A scene that
+    /// [does not take one](Env::steps_throttle) runs its no-op; the Gymnasium layer refuses
+    /// such a scene before it gets here.
+    fn step_throttle(&mut self, _: Throttle) -> Step {
+        self.step(self.noop_action())
+    }
     /// The current observation, as the last `reset`/`step` returned it.
     fn observe(&self) -> Vec<f32>;
     /// The private information pilots may use: lander `[pad centre x, normalised]`; quadrotor

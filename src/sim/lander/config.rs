@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::sim::Preset;
 
+/// Gymnasium's default gravity, m/s^2.
+pub const GRAVITY: f32 = -10.0;
+
 /// Which task runs on the shared physics.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -70,6 +73,8 @@ pub struct LanderConfig {
     /// The paper's task only: when a landing succeeds.
     pub landing: LandingRule,
     pub wind: Option<Wind>,
+    /// Gymnasium's `gravity` (m/s^2), in (-12, 0) as Gymnasium allows.
+    pub gravity: f32,
     /// Engine dispersion on (Gymnasium) or off (for trajectory comparisons).
     pub dispersion: bool,
     pub max_steps: u32,
@@ -87,6 +92,7 @@ impl Default for LanderConfig {
             forgiving_legs: false,
             landing: LandingRule::Paper,
             wind: None,
+            gravity: GRAVITY,
             dispersion: true,
             max_steps: super::MAX_STEPS,
             solver_iterations: 1,
@@ -109,6 +115,10 @@ impl LanderConfig {
         within("solver_iterations", self.solver_iterations, 64)?;
         within("pgs_iterations", self.pgs_iterations, 256)?;
         within("max_steps", self.max_steps, 1_000_000)?;
+        // Gymnasium's own range: the lander must fall, and its engines must hold it up.
+        if !(self.gravity > -12.0 && self.gravity < 0.0) {
+            return Err(OutOfRange::new("gravity", "in (-12, 0)", self.gravity));
+        }
         if let Some(w) = self.wind {
             for (name, v) in [("wind.power", w.power), ("wind.turbulence", w.turbulence)] {
                 if !v.is_finite() || v.abs() > 1000.0 {

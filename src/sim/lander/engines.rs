@@ -28,16 +28,57 @@ impl Push {
     }
 }
 
-impl Lander {
-    pub(super) fn engines(&mut self, action: usize) -> Push {
-        let space = self.action_space();
-        let comp = if action < space.len() {
-            space.components(action)
+/// An engine command as Gymnasium's continuous lander takes it: main and lateral throttle,
+/// each clipped to [-1, 1]. The main engine fires above 0, at half to full power as the
+/// throttle goes from 0 to 1; a side engine fires beyond +-0.5, at half to full power as
+/// the throttle's size goes from 0.5 to 1. A discrete action is a corner of that square
+/// (main 0 or 1, lateral -1, 0 or 1), which fires its engines at full power, so the
+/// discrete lander is the continuous one at its corners, bit for bit.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Throttle {
+    pub main: f32,
+    pub lateral: f32,
+}
+
+impl Throttle {
+    /// The corner a discrete action stands for.
+    pub fn of_components(components: &[u8]) -> Throttle {
+        Throttle {
+            main: f32::from(components[1]),
+            lateral: f32::from(components[0]) - 1.0,
+        }
+    }
+
+    /// The share of its power each engine fires at (0 when off), and the side engine's
+    /// direction (-1 left, +1 right).
+    fn shares(self) -> (f32, i8, f32) {
+        let main = self.main.clamp(-1.0, 1.0);
+        let lateral = self.lateral.clamp(-1.0, 1.0);
+        let main_share = if main > 0.0 { (main + 1.0) * 0.5 } else { 0.0 };
+        let (dir, side_share) = if lateral.abs() > 0.5 {
+            (if lateral > 0.0 { 1 } else { -1 }, lateral.abs())
         } else {
-            space.components(self.noop_action())
+            (0, 0.0)
         };
-        let side_dir: i8 = comp[0] as i8 - 1;
-        let main_on = comp[1] == 1;
+        (main_share, dir, side_share)
+    }
+}
+
+impl Lander {
+    /// The corner of a discrete action (the no-op for an index outside the space).
+    pub(super) fn throttle_of(&self, action: usize) -> Throttle {
+        let space = self.action_space();
+        let a = if action < space.len() {
+            action
+        } else {
+            self.noop_action()
+        };
+        Throttle::of_components(space.components(a))
+    }
+
+    pub(super) fn engines(&mut self, throttle: Throttle) -> Push {
+        let (main_share, side_dir, side_share) = throttle.shares();
+        let main_on = main_share > 0.0;
 
         let legs_touching = self.obs[6] > 0.5 || self.obs[7] > 0.5;
         // Everything pushing the lander this tick, collected first and applied to whichever
@@ -76,7 +117,7 @@ impl Lander {
         let (main_power, side_power) = self.cfg.preset.engine_powers();
         let mut m_power = 0.0;
         if main_on {
-            m_power = main_power;
+            m_power = main_power * main_share;
             let k = 4.0 / SCALE + 2.0 * d0;
             let ox = tip[0] * k + side[0] * d1;
             let oy = -tip[1] * k - side[1] * d1;
@@ -89,7 +130,7 @@ impl Lander {
         }
         let mut s_power = 0.0;
         if side_dir != 0 {
-            s_power = side_power;
+            s_power = side_power * side_share;
             let k = 3.0 * d1 + side_dir as f32 * SIDE_ENGINE_AWAY / SCALE;
             let ox = tip[0] * d0 + side[0] * k;
             let oy = -tip[1] * d0 - side[1] * k;

@@ -30,6 +30,7 @@ mod physics;
 mod task;
 
 pub use config::{LanderConfig, LanderTask, LandingRule, ResetOptions, Wind};
+pub use engines::Throttle;
 
 use physics::{FreeFlight, Physics, build_physics, flat_terrain, pose_of};
 
@@ -179,7 +180,8 @@ pub struct LanderView {
     pub hull: Pose2,
     pub legs: [Pose2; 2],
     pub leg_contact: [bool; 2],
-    /// Engines fired on the last tick: main power (0 or 1) and side direction (-1, 0, +1).
+    /// Engines fired on the last tick: main power (0 when off; the preset's power times the
+    /// throttle's share) and side direction (-1, 0, +1).
     pub main_power: f32,
     pub side_dir: i8,
     pub outcome: Option<Outcome>,
@@ -317,8 +319,7 @@ impl Lander {
         // Gymnasium applies the push as a force for the first tick, which is a no-op step
         // whose observation reset returns; that tick does not count toward the time limit.
         self.phys.world.bodies[self.phys.hull].add_force(Vector::new(push[0], push[1]), true);
-        let noop = self.noop_action();
-        self.tick(noop);
+        self.tick(Throttle::default());
         self.steps = 0;
         self.outcome = None;
         self.obs.to_vec()
@@ -367,8 +368,8 @@ impl Lander {
 
     /// One physics tick with the given action: the engines' pushes, the physics, then the
     /// task's observation, reward and outcome.
-    fn tick(&mut self, action: usize) -> Reward {
-        let push = self.engines(action);
+    fn tick(&mut self, throttle: Throttle) -> Reward {
+        let push = self.engines(throttle);
         let contacts = self.advance(&push);
         self.steps += 1;
         self.score(contacts, &push)
@@ -388,6 +389,15 @@ impl Env for Lander {
     }
 
     fn step(&mut self, action: usize) -> Step {
+        let throttle = self.throttle_of(action);
+        self.step_throttle(throttle)
+    }
+
+    fn steps_throttle(&self) -> bool {
+        true
+    }
+
+    fn step_throttle(&mut self, throttle: Throttle) -> Step {
         if let Some(outcome) = self.outcome {
             return Step {
                 obs: self.obs.to_vec(),
@@ -395,7 +405,7 @@ impl Env for Lander {
                 outcome: Some(outcome),
             };
         }
-        let reward = self.tick(action);
+        let reward = self.tick(throttle);
         Step {
             obs: self.obs.to_vec(),
             reward,

@@ -103,7 +103,7 @@ const LEG_GROUP: Group = Group::GROUP_3;
 
 pub(super) fn build_physics(terrain: &[[f32; 2]], cfg: &LanderConfig) -> Physics {
     let mut world = PhysicsWorld::new();
-    world.gravity = Vector::new(0.0, -10.0);
+    world.gravity = Vector::new(0.0, cfg.gravity);
     let ip = &mut world.integration_parameters;
     ip.dt = 1.0 / FPS as f32;
     ip.num_solver_iterations = cfg.solver_iterations.max(1) as usize;
@@ -314,6 +314,8 @@ pub(super) struct FreeFlight {
     pub(super) com_in_hull: Vector,
     pub(super) hull_com_in_hull: Vector,
     pub(super) legs_in_hull: [(Vector, f32); 2],
+    /// The world's gravity (m/s^2, downward negative).
+    pub(super) gravity: f32,
 }
 
 impl FreeFlight {
@@ -360,6 +362,7 @@ impl FreeFlight {
             com_in_hull: rotate(com - origin, -angle),
             hull_com_in_hull: hull.local_center_of_mass(),
             legs_in_hull,
+            gravity: w.gravity.y,
         }
     }
 
@@ -380,7 +383,7 @@ impl FreeFlight {
         }
         // Wind acts at the hull's centre of mass, turbulence as a torque.
         let r = rotate(self.hull_com_in_hull - self.com_in_hull, self.angle);
-        self.vel += (force / self.mass + Vector::new(0.0, -10.0)) * dt;
+        self.vel += (force / self.mass + Vector::new(0.0, self.gravity)) * dt;
         self.omega += (r.perp_dot(force) + torque) / self.inertia * dt;
         self.com += self.vel * dt;
         self.angle += self.omega * dt;

@@ -1,0 +1,201 @@
+"""Gymnasium's options on the core: the continuous lander (``continuous=True``), ``gravity``,
+and ``reset(options=...)`` (the assisted environments' pilot and decoder)."""
+
+import copy
+import pickle
+import struct
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.envs.box2d.lunar_lander import heuristic
+from gymnasium.error import InvalidAction
+from gymnasium.utils.env_checker import check_env
+
+import shared_autonomy
+from shared_autonomy import _core
+from test_envs import Fnv1a
+
+CONTINUOUS_IDS = ["shared_autonomy/LunarLander-v0", "shared_autonomy/LunarLanderPaper-v0"]
+
+
+def test_the_continuous_golden_hash_comes_out_through_gymnasiums_api():
+    """What `golden::continuous_landers` hashes (the paper's task, then Gymnasium's under
+    gravity -6.5, one throttle stream), played through `gymnasium.make`."""
+    h = Fnv1a()
+    throttles = iter(_core.golden_throttles(6 * 1000))
+    for env_id, kwargs, seed in [
+        ("shared_autonomy/LunarLanderPaper-v0", {}, 21),
+        ("shared_autonomy/LunarLander-v0", {"gravity": -6.5}, 31),
+    ]:
+        env = gym.make(env_id, continuous=True, **kwargs)
+        for ep in range(3):
+            obs, info = env.reset(seed=seed + ep)
+            h.f32s(obs)
+            h.f32s(info["goal"])
+            steps = 0
+            while True:
+                obs, _, term, trunc, info = env.step(np.array(next(throttles), np.float32))
+                steps += 1
+                h.f32s(obs)
+                h.f32s([info["reward_general"], info["reward_feedback"],
+                        info["reward_goal_shaping"]])
+                if term or trunc:
+                    h.bytes(info["outcome"].encode())
+                    break
+            h.bytes(struct.pack("<I", steps))
+    assert h.h == _core.GOLDEN["CONTINUOUS_LANDERS"]
+
+
+@pytest.mark.parametrize("env_id", CONTINUOUS_IDS)
+def test_check_env_passes_for_the_continuous_landers(env_id):
+    env = gym.make(env_id, continuous=True, gravity=-8.0)
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert env.unwrapped.continuous
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("gravity", [-10.0, -7.0])
+def test_gymnasiums_heuristic_flies_our_continuous_lander_as_it_flies_gymnasiums(gravity):
+    """Gymnasium's own controller, which reads ``env.continuous`` and answers with throttles,
+    on its LunarLander-v3 and on ours, over the same 30 seeds (seeds 5000 on: the settings
+    were looked at on others)."""
+
+    def returns(env_id):
+        env = gym.make(env_id, continuous=True, gravity=gravity)
+        out = []
+        for seed in range(5000, 5030):
+            obs, _ = env.reset(seed=seed)
+            total = 0.0
+            while True:
+                obs, r, term, trunc, _ = env.step(heuristic(env.unwrapped, obs))
+                total += r
+                if term or trunc:
+                    break
+            out.append(total)
+        return np.array(out)
+
+    ours, theirs = returns("shared_autonomy/LunarLander-v0"), returns("LunarLander-v3")
+    assert (ours > 200).mean() >= 0.9 and (theirs > 200).mean() >= 0.9, (ours, theirs)
+    assert abs(ours.mean() - theirs.mean()) < 10.0, (ours.mean(), theirs.mean())
+
+
+def test_a_bad_throttle_is_invalid_action_and_changes_nothing():
+    env = gym.make("shared_autonomy/LunarLander-v0", continuous=True).unwrapped
+    env.reset(seed=2)
+    *_, info = env.step(np.array([0.9, 0.0], np.float32))
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [1.0], [[1.0, 0.0]], "up", 2):
+        with pytest.raises(InvalidAction):
+            env.step(bad)
+    *_, after = env.step([0.9, 0.0])
+    assert after["steps"] == info["steps"] + 1
+    discrete = gym.make("shared_autonomy/LunarLander-v0").unwrapped
+    discrete.reset(seed=2)
+    with pytest.raises(InvalidAction):
+        discrete.step(np.array([0.5, 0.5], np.float32))
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("shared_autonomy/Quadrotor-v0", {"continuous": True}),
+    ("shared_autonomy/AssistedLunarLander-v0", {"continuous": True}),
+    ("shared_autonomy/Quadrotor-v0", {"gravity": -5.0}),
+    ("shared_autonomy/LunarLander-v0", {"gravity": 0.0}),
+    ("shared_autonomy/LunarLander-v0", {"gravity": -12.5}),
+    ("shared_autonomy/LunarLander-v0", {"continous": True}),
+])
+def test_an_option_the_scene_has_not_got_is_refused_with_a_message(env_id, kwargs):
+    with pytest.raises(ValueError) as e:
+        gym.make(env_id, **kwargs)
+    assert str(e.value)
+
+
+def play(env, throttles):
+    out = []
+    for t in throttles:
+        obs, r, term, trunc, info = env.step(t)
+        out.append((obs.tobytes(), float(r), term, trunc))
+        if term or trunc:
+            env.reset()
+    return out
+
+
+def test_a_continuous_env_pickles_mid_episode_and_continues_bit_for_bit():
+    rng = np.random.default_rng(7)
+    env = gym.make("shared_autonomy/LunarLander-v0", continuous=True, gravity=-9.0).unwrapped
+    env.reset(seed=12)
+    play(env, rng.uniform(-1, 1, (40, 2)).astype(np.float32))
+    rest = rng.uniform(-1, 1, (900, 2)).astype(np.float32)
+    for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        assert play(clone, rest) == play(copy.deepcopy(env), rest)
+    assert play(pickle.loads(pickle.dumps(env)), rest) == play(env, rest)
+
+
+def test_the_continuous_vector_env_matches_single_envs():
+    n, steps = 3, 400
+    rng = np.random.default_rng(3)
+    throttles = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
+    vec = gym.make_vec("shared_autonomy/LunarLander-v0", n, vectorization_mode="vector_entry_point",
+                       continuous=True)
+    assert vec.action_space == gym.spaces.Box(-1.0, 1.0, (n, 2), np.float32)
+    sync = gym.vector.SyncVectorEnv(
+        [lambda: gym.make("shared_autonomy/LunarLander-v0", continuous=True)] * n)
+    for v in (vec, sync):
+        v.reset(seed=100)
+    for t in range(steps):
+        a = vec.step(throttles[t])
+        b = sync.step(throttles[t])
+        for x, y in zip(a[:4], b[:4]):
+            np.testing.assert_array_equal(x, y)
+    with pytest.raises(InvalidAction):
+        vec.step(throttles[0][:2])
+    sync.close()
+
+
+def test_a_reset_option_switches_the_pilot_from_that_episode_and_keeps_the_seed_stream():
+    env = gym.make("shared_autonomy/AssistedLunarLander-v0").unwrapped
+    twin = gym.make("shared_autonomy/AssistedLunarLander-v0", pilot="none").unwrapped
+    env.reset(seed=4)
+    twin.reset(seed=4)
+    # The no-op pilot asks for the no-op (1) everywhere; the laggy one does not.
+    _, info = env.reset(options={"pilot": "none"})
+    _, twin_info = twin.reset()
+    assert info["seed"] == twin_info["seed"]
+    for _ in range(30):
+        *_, info = env.step(3)
+        *_, twin_info = twin.step(3)
+        assert info["pilot_action"] == twin_info["pilot_action"] == 1
+    # A copy is built with the pilot switched to.
+    assert play(pickle.loads(pickle.dumps(env)), [3] * 200) == play(twin, [3] * 200)
+
+
+def test_a_reset_option_that_would_change_the_observation_is_refused_and_changes_nothing():
+    env = gym.make("shared_autonomy/AssistedLunarLander-v0", decoder="lstm").unwrapped
+    obs, _ = env.reset(seed=1, options={"decoder": "bayes", "pilot": "sensor"})
+    assert obs.shape == env.observation_space.shape
+    env.step(1)
+    state = pickle.dumps(env)
+    for bad in ({"decoder": "raw"}, {"pilot": "nobody"}, {"pilto": "noisy"}):
+        with pytest.raises(ValueError):
+            env.reset(options=bad)
+    assert play(env, [1] * 100) == play(pickle.loads(state), [1] * 100)
+    bare = gym.make("shared_autonomy/LunarLander-v0").unwrapped
+    with pytest.raises(ValueError, match="bare scene"):
+        bare.reset(seed=0, options={"pilot": "laggy"})
+    bare.reset(seed=0, options={})
+
+
+def test_the_vector_env_takes_the_same_reset_options():
+    vec = gym.make_vec("shared_autonomy/AssistedLunarLander-v0", 3,
+                       vectorization_mode="vector_entry_point")
+    vec.reset(seed=9, options={"pilot": "none"})
+    for _ in range(20):
+        *_, infos = vec.step(np.full(3, 4))
+        assert (infos["pilot_action"] == 1).all()
+    with pytest.raises(ValueError):
+        vec.reset(options={"decoder": "lstm"})
+    *_, infos = vec.step(np.full(3, 4))
+    assert (infos["pilot_action"] == 1).all()
+    copied = pickle.loads(pickle.dumps(vec))
+    copied.reset(seed=1)
+    *_, infos = copied.step(np.full(3, 4))
+    assert (infos["pilot_action"] == 1).all()
