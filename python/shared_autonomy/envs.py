@@ -100,7 +100,9 @@ class SharedAutonomyEnv(gymnasium.Env):
                  render_mode=None, render_size=(600, 400), **options):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        self._core = _core.Env(_scene_name(scene, preset), pilot, decoder, float(beta),
+        # The core's name of the scene, which control sharing takes (`shared_action`).
+        self.scene_name = _scene_name(scene, preset)
+        self._core = _core.Env(self.scene_name, pilot, decoder, float(beta),
                                json.dumps(options))
         low, high = self._core.obs_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import _fps, _scene_name, reset_options
+from .envs import _fps, _quiet_headless_vulkan, _scene_name, reset_options
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
@@ -21,17 +21,23 @@ class SharedAutonomyVectorEnv(VectorEnv):
     stream); an environment whose episode ended is reset by the next ``step`` (its action
     ignored, reward 0, neither flag set; ``infos["reset"]`` marks it). ``threads`` worker
     threads share the environments (results are identical for any count). It pickles and
-    deep-copies as the single environment does."""
+    deep-copies as the single environment does. With ``render_mode="rgb_array"``,
+    ``render()`` draws every scene. ``continuous=True`` takes ``(num_envs, 2)`` throttles;
+    ``reset(options={"pilot": ..., "decoder": ...})`` switches every assisted scene's."""
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(self, num_envs, scene="lander", preset="paper", pilot=None, decoder="raw",
-                 beta=3.0, threads=2, render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP,
-                 **options):
-        if render_mode is not None:
-            raise ValueError("the vector environment does not render")
+                 beta=3.0, threads=2, render_mode=None, render_size=(600, 400),
+                 autoreset_mode=AutoresetMode.NEXT_STEP, **options):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = tuple(render_size)
         mode = AutoresetMode(autoreset_mode)
-        self._core = _core.VectorEnv(int(num_envs), int(threads), _scene_name(scene, preset),
+        # The core's name of the scene, which control sharing takes (`shared_action`).
+        self.scene_name = _scene_name(scene, preset)
+        self._core = _core.VectorEnv(int(num_envs), int(threads), self.scene_name,
                                      pilot, decoder, float(beta), json.dumps(options), mode.value)
         self.num_envs = self._core.num_envs
         low, high = self._core.obs_bounds()
@@ -65,6 +71,14 @@ class SharedAutonomyVectorEnv(VectorEnv):
         out = self._core.reset(seed, **switch)
         self._seeded = True
         return out
+
+    def render(self):
+        """One ``[height, width, 3]`` frame per scene, in order (Gymnasium's vector
+        ``render``), or ``None`` without ``render_mode="rgb_array"``."""
+        if self.render_mode != "rgb_array":
+            return None
+        _quiet_headless_vulkan()
+        return tuple(self._core.render_rgb(*self.render_size))
 
     def step(self, actions):
         if self.continuous:

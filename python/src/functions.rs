@@ -10,8 +10,8 @@ use shared_autonomy::agent::sharing::{
     SharingRule, authors_cascade as cascade, shared_action as eq3,
 };
 use shared_autonomy::agent::weights;
-use shared_autonomy::golden;
 use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
+use shared_autonomy::golden;
 use shared_autonomy::gym::{SceneId, SceneOptions};
 use shared_autonomy::pilots::PilotKind;
 use shared_autonomy::sim::rng::SimRng;

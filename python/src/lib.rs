@@ -118,7 +118,10 @@ impl Args {
                 from.obs_dim()
             )));
         }
-        let seeds = from.snapshot().expect("the package's environments record").seeds;
+        let seeds = from
+            .snapshot()
+            .expect("the package's environments record")
+            .seeds;
         env.restore(&Snapshot {
             seeds,
             ..Snapshot::default()
@@ -347,34 +350,43 @@ impl Env {
         width: u32,
         height: u32,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
-            return Err(value_err(
-                "the frame must be within 1..=4096 pixels each way",
-            ));
-        }
         let mut st = lock(&self.0);
-        if st
-            .offscreen
-            .as_ref()
-            .is_none_or(|o| o.size() != (width, height))
-        {
-            st.offscreen = Some(
-                Offscreen::new(width, height)
-                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
-            );
-        }
-        let frame = draw(&st.inner.view(), None, width, height);
-        let gpu = st.offscreen.as_mut().expect("made above");
-        let rgba = gpu
-            .draw(&frame)
-            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        let rgb: Vec<u8> = rgba
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
-        let flat = PyArray1::from_vec(py, rgb);
-        flat.reshape([height as usize, width as usize, 3])
+        let st = &mut *st;
+        let mut rgb = Vec::new();
+        rgb_frame(&mut st.offscreen, &st.inner.view(), width, height, &mut rgb)?;
+        PyArray1::from_vec(py, rgb).reshape([height as usize, width as usize, 3])
     }
+}
+
+/// Draws a scene's view with the native offscreen renderer (made, or remade at another
+/// size, on first use) and appends its RGB bytes, row by row, to `out`.
+fn rgb_frame(
+    offscreen: &mut Option<Offscreen>,
+    view: &shared_autonomy::sim::SceneView,
+    width: u32,
+    height: u32,
+    out: &mut Vec<u8>,
+) -> PyResult<()> {
+    if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
+        return Err(value_err(
+            "the frame must be within 1..=4096 pixels each way",
+        ));
+    }
+    if offscreen
+        .as_ref()
+        .is_none_or(|o| o.size() != (width, height))
+    {
+        *offscreen = Some(
+            Offscreen::new(width, height).map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
+        );
+    }
+    let frame = draw(view, None, width, height);
+    let gpu = offscreen.as_mut().expect("made above");
+    let rgba = gpu
+        .draw(&frame)
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    out.extend(rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+    Ok(())
 }
 
 /// `pickle`'s way back to an `Env` (see `Env.__reduce__`).

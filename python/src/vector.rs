@@ -2,7 +2,8 @@
 //! for Python, with Gymnasium's info masks, both autoreset modes and pickling.
 
 use numpy::{
-    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+    PyArray1, PyArray2, PyArray4, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -10,7 +11,9 @@ use std::sync::Mutex;
 
 use shared_autonomy::gym::vector::{Autoreset, VectorEnv as RustVector, VectorSnapshot};
 
-use super::{Args, ArgsTuple, bad_state, bounds, gym_err, lock, value_err};
+use shared_autonomy::render::offscreen::Offscreen;
+
+use super::{Args, ArgsTuple, bad_state, bounds, gym_err, lock, rgb_frame, value_err};
 
 /// What `VectorEnv.__reduce__` hands `_restore_vector`: the count, the threads asked for,
 /// the autoreset mode, the arguments and the state.
@@ -31,6 +34,8 @@ fn autoreset(mode: &str) -> PyResult<Autoreset> {
 #[pyclass(module = "shared_autonomy._core")]
 pub(crate) struct VectorEnv {
     inner: Mutex<RustVector>,
+    /// The renderer, made on the first `render_rgb`.
+    offscreen: Mutex<Option<Offscreen>>,
     args: Args,
     asked_threads: usize,
     mode: String,
@@ -48,56 +53,81 @@ fn masked<'py>(
 }
 
 /// A step's infos in Gymnasium's vector layout: one array per key, with its `_key` mask
-/// (`outcome` an object array, `None` where the episode goes on; `pilot_action` -1 where
-/// there is none).
+/// (`outcome` an object array, set where an episode ended; `pilot_action` where there is a
+/// pilot). Under same-step autoreset an ended environment's infos are its new episode's (its
+/// `pilot_action`), and the ended step's are in `final_info`, beside `final_obs`, as
+/// Gymnasium's `SyncVectorEnv` has them.
 fn batch_info<'py>(
     py: Python<'py>,
     b: &shared_autonomy::gym::vector::Batch,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = b.reward.len();
-    let outcome: Vec<Py<PyAny>> = b
-        .outcome
-        .iter()
-        .map(|o| match o {
-            Some(o) => PyString::new(py, o.name()).into_any().unbind(),
-            None => py.None(),
-        })
+    let same_step = !b.final_obs.is_empty();
+    let ended: Vec<bool> = (0..n)
+        .map(|i| same_step && (b.terminated[i] || b.truncated[i]))
         .collect();
-    let ended = b.outcome.iter().map(Option::is_some).collect();
-    masked(&d, "outcome", PyArray1::from_vec(py, outcome), ended)?;
-    for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
-        .iter()
-        .enumerate()
-    {
-        let col: Vec<f32> = b.parts.iter().map(|p| p[i]).collect();
-        masked(&d, name, PyArray1::from_vec(py, col), vec![true; n])?;
-    }
-    let asked = b.pilot_action.iter().map(|&a| a >= 0).collect();
-    masked(
-        &d,
-        "pilot_action",
-        PyArray1::from_slice(py, &b.pilot_action),
-        asked,
-    )?;
+    let stepped: Vec<bool> = ended.iter().map(|e| !e).collect();
+    step_info(&d, b, &stepped, &b.pilot_action)?;
     masked(
         &d,
         "reset",
         PyArray1::from_slice(py, &b.reset),
         vec![true; n],
     )?;
-    if !b.final_obs.is_empty() {
-        // Same-step autoreset: the ended episodes' last observations, rows of the batch.
-        let ended = b
-            .terminated
-            .iter()
-            .zip(&b.truncated)
-            .map(|(t, u)| *t || *u)
-            .collect();
+    if same_step {
+        let last = PyDict::new(py);
+        step_info(&last, b, &ended, &b.final_pilot_action)?;
+        masked(&d, "final_info", last, ended.clone())?;
         let rows = PyArray1::from_slice(py, &b.final_obs).reshape([n, b.final_obs.len() / n])?;
         masked(&d, "final_obs", rows, ended)?;
     }
     Ok(d)
+}
+
+/// The keys of a step's own infos, for the environments in `rows`.
+fn step_info(
+    d: &Bound<'_, PyDict>,
+    b: &shared_autonomy::gym::vector::Batch,
+    rows: &[bool],
+    pilot_action: &[i64],
+) -> PyResult<()> {
+    let py = d.py();
+    let outcome: Vec<Py<PyAny>> = b
+        .outcome
+        .iter()
+        .zip(rows)
+        .map(|(o, &row)| match o {
+            Some(o) if row => PyString::new(py, o.name()).into_any().unbind(),
+            _ => py.None(),
+        })
+        .collect();
+    let has = b
+        .outcome
+        .iter()
+        .zip(rows)
+        .map(|(o, &r)| r && o.is_some())
+        .collect();
+    masked(d, "outcome", PyArray1::from_vec(py, outcome), has)?;
+    for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
+        .iter()
+        .enumerate()
+    {
+        let col: Vec<f32> = b
+            .parts
+            .iter()
+            .zip(rows)
+            .map(|(p, &r)| if r { p[i] } else { 0.0 })
+            .collect();
+        masked(d, name, PyArray1::from_vec(py, col), rows.to_vec())?;
+    }
+    let asked = pilot_action.iter().map(|&a| a >= 0).collect();
+    masked(
+        d,
+        "pilot_action",
+        PyArray1::from_slice(py, pilot_action),
+        asked,
+    )
 }
 
 #[pymethods]
@@ -125,6 +155,7 @@ impl VectorEnv {
             .collect::<PyResult<Vec<_>>>()?;
         Ok(VectorEnv {
             inner: Mutex::new(RustVector::with_autoreset(envs, threads, mode).map_err(gym_err)?),
+            offscreen: Mutex::new(None),
             args,
             asked_threads: threads,
             mode: autoreset_mode.to_string(),
@@ -171,6 +202,28 @@ impl VectorEnv {
     #[getter]
     fn continuous(&self) -> bool {
         lock(&self.inner).continuous()
+    }
+
+    /// Every scene drawn as `single_env.render_rgb` draws it: `[num_envs, height, width, 3]`
+    /// uint8, one frame per scene in order.
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+    ) -> PyResult<Bound<'py, PyArray4<u8>>> {
+        let v = lock(&self.inner);
+        let mut offscreen = lock(&self.offscreen);
+        let mut rgb = Vec::new();
+        let mut first = Ok(());
+        v.for_each(|_, e| {
+            if first.is_ok() {
+                first = rgb_frame(&mut offscreen, &e.view(), width, height, &mut rgb);
+            }
+        });
+        first?;
+        let n = v.num_envs();
+        PyArray1::from_vec(py, rgb).reshape([n, height as usize, width as usize, 3])
     }
 
     fn obs_bounds<'py>(
@@ -275,7 +328,9 @@ impl VectorEnv {
         let flat = throttles.as_array();
         let throttles: Vec<[f32; 2]> = flat.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         let v = &mut *inner;
-        let b = py.detach(|| v.step_throttles(&throttles)).map_err(gym_err)?;
+        let b = py
+            .detach(|| v.step_throttles(&throttles))
+            .map_err(gym_err)?;
         batch_out(py, b, v.obs_dim())
     }
 }

@@ -170,6 +170,16 @@ def test_same_step_autoreset_matches_gymnasiums_sync_vector_env(env_id):
         np.testing.assert_array_equal(i1["_final_obs"], done)
         for k in np.flatnonzero(done):
             np.testing.assert_array_equal(i1["final_obs"][k], i2["final_obs"][k])
+            # The ended step's infos in final_info, the new episode's at the top.
+            for key in ("outcome", "reward_feedback", "pilot_action"):
+                mine, gyms = i1["final_info"], i2["final_info"]
+                absent = np.zeros(n, bool)
+                assert mine.get(f"_{key}", absent)[k] == gyms.get(f"_{key}", absent)[k], key
+                if gyms.get(f"_{key}", absent)[k]:
+                    assert mine[key][k] == gyms[key][k], key
+            assert i1["_pilot_action"][k] == i2.get("_pilot_action", absent)[k]
+            if "pilot_action" in i2:
+                assert i1["pilot_action"][k] == i2["pilot_action"][k]
             ended += 1
     assert ended > 0
     theirs.close()

@@ -2,6 +2,7 @@
 and ``reset(options=...)`` (the assisted environments' pilot and decoder)."""
 
 import copy
+import os
 import pickle
 import struct
 
@@ -199,3 +200,33 @@ def test_the_vector_env_takes_the_same_reset_options():
     copied.reset(seed=1)
     *_, infos = copied.step(np.full(3, 4))
     assert (infos["pilot_action"] == 1).all()
+
+
+def test_the_vector_env_renders_one_frame_per_scene_as_the_single_env_draws_it():
+    n = 3
+    vec = gym.make_vec("shared_autonomy/LunarLanderPaper-v0", n,
+                       vectorization_mode="vector_entry_point", render_mode="rgb_array",
+                       render_size=(120, 80))
+    assert gym.make_vec("shared_autonomy/LunarLanderPaper-v0", n,
+                        vectorization_mode="vector_entry_point").render() is None
+    vec.reset(seed=50)
+    for _ in range(10):
+        vec.step(np.full(n, 4))
+    try:
+        frames = vec.render()
+    except RuntimeError as e:
+        if os.environ.get("SA_REQUIRE_RENDER") == "1":
+            raise
+        pytest.skip(f"no graphics adapter here: {e}")
+    assert len(frames) == n and all(f.shape == (80, 120, 3) for f in frames)
+    for i in range(n):
+        single = gym.make("shared_autonomy/LunarLanderPaper-v0", render_mode="rgb_array",
+                          render_size=(120, 80))
+        single.reset(seed=50 + i)
+        for _ in range(10):
+            single.step(4)
+        np.testing.assert_array_equal(frames[i], single.render())
+    assert not np.array_equal(frames[0], frames[1]), "each scene its own frame"
+    with pytest.raises(ValueError):
+        gym.make_vec("shared_autonomy/Quadrotor-v0", 2, vectorization_mode="vector_entry_point",
+                     render_mode="human")

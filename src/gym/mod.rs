@@ -17,6 +17,7 @@
 
 pub mod assisted;
 pub mod recorded;
+pub mod tuner;
 pub mod vector;
 
 use core::str::FromStr;
@@ -26,8 +27,8 @@ use serde::Deserialize;
 use crate::episode::Episode;
 use crate::sim::rng::SimRng;
 use crate::sim::{
-    Env, EnvConfig, EnvConfigError, LanderTask, Outcome, Preset, Reward, SceneKind, SceneView, Step,
-    Throttle, Wind,
+    Env, EnvConfig, EnvConfigError, LanderTask, Outcome, Preset, Reward, SceneKind, SceneView,
+    Step, Throttle, Wind,
 };
 
 /// Why a request was refused.

@@ -12,12 +12,15 @@
 //!   the last one in [`Batch::final_obs`] (Gymnasium's `SAME_STEP`).
 //! - The environments are split into contiguous chunks, one per thread; the results are the
 //!   same bit for bit whatever the thread count, since each environment is stepped alone.
+//!   Whether a step runs on the threads or on the caller's alone is measured as it goes
+//!   ([`super::tuner`]), so that more threads are never slower than one on a busy machine.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::tuner::Tuner;
 use super::{GymEnv, GymError, GymStep, action_index};
 use crate::sim::Outcome;
 
@@ -56,15 +59,22 @@ pub struct Batch {
     /// Same-step autoreset: an ended episode's last observation (`num_envs * obs_dim`,
     /// zeros where none ended); empty under next-step autoreset.
     pub final_obs: Vec<f32>,
+    /// Same-step autoreset: the assisted pilot's action at an ended episode's last state
+    /// (`-1` where none ended or there is no pilot); `pilot_action` is then the new
+    /// episode's. Empty under next-step autoreset.
+    pub final_pilot_action: Vec<i64>,
 }
 
 impl Batch {
     fn sized(n: usize, obs_dim: usize, mode: Autoreset) -> Batch {
+        let same = mode == Autoreset::SameStep;
         Batch {
-            final_obs: match mode {
-                Autoreset::NextStep => Vec::new(),
-                Autoreset::SameStep => vec![0.0; n * obs_dim],
+            final_obs: if same {
+                vec![0.0; n * obs_dim]
+            } else {
+                Vec::new()
             },
+            final_pilot_action: if same { vec![-1; n] } else { Vec::new() },
             obs: vec![0.0; n * obs_dim],
             reward: vec![0.0; n],
             terminated: vec![false; n],
@@ -123,6 +133,7 @@ impl Chunk {
                 self.out.outcome[i] = s.outcome;
                 if ended && self.mode == Autoreset::SameStep {
                     self.out.final_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&s.obs);
+                    self.out.final_pilot_action[i] = s.pilot_action.map_or(-1, |a| a as i64);
                     let obs = gym.reset(None)?;
                     self.out.reset[i] = true;
                     pilot = gym.pilot_action();
@@ -130,6 +141,7 @@ impl Chunk {
                 } else {
                     if self.mode == Autoreset::SameStep {
                         self.out.final_obs[i * obs_dim..(i + 1) * obs_dim].fill(0.0);
+                        self.out.final_pilot_action[i] = -1;
                     }
                     self.done[i] = ended;
                     self.out.reset[i] = false;
@@ -219,6 +231,8 @@ pub struct VectorEnv {
     obs_dim: usize,
     n_actions: usize,
     continuous: bool,
+    /// Whether a step uses the workers (see [`super::tuner`]).
+    tuner: Tuner,
 }
 
 impl VectorEnv {
@@ -302,6 +316,7 @@ impl VectorEnv {
             obs_dim,
             n_actions,
             continuous,
+            tuner: Tuner::default(),
         })
     }
 
@@ -456,27 +471,37 @@ impl VectorEnv {
             c.actions.copy_from_slice(&checked[at..at + n]);
             at += n;
         }
-        for w in &self.workers {
-            w.mail.go.raise();
-        }
+        let started = Instant::now();
+        let parallel = !self.workers.is_empty() && self.tuner.parallel();
         let mut first = Ok(());
-        // The chunks no worker took (the first, and any whose thread could not start).
-        for c in self
-            .chunks
-            .iter()
-            .take(self.chunks.len() - self.workers.len())
-        {
-            first = first.and(lock(c).step(self.obs_dim));
+        if parallel {
+            for w in &self.workers {
+                w.mail.go.raise();
+            }
+            // Worker k steps chunk k + 1; the caller the first chunk and any whose thread
+            // could not start.
+            for (i, c) in self.chunks.iter().enumerate() {
+                if i == 0 || i > self.workers.len() {
+                    first = first.and(lock(c).step(self.obs_dim));
+                }
+            }
+            for w in &mut self.workers {
+                w.done_seen = w.mail.done.wait_past(w.done_seen);
+                let r = w
+                    .mail
+                    .result
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .take();
+                first = first.and(r.unwrap_or_else(|| Err(worker_lost())));
+            }
+        } else {
+            for c in &self.chunks {
+                first = first.and(lock(c).step(self.obs_dim));
+            }
         }
-        for w in &mut self.workers {
-            w.done_seen = w.mail.done.wait_past(w.done_seen);
-            let r = w
-                .mail
-                .result
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .take();
-            first = first.and(r.unwrap_or_else(|| Err(worker_lost())));
+        if !self.workers.is_empty() {
+            self.tuner.record(started.elapsed());
         }
         first?;
         let mut out = Batch::default();
@@ -492,6 +517,8 @@ impl VectorEnv {
             out.pilot_action.extend_from_slice(&b.pilot_action);
             out.reset.extend_from_slice(&b.reset);
             out.final_obs.extend_from_slice(&b.final_obs);
+            out.final_pilot_action
+                .extend_from_slice(&b.final_pilot_action);
         }
         Ok(out)
     }
