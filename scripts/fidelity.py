@@ -180,6 +180,31 @@ def heuristic_episodes(ours, n, seed):
     return gout, oout
 
 
+def continuous_heuristic(n, seed, gravity):
+    """Gymnasium's heuristic controller, which answers with throttles when the environment is
+    continuous, on Gymnasium's continuous LunarLander-v3 and on ours through the Python
+    package (the line-driver has no throttles): returns of both, episode by episode."""
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+    import shared_autonomy  # noqa: F401  (registers our ids)
+
+    def returns(env_id):
+        env = gym.make(env_id, continuous=True, gravity=gravity)
+        out = []
+        for i in range(n):
+            o, _ = env.reset(seed=seed + i)
+            ret, steps = 0.0, 0
+            while True:
+                o, r, term, trunc, _ = env.step(heuristic(env.unwrapped, o))
+                ret += r
+                steps += 1
+                if term or trunc:
+                    break
+            out.append((steps, ret))
+        return np.array(out)
+
+    return returns("LunarLander-v3"), returns("shared_autonomy/LunarLander-v0")
+
+
 def summarize(eps):
     steps = np.array([e[0] for e in eps], dtype=float)
     rets = np.array([e[2] for e in eps], dtype=float)
@@ -237,6 +262,23 @@ def main():
     row("mean return", g[1].mean(), o[1].mean())
     for k in ("crash", "at_rest", "timeout"):
         row(f"fraction {k}", g[2][k], o[2][k])
+
+    try:
+        import shared_autonomy  # noqa: F401
+    except ImportError:
+        print("\n(The continuous lander's comparison needs the Python package: "
+              "pip install ./python)")
+        return 0
+    print(f"\n## Gymnasium's heuristic controller on the continuous lander, {n_h} episodes each\n")
+    print("| gravity | measure | Gymnasium | ours | ratio |")
+    print("|---|---|---|---|---|")
+    for gravity in (-10.0, -7.0):
+        gc, oc = continuous_heuristic(n_h, 0, gravity)
+        for name, a, b in (("mean episode length (ticks)", gc[:, 0].mean(), oc[:, 0].mean()),
+                           ("mean return", gc[:, 1].mean(), oc[:, 1].mean()),
+                           ("fraction of returns above 200", (gc[:, 1] > 200).mean(),
+                            (oc[:, 1] > 200).mean())):
+            print(f"| {gravity:g} | {name} | {a:.3f} | {b:.3f} | {b / a if a else float('nan'):.3f} |")
     return 0
 
 

@@ -46,10 +46,14 @@ echo "the sharded table equals the one-process table"
 rm -rf "$sweep"
 
 # maturin's dev profile is set like the test profile, so the extension links against the
-# dependencies the tests just built.
-step "Python package (maturin build into .venv, pytest)"
-PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
-  .venv/bin/pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
+# dependencies the tests just built. The package is tested as users install it: maturin
+# builds the abi3 wheel (checking its manylinux tag), pip installs the wheel. The release
+# wheel is scripts/build-wheel.sh's.
+step "Python package (maturin builds the wheel, pip installs it into .venv, pytest)"
+rm -rf target/wheels
+PATH="$PWD/.venv/bin:$PATH" .venv/bin/maturin build --quiet --profile dev --locked \
+  -m python/Cargo.toml -o target/wheels
+.venv/bin/pip install --quiet --force-reinstall --no-deps target/wheels/shared_autonomy-*-abi3-*.whl
 SA_REQUIRE_RENDER=1 .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 
 # The page's wasm32 build (the web profile: fat LTO, long stretches on one core) and the

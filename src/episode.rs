@@ -189,7 +189,6 @@ impl Episode {
     /// One tick: the copilot (if any) turns the pilot's action into the executed one, the
     /// scene steps, and a learning copilot stores the transition (see the module contract).
     pub fn step(&mut self, env: &mut dyn Env, pilot: usize, assist: Option<Assist<'_>>) -> Tick {
-        let goal = env.goal();
         let (action, alpha, copilot) = match assist {
             Some(Assist {
                 copilot,
@@ -197,6 +196,7 @@ impl Episode {
                 learn,
                 shown,
             }) => {
+                let goal = env.goal();
                 let shown = shown.unwrap_or(pilot);
                 // A goal decoder sees each tick once, before this state's input is built
                 // (both the pending transition's next input and this tick's are that state).

@@ -11,11 +11,15 @@ Prints, for random actions drawn before timing (so only the environments are tim
 - the floor: what any environment reaches through the same path, with no simulation. A
   trivial Python environment through ``gymnasium.make`` and unwrapped, and ``_core._Floor``,
   a Rust step that returns what ours returns (a fresh observation array and an info with the
-  same keys) through PyO3. Ours is printed as a share of the floor of its path.
+  same keys) through PyO3. Ours is printed as a share of the floor of its path, and of what
+  the floor and the simulation allow together (the same environment stepped from Rust,
+  ``_core._native_speed``, whose time a step through Python adds to the floor's).
 
 Targets (issue: Python package): one environment at least 20x Gymnasium; the vector
 environment on two threads at least as fast as EnvPool's best. Each figure is the best of
-``--repeats`` timed runs; ratios are against the Gymnasium figure of the same run.
+``--repeats`` rounds, each round running every figure once (interleaved, so that a slow
+stretch of a shared machine falls on all alike); ratios are against the Gymnasium figure of
+the same run.
 
 Run with scripts/bench-python.sh (a release build of the package).
 """
@@ -54,14 +58,12 @@ class FloorEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (8,), np.float32)
         self.action_space = gym.spaces.Discrete(4)
         self._core = _core._Floor(8)
+        # As ours binds it: the core's step, no Python frame in between.
+        self.step = self._core.step
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         return self._core.reset(seed)
-
-    def step(self, action):
-        from shared_autonomy.envs import action_index
-        return self._core.step(action_index(action))
 
 
 gym.register("bench/Trivial-v0", entry_point=TrivialEnv, max_episode_steps=1000,
@@ -145,31 +147,44 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    rows = []
-    gym_single = best_of(args.repeats, single(gym.make("LunarLander-v3"), args.steps, args.seed))
-    rows.append(("Gymnasium LunarLander-v3, gymnasium.make", gym_single))
-    floors = {}
+    # Every figure's runs are interleaved, one of each per round, so that a slow stretch of
+    # a shared machine falls on all of them alike; each figure is its best round.
+    runs = {}
+    runs["Gymnasium LunarLander-v3, gymnasium.make"] = single(
+        gym.make("LunarLander-v3"), args.steps, args.seed)
     for name, env_id in (("trivial Python env", "bench/Trivial-v0"), ("PyO3 floor", "bench/Floor-v0")):
         made = gym.make(env_id, disable_env_checker=False)
-        floors[(name, "make")] = best_of(args.repeats, single(made, args.steps, args.seed))
-        floors[(name, "unwrapped")] = best_of(args.repeats, single(made.unwrapped, args.steps, args.seed))
-        rows.append((f"floor: {name}, gymnasium.make", floors[(name, "make")]))
-        rows.append((f"floor: {name}, unwrapped", floors[(name, "unwrapped")]))
+        runs[f"floor: {name}, gymnasium.make"] = single(made, args.steps, args.seed)
+        runs[f"floor: {name}, unwrapped"] = single(made.unwrapped, args.steps, args.seed)
     ours = gym.make("shared_autonomy/LunarLander-v0")
-    rows.append(("ours, gymnasium.make (wrappers included)",
-                 best_of(args.repeats, single(ours, args.steps, args.seed))))
-    rows.append(("ours, unwrapped",
-                 best_of(args.repeats, single(ours.unwrapped, args.steps, args.seed))))
-    ours_make, ours_bare = rows[-2][1], rows[-1][1]
+    runs["ours, gymnasium.make (wrappers included)"] = single(ours, args.steps, args.seed)
+    runs["ours, unwrapped"] = single(ours.unwrapped, args.steps, args.seed)
+    actions = np.random.default_rng(args.seed).integers(0, 4, size=args.steps).tolist()
+    runs["ours, the same environment stepped from Rust (no Python)"] = lambda: (
+        args.steps, args.steps / shared_autonomy._core._native_speed("gym-lander", actions, args.seed))
     sync = gym.vector.SyncVectorEnv([lambda: gym.make("LunarLander-v3") for _ in range(args.num_envs)])
     sync_batches = max(1, args.batches // 10)
-    gym_sync = best_of(args.repeats, vector(sync, args.num_envs, sync_batches, args.seed, 4))
-    rows.append((f"Gymnasium SyncVectorEnv, {args.num_envs} LunarLander-v3", gym_sync))
-    vec = {}
+    runs[f"Gymnasium SyncVectorEnv, {args.num_envs} LunarLander-v3"] = vector(
+        sync, args.num_envs, sync_batches, args.seed, 4)
     for threads in (1, 2):
         env = shared_autonomy.SharedAutonomyVectorEnv(args.num_envs, scene="gym-lander", threads=threads)
-        vec[threads] = best_of(args.repeats, vector(env, args.num_envs, args.batches, args.seed, 4))
-        rows.append((f"ours, vector env, {args.num_envs} envs, {threads} thread(s)", vec[threads]))
+        runs[f"ours, vector env, {args.num_envs} envs, {threads} thread(s)"] = vector(
+            env, args.num_envs, args.batches, args.seed, 4)
+    best = dict.fromkeys(runs, 0.0)
+    for _ in range(args.repeats):
+        for name, run in runs.items():
+            steps, seconds = run()
+            best[name] = max(best[name], steps / seconds)
+    rows = list(best.items())
+    gym_single = best["Gymnasium LunarLander-v3, gymnasium.make"]
+    floors = {(name, path): best[f"floor: {name}, {label}"]
+              for name in ("trivial Python env", "PyO3 floor")
+              for path, label in (("make", "gymnasium.make"), ("unwrapped", "unwrapped"))}
+    ours_make = best["ours, gymnasium.make (wrappers included)"]
+    ours_bare = best["ours, unwrapped"]
+    native = best["ours, the same environment stepped from Rust (no Python)"]
+    gym_sync = best[f"Gymnasium SyncVectorEnv, {args.num_envs} LunarLander-v3"]
+    vec = {t: best[f"ours, vector env, {args.num_envs} envs, {t} thread(s)"] for t in (1, 2)}
     pool = envpool_runs(args.num_envs, args.batches, args.seed, args.repeats)
     if pool:
         for threads, v in pool.items():
@@ -184,10 +199,14 @@ def main():
         print(f"| {name} | {v:,.0f} | {v / gym_single:.1f} |")
     for path, ours_v in (("make", ours_make), ("unwrapped", ours_bare)):
         floor = floors[("PyO3 floor", path)]
+        # Nothing bound like ours passes the floor's cost and the simulation's together.
+        ceiling = 1.0 / (1.0 / floor + 1.0 / native)
         print(f"\none environment, {path}: {ours_v / gym_single:.1f}x Gymnasium "
               f"(target 20x: {'met' if ours_v >= 20 * gym_single else 'missed'}); "
               f"the PyO3 floor of this path is {floor / gym_single:.1f}x, ours {ours_v / floor:.0%} of it "
-              f"(the trivial Python env: {floors[('trivial Python env', path)] / gym_single:.1f}x)")
+              f"(the trivial Python env: {floors[('trivial Python env', path)] / gym_single:.1f}x); "
+              f"the floor and the simulation together allow {ceiling / gym_single:.1f}x, "
+              f"ours {ours_v / ceiling:.0%} of that")
     best_vec = max(vec.values())
     print(f"vector env: {best_vec / gym_sync:.1f}x Gymnasium's SyncVectorEnv "
           f"(target 20x: {'met' if best_vec >= 20 * gym_sync else 'missed'}); "

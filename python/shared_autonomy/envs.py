@@ -2,7 +2,6 @@
 ``_core.Env``, which steps the scene in Rust through the library's one episode step."""
 
 import json
-import operator
 import os
 
 import gymnasium
@@ -39,14 +38,6 @@ def _quiet_headless_vulkan():
     runtime = os.environ.get("XDG_RUNTIME_DIR")
     if not (runtime and os.path.isdir(runtime)):
         os.environ.setdefault("NODEVICE_SELECT", "1")
-
-
-def action_index(action):
-    """An action as an int, or Gymnasium's InvalidAction for anything that is not an integer."""
-    try:
-        return operator.index(action)
-    except TypeError:
-        raise InvalidAction(f"action {action!r} is not an integer action") from None
 
 
 def throttle(action):
@@ -97,9 +88,16 @@ class SharedAutonomyEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, scene="lander", preset="paper", pilot=None, decoder="raw", beta=3.0,
-                 render_mode=None, render_size=(600, 400), **options):
+                 render_mode=None, render_size=(600, 400), time_limit=None, **options):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        # gymnasium.make keeps its own max_episode_steps for its TimeLimit wrapper, outside
+        # the scene, which then cannot name the ending: time_limit reaches the scene, which
+        # ends the episode itself with outcome "timeout".
+        if time_limit is not None:
+            if options.get("max_episode_steps") not in (None, time_limit):
+                raise ValueError("time_limit and max_episode_steps disagree")
+            options["max_episode_steps"] = time_limit
         # The core's name of the scene, which control sharing takes (`shared_action`).
         self.scene_name = _scene_name(scene, preset)
         self._core = _core.Env(self.scene_name, pilot, decoder, float(beta),
@@ -115,6 +113,22 @@ class SharedAutonomyEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": _fps(scene)}
         self._seeded = False
         self._assisted = pilot is not None
+        self._bind_step()
+
+    def _bind_step(self):
+        # The core's own step, without a Python frame in between: a discrete action is
+        # checked (and refused as InvalidAction) in Rust.
+        if not self.continuous:
+            self.step = self._core.step
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("step", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind_step()
 
     def reset(self, *, seed=None, options=None):
         # An info's seed is a numpy.uint64 (a full 64-bit seed); Gymnasium seeds from ints.
@@ -129,9 +143,10 @@ class SharedAutonomyEnv(gymnasium.Env):
         return out
 
     def step(self, action):
+        # Bound to the core's step in __init__ for discrete actions (see _bind_step).
         if self.continuous:
             return self._core.step_throttle(*throttle(action))
-        return self._core.step(action_index(action))
+        return self._core.step(action)
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -29,11 +29,16 @@ class SharedAutonomyVectorEnv(VectorEnv):
 
     def __init__(self, num_envs, scene="lander", preset="paper", pilot=None, decoder="raw",
                  beta=3.0, threads=2, render_mode=None, render_size=(600, 400),
-                 autoreset_mode=AutoresetMode.NEXT_STEP, **options):
+                 autoreset_mode=AutoresetMode.NEXT_STEP, time_limit=None, **options):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
+        # make_vec hands max_episode_steps to the scenes; time_limit is the single env's name.
+        if time_limit is not None:
+            if options.get("max_episode_steps") not in (None, time_limit):
+                raise ValueError("time_limit and max_episode_steps disagree")
+            options["max_episode_steps"] = time_limit
         mode = AutoresetMode(autoreset_mode)
         # The core's name of the scene, which control sharing takes (`shared_action`).
         self.scene_name = _scene_name(scene, preset)

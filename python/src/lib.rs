@@ -176,6 +176,7 @@ struct Env(Mutex<EnvState>);
 
 struct EnvState {
     inner: Box<dyn GymEnv>,
+    cache: InfoCache,
     offscreen: Option<Offscreen>,
     args: Args,
 }
@@ -192,11 +193,51 @@ fn seed_scalar(py: Python<'_>, seed: u64) -> PyResult<Bound<'_, PyAny>> {
     uint64.bind(py).call1((seed,))
 }
 
-/// The step's `info`. Built on every step, so its keys are interned and the goal is a tuple
-/// of floats (a numpy array per step costs more than the scene's own step).
+/// What an `info` repeats from step to step, built once: the episode's seed as a
+/// `numpy.uint64` (a Python call each step otherwise) and the goal's tuple, built again only
+/// when the goal moves (the quadrotor's bearing does, the lander's pad does not). Both are
+/// immutable, so every info may hold the same object.
+#[derive(Default)]
+pub(crate) struct InfoCache {
+    seed: Option<(u64, Py<PyAny>)>,
+    goal: Option<(Vec<f32>, Py<PyTuple>)>,
+}
+
+impl InfoCache {
+    pub(crate) fn seed<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyAny>> {
+        match &self.seed {
+            Some((s, obj)) if *s == seed => Ok(obj.bind(py).clone()),
+            _ => {
+                let obj = seed_scalar(py, seed)?;
+                self.seed = Some((seed, obj.clone().unbind()));
+                Ok(obj)
+            }
+        }
+    }
+
+    pub(crate) fn goal<'py>(
+        &mut self,
+        py: Python<'py>,
+        goal: Vec<f32>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        match &self.goal {
+            Some((g, obj)) if *g == goal => Ok(obj.bind(py).clone()),
+            _ => {
+                let obj = PyTuple::new(py, &goal)?;
+                self.goal = Some((goal, obj.clone().unbind()));
+                Ok(obj)
+            }
+        }
+    }
+}
+
+/// The step's `info`. Built on every step, so its keys are interned, the goal is a tuple of
+/// floats (a numpy array per step costs more than the scene's own step) and what repeats
+/// comes from the [`InfoCache`].
 fn info<'py>(
     py: Python<'py>,
     env: &dyn GymEnv,
+    cache: &mut InfoCache,
     s: Option<&GymStep>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -213,8 +254,8 @@ fn info<'py>(
             d.set_item(intern!(py, "steps"), 0)?;
         }
     }
-    d.set_item(intern!(py, "goal"), PyTuple::new(py, env.goal())?)?;
-    d.set_item(intern!(py, "seed"), seed_scalar(py, env.episode_seed())?)?;
+    d.set_item(intern!(py, "goal"), cache.goal(py, env.goal())?)?;
+    d.set_item(intern!(py, "seed"), cache.seed(py, env.episode_seed())?)?;
     // A step's own (the final state's included), else the state's.
     if let Some(a) = s.and_then(|s| s.pilot_action).or(env.pilot_action()) {
         d.set_item(intern!(py, "pilot_action"), a)?;
@@ -222,8 +263,21 @@ fn info<'py>(
     Ok(d)
 }
 
-fn stepped<'py>(py: Python<'py>, env: &dyn GymEnv, s: GymStep) -> PyResult<Stepped<'py>> {
-    let d = info(py, env, Some(&s))?;
+/// An action given to `step`: anything with `__index__`, else Gymnasium's `InvalidAction`.
+pub(crate) fn index_action(action: &Bound<'_, PyAny>) -> PyResult<i64> {
+    action.extract().map_err(|_| {
+        let shown = action
+            .repr()
+            .map_or_else(|_| "?".into(), |r| r.to_string_lossy().into_owned());
+        InvalidAction::new_err(format!(
+            "action {} is not an integer action",
+            shared_autonomy::gym::cut(&shown)
+        ))
+    })
+}
+
+fn stepped<'py>(py: Python<'py>, st: &mut EnvState, s: GymStep) -> PyResult<Stepped<'py>> {
+    let d = info(py, st.inner.as_ref(), &mut st.cache, Some(&s))?;
     Ok((
         PyArray1::from_vec(py, s.obs),
         s.reward,
@@ -247,6 +301,7 @@ impl Env {
         let args = Args::new(scene, pilot, decoder, beta, options);
         Ok(Env(Mutex::new(EnvState {
             inner: args.build()?,
+            cache: InfoCache::default(),
             offscreen: None,
             args,
         })))
@@ -305,12 +360,13 @@ impl Env {
         pilot: Option<&str>,
         decoder: Option<&str>,
     ) -> PyResult<Reset<'py>> {
-        let mut st = lock(&self.0);
+        let mut guard = lock(&self.0);
+        let st = &mut *guard;
         if pilot.is_none() && decoder.is_none() {
             let obs = st.inner.reset(seed).map_err(gym_err)?;
             return Ok((
                 PyArray1::from_vec(py, obs),
-                info(py, st.inner.as_ref(), None)?,
+                info(py, st.inner.as_ref(), &mut st.cache, None)?,
             ));
         }
         let args = st.args.switched(pilot, decoder)?;
@@ -320,15 +376,18 @@ impl Env {
         st.args = args;
         Ok((
             PyArray1::from_vec(py, obs),
-            info(py, st.inner.as_ref(), None)?,
+            info(py, st.inner.as_ref(), &mut st.cache, None)?,
         ))
     }
 
-    /// `(obs, reward, terminated, truncated, info)`.
-    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<Stepped<'py>> {
+    /// `(obs, reward, terminated, truncated, info)`. `action` is anything with `__index__`
+    /// (an int, a numpy integer); anything else is Gymnasium's `InvalidAction`. The Python
+    /// class binds this as its `step` itself, so a step makes no Python call of its own.
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Stepped<'py>> {
+        let action = index_action(action)?;
         let mut st = lock(&self.0);
         let s = st.inner.step(action).map_err(gym_err)?;
-        stepped(py, st.inner.as_ref(), s)
+        stepped(py, &mut st, s)
     }
 
     /// `step` of the continuous lander: the main and lateral throttle.
@@ -340,7 +399,7 @@ impl Env {
     ) -> PyResult<Stepped<'py>> {
         let mut st = lock(&self.0);
         let s = st.inner.step_throttle([main, lateral]).map_err(gym_err)?;
-        stepped(py, st.inner.as_ref(), s)
+        stepped(py, &mut st, s)
     }
 
     /// The scene drawn by the native offscreen renderer as `[height, width, 3]` uint8.
@@ -404,6 +463,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<vector::VectorEnv>()?;
     m.add_class::<floor::_Floor>()?;
+    m.add_function(wrap_pyfunction!(floor::_native_speed, m)?)?;
     m.add_function(wrap_pyfunction!(functions::shared_action, m)?)?;
     m.add_function(wrap_pyfunction!(functions::authors_cascade, m)?)?;
     m.add_function(wrap_pyfunction!(functions::golden_actions, m)?)?;

@@ -230,3 +230,21 @@ def test_the_vector_env_renders_one_frame_per_scene_as_the_single_env_draws_it()
     with pytest.raises(ValueError):
         gym.make_vec("shared_autonomy/Quadrotor-v0", 2, vectorization_mode="vector_entry_point",
                      render_mode="human")
+
+
+def test_a_time_limit_given_to_the_scene_ends_with_outcome_timeout():
+    for env in (gym.make("shared_autonomy/LunarLander-v0", time_limit=30),
+                shared_autonomy.SharedAutonomyEnv("gym-lander", max_episode_steps=30)):
+        env.reset(seed=0)
+        for t in range(30):
+            *_, term, trunc, info = env.step(0)
+        assert (term, trunc, info["outcome"]) == (False, True, "timeout")
+    # make_vec hands max_episode_steps to the scenes themselves.
+    vec = gym.make_vec("shared_autonomy/LunarLander-v0", 2, vectorization_mode="vector_entry_point",
+                       max_episode_steps=30)
+    vec.reset(seed=0)
+    for _ in range(30):
+        _, _, term, trunc, infos = vec.step(np.zeros(2, np.int64))
+    assert trunc.all() and list(infos["outcome"]) == ["timeout", "timeout"]
+    with pytest.raises(ValueError):
+        shared_autonomy.SharedAutonomyEnv("gym-lander", time_limit=30, max_episode_steps=40)

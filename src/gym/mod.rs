@@ -166,7 +166,7 @@ pub struct SceneOptions {
 }
 
 /// A user's string, cut to what an error message should echo.
-pub(crate) fn cut(s: &str) -> String {
+pub fn cut(s: &str) -> String {
     const MAX: usize = 80;
     match s.char_indices().nth(MAX) {
         Some((i, _)) => format!("{}...", &s[..i]),

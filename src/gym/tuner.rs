@@ -2,59 +2,92 @@
 //! alone, chosen by measuring both.
 //!
 //! Contract: [`Tuner::parallel`] says how the next call runs and [`Tuner::record`] takes how
-//! long it took. Every [`PERIOD`] calls begins with [`PROBES`] calls that alternate between
-//! the two ways in blocks of [`BLOCK`] (alternating, so a change of load on the machine falls
-//! on both alike); the faster way in total runs the rest of the period. A block's first call
-//! is not counted: after serial calls the workers have gone to sleep, and waking them is a
-//! cost the parallel way pays only when it has just been switched to. On a machine whose other cores are busy a
+//! long it took. Every period begins with four blocks of [`BLOCK`] calls, serial, parallel,
+//! parallel, serial (so that a cost drifting steadily over the probes, as the episodes of
+//! scenes reset together all reach the ground at once, falls on both ways alike); the faster
+//! way over the second halves of its blocks runs the rest of the period. A period is [`PERIOD`] calls, doubled (up to [`MAX_PERIOD`]) each time the probes
+//! choose as they did before, so that probing the slower way costs under 1% once the choice
+//! is settled, and a change of load is still followed within seconds. Only second halves count because switching has costs of its own that
+//! the steady state does not pay: the workers sleep through serial calls, and a woken thread
+//! is often put on its waker's core, sharing it with the caller until the scheduler moves it
+//! a few milliseconds later (measured: two threads no faster than one when the two ways
+//! alternated every eight calls, 1.55 times as fast when they ran apart). On a machine whose other cores are busy a
 //! second thread waits for a core and one thread is faster (measured: 107,609 steps/s on two
 //! threads against 180,730 on one); on an idle one two are. The results do not depend on the
 //! choice (each scene is stepped alone, in order), only the speed does.
 
 use std::time::Duration;
 
-/// Calls per period: one probe every few seconds at the vector env's speeds.
+/// Calls in the first period, and in one after the choice changed.
 pub const PERIOD: u64 = 4096;
-/// Calls at the start of each period that measure, half each way.
-pub const PROBES: u64 = 64;
+/// The longest period: a few seconds at the vector env's speeds.
+pub const MAX_PERIOD: u64 = 32 * 1024;
 /// Calls in a row one way while probing.
-pub const BLOCK: u64 = 8;
+pub const BLOCK: u64 = 64;
+/// Calls at the start of each period that measure: two blocks each way.
+pub const PROBES: u64 = 4 * BLOCK;
 
-#[derive(Clone, Debug, Default)]
+/// Whether block `b` (0..4) of the probes is parallel: serial, parallel, parallel, serial.
+fn parallel_block(b: u64) -> bool {
+    b == 1 || b == 2
+}
+
+#[derive(Clone, Debug)]
 pub struct Tuner {
-    calls: u64,
-    /// Time spent in the probes of this period: serial, parallel.
+    /// Calls into the current period, and its length.
+    at: u64,
+    period: u64,
+    /// Time spent in the counted probes of this period: serial, parallel.
     spent: [Duration; 2],
-    /// The choice for the rest of the period.
-    parallel: bool,
+    /// The choice for the rest of the period; `None` before the first.
+    parallel: Option<bool>,
+}
+
+impl Default for Tuner {
+    fn default() -> Self {
+        Tuner {
+            at: 0,
+            period: PERIOD,
+            spent: [Duration::ZERO; 2],
+            parallel: None,
+        }
+    }
 }
 
 impl Tuner {
     /// Whether the next call uses the worker threads.
     pub fn parallel(&self) -> bool {
-        let at = self.calls % PERIOD;
-        if at < PROBES {
-            (at / BLOCK) % 2 == 1
+        if self.at < PROBES {
+            parallel_block(self.at / BLOCK)
         } else {
-            self.parallel
+            self.parallel.unwrap_or(true)
         }
     }
 
     /// How long the call [`Tuner::parallel`] just described took.
     pub fn record(&mut self, took: Duration) {
-        let at = self.calls % PERIOD;
+        let at = self.at;
         if at < PROBES {
             if at == 0 {
                 self.spent = [Duration::ZERO; 2];
             }
-            if at % BLOCK != 0 {
-                self.spent[((at / BLOCK) % 2) as usize] += took;
+            if at % BLOCK >= BLOCK / 2 {
+                self.spent[usize::from(parallel_block(at / BLOCK))] += took;
             }
             if at == PROBES - 1 {
-                self.parallel = self.spent[1] < self.spent[0];
+                let now = self.spent[1] < self.spent[0];
+                self.period = if self.parallel == Some(now) {
+                    (self.period * 2).min(MAX_PERIOD)
+                } else {
+                    PERIOD
+                };
+                self.parallel = Some(now);
             }
         }
-        self.calls += 1;
+        self.at += 1;
+        if self.at == self.period {
+            self.at = 0;
+        }
     }
 }
 
@@ -62,23 +95,24 @@ impl Tuner {
 mod tests {
     use super::*;
 
-    /// Runs `periods` periods with each way costing what `cost` says.
+    /// Runs `periods` periods with each way costing what `cost` says: the choice after each
+    /// period's probes.
     fn run(t: &mut Tuner, periods: u64, cost: impl Fn(bool) -> u64) -> Vec<bool> {
         let mut after_probes = Vec::new();
-        for call in 0..periods * PERIOD {
+        while after_probes.len() < periods as usize {
             let p = t.parallel();
-            if call % PERIOD == PROBES {
-                after_probes.push(p);
-            }
             t.record(Duration::from_micros(cost(p)));
+            if t.at == PROBES {
+                after_probes.push(t.parallel());
+            }
         }
         after_probes
     }
 
     #[test]
-    fn the_probes_alternate_and_the_faster_way_runs_the_rest() {
+    fn the_probes_run_serial_parallel_parallel_serial_and_the_faster_way_the_rest() {
         let mut t = Tuner::default();
-        let ways: Vec<bool> = (0..4 * BLOCK)
+        let ways: Vec<bool> = (0..PROBES)
             .map(|_| {
                 let p = t.parallel();
                 t.record(Duration::from_micros(1));
@@ -86,31 +120,52 @@ mod tests {
             })
             .collect();
         let blocks: Vec<&[bool]> = ways.chunks(BLOCK as usize).collect();
-        assert_eq!(blocks, [[false; 8], [true; 8], [false; 8], [true; 8]]);
+        let (s, p) = ([false; BLOCK as usize], [true; BLOCK as usize]);
+        assert_eq!(blocks, [&s[..], &p[..], &p[..], &s[..]]);
         let mut t = Tuner::default();
         assert_eq!(run(&mut t, 2, |p| if p { 60 } else { 100 }), [true, true]);
         let mut t = Tuner::default();
-        assert_eq!(
-            run(&mut t, 2, |p| if p { 140 } else { 100 }),
-            [false, false]
-        );
+        assert_eq!(run(&mut t, 2, |p| if p { 140 } else { 100 }), [false, false]);
     }
 
     #[test]
-    fn waking_the_workers_at_a_blocks_start_does_not_count() {
+    fn the_first_half_of_a_block_does_not_count() {
+        // The parallel way is slow until the woken workers have moved to their own cores.
         let mut t = Tuner::default();
-        let mut call = 0u64;
-        let cost = |p: bool, call: u64| match (p, call % BLOCK) {
-            (true, 0) => 5_000, // the sleeping workers woken
-            (true, _) => 60,
-            (false, _) => 100,
-        };
-        for _ in 0..PROBES {
+        for call in 0..PROBES {
             let p = t.parallel();
-            t.record(Duration::from_micros(cost(p, call)));
-            call += 1;
+            let settling = p && call % BLOCK < BLOCK / 2;
+            t.record(Duration::from_micros(match (p, settling) {
+                (true, true) => 400,
+                (true, false) => 60,
+                (false, _) => 100,
+            }));
         }
         assert!(t.parallel());
+    }
+
+    #[test]
+    fn a_cost_rising_through_the_probes_does_not_favour_the_earlier_way() {
+        // Every call dearer than the last (episodes reset together reaching the ground), the
+        // parallel way 20% cheaper than the serial one at the same moment.
+        let mut t = Tuner::default();
+        for call in 0..PROBES {
+            let p = t.parallel();
+            let base = 100 + 4 * call;
+            t.record(Duration::from_micros(if p { base * 8 / 10 } else { base }));
+        }
+        assert!(t.parallel());
+    }
+
+    #[test]
+    fn a_settled_choice_probes_less_often_and_a_change_starts_over() {
+        let mut t = Tuner::default();
+        run(&mut t, 1, |p| if p { 60 } else { 100 });
+        assert_eq!(t.period, PERIOD);
+        run(&mut t, 6, |p| if p { 60 } else { 100 });
+        assert_eq!(t.period, MAX_PERIOD);
+        run(&mut t, 1, |p| if p { 170 } else { 100 });
+        assert_eq!((t.period, t.parallel), (PERIOD, Some(false)));
     }
 
     #[test]
