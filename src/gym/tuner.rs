@@ -125,7 +125,10 @@ mod tests {
         let mut t = Tuner::default();
         assert_eq!(run(&mut t, 2, |p| if p { 60 } else { 100 }), [true, true]);
         let mut t = Tuner::default();
-        assert_eq!(run(&mut t, 2, |p| if p { 140 } else { 100 }), [false, false]);
+        assert_eq!(
+            run(&mut t, 2, |p| if p { 140 } else { 100 }),
+            [false, false]
+        );
     }
 
     #[test]
