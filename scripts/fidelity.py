@@ -147,21 +147,28 @@ def our_random_episodes(sa, n, seed):
     return out
 
 
+def heuristic_episode(env, seed):
+    """One episode of Gymnasium's heuristic controller on a Gymnasium-API env: its length, its
+    last reward, its return and whether it was truncated."""
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+    o, _ = env.reset(seed=seed)
+    ret, steps = 0.0, 0
+    while True:
+        o, r, term, trunc, _ = env.step(heuristic(env.unwrapped, o))
+        ret += r
+        steps += 1
+        if term or trunc:
+            return steps, r, ret, trunc
+
+
 def heuristic_episodes(ours, n, seed):
     """Gymnasium's own heuristic controller flying both simulators (its land-and-rest test)."""
     from gymnasium.envs.box2d.lunar_lander import heuristic
     env = gym.make("LunarLander-v3")
     gout = []
     for i in range(n):
-        o, _ = env.reset(seed=seed + i)
-        ret, steps = 0.0, 0
-        while True:
-            o, r, term, trunc, _ = env.step(heuristic(env.unwrapped, o))
-            ret += r
-            steps += 1
-            if term or trunc:
-                outcome = "timeout" if trunc else ("at_rest" if r == 100 else "crash")
-                break
+        steps, r, ret, trunc = heuristic_episode(env, seed + i)
+        outcome = "timeout" if trunc else ("at_rest" if r == 100 else "crash")
         gout.append((steps, outcome, ret))
     ours.ask({"cmd": "make", "scene": "lander", "config": {"task": "gym"}})
     oout = []
@@ -184,23 +191,11 @@ def continuous_heuristic(n, seed, gravity):
     """Gymnasium's heuristic controller, which answers with throttles when the environment is
     continuous, on Gymnasium's continuous LunarLander-v3 and on ours through the Python
     package (the line-driver has no throttles): returns of both, episode by episode."""
-    from gymnasium.envs.box2d.lunar_lander import heuristic
     import shared_autonomy  # noqa: F401  (registers our ids)
 
     def returns(env_id):
         env = gym.make(env_id, continuous=True, gravity=gravity)
-        out = []
-        for i in range(n):
-            o, _ = env.reset(seed=seed + i)
-            ret, steps = 0.0, 0
-            while True:
-                o, r, term, trunc, _ = env.step(heuristic(env.unwrapped, o))
-                ret += r
-                steps += 1
-                if term or trunc:
-                    break
-            out.append((steps, ret))
-        return np.array(out)
+        return np.array([heuristic_episode(env, seed + i)[::2] for i in range(n)])
 
     return returns("LunarLander-v3"), returns("shared_autonomy/LunarLander-v0")
 

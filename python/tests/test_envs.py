@@ -18,23 +18,38 @@ ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.filterwarnings("ignore:.*maximum value is infinity")
 
 
+def gymnasium_vector(kind, env_id, mode, n=2):
+    """Gymnasium's own vector envs over an id: SyncVectorEnv, AsyncVectorEnv (subprocesses,
+    which pickle what they are given) or make_vec's sync mode."""
+    autoreset = gym.vector.AutoresetMode[mode.upper()]
+    if kind == "make_vec":
+        return gym.make_vec(env_id, n, vectorization_mode="sync",
+                            vector_kwargs={"autoreset_mode": autoreset})
+    cls = gym.vector.SyncVectorEnv if kind == "sync" else gym.vector.AsyncVectorEnv
+    return cls([lambda: gym.make(env_id) for _ in range(n)], autoreset_mode=autoreset)
+
+
 @pytest.mark.parametrize("env_id", sorted(shared_autonomy.IDS))
 @pytest.mark.parametrize("mode", ["next_step", "same_step"])
-def test_gymnasiums_sync_vector_env_runs_through_unseeded_autoresets(env_id, mode):
+@pytest.mark.parametrize("kind", ["sync", "async", "make_vec"])
+def test_gymnasiums_vector_envs_run_5000_steps_through_unseeded_autoresets_and_close(kind, env_id, mode):
     # An unseeded autoreset's seed is a full u64: as a Python int in `info["seed"]` it
-    # overflowed the C long array SyncVectorEnv builds (OverflowError at vector step 66).
-    envs = gym.vector.SyncVectorEnv(
-        [lambda: gym.make(env_id) for _ in range(2)],
-        autoreset_mode=gym.vector.AutoresetMode[mode.upper()],
-    )
+    # overflowed the C long array SyncVectorEnv builds (OverflowError at vector step 66), and
+    # AsyncVectorEnv raised the same, then hung in close().
+    envs = gymnasium_vector(kind, env_id, mode)
     envs.reset(seed=0)
     envs.action_space.seed(0)
-    seeds = set()
-    for _ in range(1500):
+    seeds, ended = set(), 0
+    for _ in range(5000):
         _, _, term, trunc, info = envs.step(envs.action_space.sample())
+        ended += int((term | trunc).sum())
         if "seed" in info:
             seeds.update(int(s) for s, m in zip(info["seed"], info["_seed"]) if m)
-    envs.close()
+    if kind == "async":
+        envs.close(timeout=30)
+    else:
+        envs.close()
+    assert ended > 2, "the autoresets went untested"
     assert any(s >= 2**63 for s in seeds) or len(seeds) > 2, sorted(seeds)[:4]
 
 
@@ -48,15 +63,6 @@ def test_an_info_seed_replays_its_episode():
     obs, _ = env.unwrapped.reset(seed=seed)
     again, _ = env.unwrapped.reset(seed=int(seed))
     assert np.array_equal(obs, again)
-
-
-def test_gymnasiums_async_vector_env_runs_and_closes():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("shared_autonomy/LunarLander-v0") for _ in range(2)])
-    envs.reset(seed=0)
-    envs.action_space.seed(0)
-    for _ in range(300):
-        envs.step(envs.action_space.sample())
-    envs.close(timeout=30)
 
 
 @pytest.mark.parametrize("env_id", sorted(shared_autonomy.IDS))
@@ -126,21 +132,27 @@ def fidelity_heuristic_rates():
     return episodes, {k: float(v) for k, v in rows.items()}
 
 
-def test_gymnasiums_heuristic_lands_our_gymnasium_lander_as_docs_fidelity_reports():
+def heuristic_episode(env, seed):
+    """One episode of Gymnasium's heuristic controller (which answers with throttles when the
+    env is continuous): the return, whether it was truncated, the last info."""
     from gymnasium.envs.box2d.lunar_lander import heuristic
 
+    obs, _ = env.reset(seed=seed)
+    total = 0.0
+    while True:
+        obs, r, term, trunc, info = env.step(heuristic(env.unwrapped, obs))
+        total += r
+        if term or trunc:
+            return total, trunc, info
+
+
+def test_gymnasiums_heuristic_lands_our_gymnasium_lander_as_docs_fidelity_reports():
     episodes, reported = fidelity_heuristic_rates()
     env = gym.make("shared_autonomy/LunarLander-v0")
     counts = {"at_rest": 0, "crash": 0, "timeout": 0}
     returns = []
     for i in range(episodes):
-        obs, _ = env.reset(seed=i)
-        total = 0.0
-        while True:
-            obs, r, term, trunc, info = env.step(heuristic(env.unwrapped, obs))
-            total += r
-            if term or trunc:
-                break
+        total, trunc, info = heuristic_episode(env, i)
         o = info["outcome"]
         counts["timeout" if trunc else "crash" if o in ("crash", "out_of_bounds") else "at_rest"] += 1
         returns.append(total)

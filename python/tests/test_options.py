@@ -9,13 +9,12 @@ import struct
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.envs.box2d.lunar_lander import heuristic
 from gymnasium.error import InvalidAction
 from gymnasium.utils.env_checker import check_env
 
 import shared_autonomy
 from shared_autonomy import _core
-from test_envs import Fnv1a
+from test_envs import Fnv1a, heuristic_episode
 
 CONTINUOUS_IDS = ["shared_autonomy/LunarLander-v0", "shared_autonomy/LunarLanderPaper-v0"]
 
@@ -64,17 +63,7 @@ def test_gymnasiums_heuristic_flies_our_continuous_lander_as_it_flies_gymnasiums
 
     def returns(env_id):
         env = gym.make(env_id, continuous=True, gravity=gravity)
-        out = []
-        for seed in range(5000, 5030):
-            obs, _ = env.reset(seed=seed)
-            total = 0.0
-            while True:
-                obs, r, term, trunc, _ = env.step(heuristic(env.unwrapped, obs))
-                total += r
-                if term or trunc:
-                    break
-            out.append(total)
-        return np.array(out)
+        return np.array([heuristic_episode(env, seed)[0] for seed in range(5000, 5030)])
 
     ours, theirs = returns("shared_autonomy/LunarLander-v0"), returns("LunarLander-v3")
     assert (ours > 200).mean() >= 0.9 and (theirs > 200).mean() >= 0.9, (ours, theirs)
