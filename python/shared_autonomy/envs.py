@@ -51,6 +51,17 @@ def throttle(action):
     return float(a[0]), float(a[1])
 
 
+def with_time_limit(options, time_limit):
+    """Puts ``time_limit`` into the scene's options as its ``max_episode_steps``.
+    gymnasium.make keeps its own max_episode_steps for its TimeLimit wrapper, outside the
+    scene, which then cannot name the ending; time_limit reaches the scene, which ends the
+    episode itself with outcome "timeout" (make_vec hands max_episode_steps to the scenes)."""
+    if time_limit is not None:
+        if options.get("max_episode_steps") not in (None, time_limit):
+            raise ValueError("time_limit and max_episode_steps disagree")
+        options["max_episode_steps"] = time_limit
+
+
 RESET_OPTIONS = ("pilot", "decoder")
 
 
@@ -91,13 +102,7 @@ class SharedAutonomyEnv(gymnasium.Env):
                  render_mode=None, render_size=(600, 400), time_limit=None, **options):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        # gymnasium.make keeps its own max_episode_steps for its TimeLimit wrapper, outside
-        # the scene, which then cannot name the ending: time_limit reaches the scene, which
-        # ends the episode itself with outcome "timeout".
-        if time_limit is not None:
-            if options.get("max_episode_steps") not in (None, time_limit):
-                raise ValueError("time_limit and max_episode_steps disagree")
-            options["max_episode_steps"] = time_limit
+        with_time_limit(options, time_limit)
         # The core's name of the scene, which control sharing takes (`shared_action`).
         self.scene_name = _scene_name(scene, preset)
         self._core = _core.Env(self.scene_name, pilot, decoder, float(beta),

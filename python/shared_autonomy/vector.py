@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import _fps, _quiet_headless_vulkan, _scene_name, reset_options
+from .envs import _fps, _quiet_headless_vulkan, _scene_name, reset_options, with_time_limit
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
@@ -34,11 +34,7 @@ class SharedAutonomyVectorEnv(VectorEnv):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
-        # make_vec hands max_episode_steps to the scenes; time_limit is the single env's name.
-        if time_limit is not None:
-            if options.get("max_episode_steps") not in (None, time_limit):
-                raise ValueError("time_limit and max_episode_steps disagree")
-            options["max_episode_steps"] = time_limit
+        with_time_limit(options, time_limit)
         mode = AutoresetMode(autoreset_mode)
         # The core's name of the scene, which control sharing takes (`shared_action`).
         self.scene_name = _scene_name(scene, preset)

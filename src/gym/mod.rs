@@ -245,6 +245,14 @@ impl Seeds {
     }
 }
 
+/// Checks a throttle from outside: both parts finite (clipping to [-1, 1] is the scene's).
+pub(crate) fn throttle_checked(t: [f32; 2]) -> Result<[f32; 2], GymError> {
+    match t {
+        [m, l] if m.is_finite() && l.is_finite() => Ok(t),
+        [m, l] => Err(GymError::InvalidThrottle(m, l)),
+    }
+}
+
 /// Checks an action from outside against the space.
 pub(crate) fn action_index(action: i64, n: usize) -> Result<usize, GymError> {
     usize::try_from(action)
@@ -329,13 +337,11 @@ impl GymEnv for Bare {
     fn continuous(&self) -> bool {
         self.continuous
     }
-    fn step_throttle(&mut self, [main, lateral]: [f32; 2]) -> Result<GymStep, GymError> {
+    fn step_throttle(&mut self, throttle: [f32; 2]) -> Result<GymStep, GymError> {
         if !self.continuous {
             return Err(GymError::DiscreteAction);
         }
-        if !(main.is_finite() && lateral.is_finite()) {
-            return Err(GymError::InvalidThrottle(main, lateral));
-        }
+        let [main, lateral] = throttle_checked(throttle)?;
         let (env, ep) = self.running()?;
         let step = ep.step_throttle(env, Throttle { main, lateral });
         let reward = step.reward.total();

@@ -21,7 +21,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::tuner::Tuner;
-use super::{GymEnv, GymError, GymStep, action_index};
+use super::{GymEnv, GymError, GymStep, action_index, throttle_checked};
 use crate::sim::Outcome;
 
 /// A vector environment's state: each environment's snapshot, and whether its next step is
@@ -452,13 +452,7 @@ impl VectorEnv {
         }
         let checked = throttles
             .iter()
-            .map(|&[m, l]| {
-                if m.is_finite() && l.is_finite() {
-                    Ok(Action::Throttle([m, l]))
-                } else {
-                    Err(GymError::InvalidThrottle(m, l))
-                }
-            })
+            .map(|&t| throttle_checked(t).map(Action::Throttle))
             .collect::<Result<Vec<_>, _>>()?;
         self.run(&checked)
     }
