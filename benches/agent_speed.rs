@@ -12,7 +12,7 @@ mod common;
 
 use std::time::Instant;
 
-use shared_autonomy::experiments::speed;
+use sa_experiments::speed;
 
 const TORCH_LOOP: &str = r#"
 import time, torch
@@ -63,7 +63,7 @@ fn main() {
         }
         Err(e) => println!("PyTorch not measured ({e})"),
     }
-    let r = shared_autonomy::agent::encoder::Recurrence {
+    let r = sa_agent::encoder::Recurrence {
         hidden: 16,
         window: 8,
         stride: 1,

@@ -11,8 +11,8 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use shared_autonomy::experiments::speed;
-use shared_autonomy::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
+use sa_experiments::speed;
+use sa_sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
 
 const WINDOW: Duration = Duration::from_secs(3);
 

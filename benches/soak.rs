@@ -32,12 +32,11 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use shared_autonomy::agent::copilot::{Copilot, PilotInput};
-use shared_autonomy::agent::dqn::DqnConfig;
-use shared_autonomy::agent::sharing::SharingRule;
-use shared_autonomy::episode::{Assist, Episode, episode_seed};
-use shared_autonomy::pilots::{PilotCalls, PilotKind};
-use shared_autonomy::sim::{EnvConfig, Preset, SceneKind};
+use sa_agent::copilot::{Copilot, PilotInput};
+use sa_agent::dqn::DqnConfig;
+use sa_episode::episode::{Assist, Episode, episode_seed};
+use sa_episode::pilots::{PilotCalls, PilotKind};
+use sa_sim::{EnvConfig, Preset, SceneKind};
 
 const WINDOW: usize = 500;
 const CRASH_RISE: f64 = 0.15;
@@ -142,7 +141,7 @@ fn soak(
         learner(preset),
         seed,
     )
-    .with_sharing(SharingRule::of(preset));
+    .with_preset_sharing(preset);
     let twice = PilotCalls::of(preset) == PilotCalls::TwicePerAssistedStep;
     let mut failures = Vec::new();
     let mut lines = Vec::new();

@@ -11,9 +11,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use shared_autonomy::gym::vector::VectorEnv;
-use shared_autonomy::gym::{Bare, GymEnv, SceneId, SceneOptions};
-use shared_autonomy::sim::rng::SimRng;
+use sa_gym::vector::VectorEnv;
+use sa_gym::{Bare, GymEnv, SceneId, SceneOptions};
+use sa_sim::rng::SimRng;
 
 const ENVS: usize = 64;
 const WARM: usize = 1_000;

@@ -1,4 +1,4 @@
-"""Prints the reference values pinned in src/study/stats.rs, computed with SciPy and
+"""Prints the reference values pinned in crates/study/crates/stats/src/lib.rs, computed with SciPy and
 statsmodels (independently of the Rust code). Run: python scripts/study_stats_reference.py"""
 import pandas as pd
 import scipy

@@ -24,6 +24,13 @@ export CARGO_INCREMENTAL=0
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
+# The architecture as rules: the crate graph's edges (cargo metadata) and the files' imports.
+step "the layer rule (crate graph) and the files (no import cycles, at most 600 lines of code)"
+python3 scripts/check-layers.py --self-test
+python3 scripts/check-layers.py
+python3 scripts/check-files.py --self-test
+python3 scripts/check-files.py
+
 # One native build for the whole script: the tests, the `sa` binary the browser and study
 # tests drive, the benches (built, not run) and, below, the Python extension, all linted as
 # they compile.

@@ -3,7 +3,7 @@
 
 #[cfg(target_arch = "wasm32")]
 fn main() {
-    shared_autonomy::web::start();
+    sa_web::start();
 }
 
 #[cfg(not(target_arch = "wasm32"))]

@@ -1,11 +1,11 @@
 //! Pilot, copilot and scene together: reproducible for a seed, learning without NaNs, and
 //! the solo pilot path executing exactly the pilot's actions.
 
-use shared_autonomy::agent::copilot::{Copilot, PilotInput};
-use shared_autonomy::agent::dqn::DqnConfig;
-use shared_autonomy::episode::{EpisodeRecord, run_episode};
-use shared_autonomy::pilots::{HeuristicLander, LaggyPilot, SensorPilot};
-use shared_autonomy::sim::{Env, Lander, LanderConfig};
+use sa_agent::copilot::{Copilot, PilotInput};
+use sa_agent::dqn::DqnConfig;
+use sa_episode::episode::{EpisodeRecord, run_episode};
+use sa_episode::pilots::{HeuristicLander, LaggyPilot, SensorPilot};
+use sa_sim::{Env, Lander, LanderConfig};
 
 fn quick_cfg() -> DqnConfig {
     DqnConfig {
@@ -76,8 +76,8 @@ fn without_a_copilot_the_pilot_flies_alone() {
 /// one and prints memory): replay stays at its capacity, weights stay finite.
 #[test]
 fn long_run_keeps_replay_bounded_and_weights_finite() {
-    use shared_autonomy::pilots::PilotKind;
-    use shared_autonomy::sim::{Quadrotor, QuadrotorConfig};
+    use sa_episode::pilots::PilotKind;
+    use sa_sim::{Quadrotor, QuadrotorConfig};
     let mut env = Quadrotor::new(QuadrotorConfig::default());
     let mut pilot = PilotKind::Noisy.make(env.kind()).unwrap();
     let cap = 1500;

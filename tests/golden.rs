@@ -1,9 +1,9 @@
-//! The golden hashes of `shared_autonomy::golden` against their committed constants, run
+//! The golden hashes of `sa_episode::golden` against their committed constants, run
 //! natively (`cargo test`) and on wasm32 in Node (`scripts/test.sh` runs this file with
 //! wasm-bindgen-test). If a deliberate change moves a hash, `sa golden` prints the new
-//! constants for `src/golden.rs`.
+//! constants for `crates/episode/src/golden.rs`.
 
-use shared_autonomy::golden::{
+use sa_episode::golden::{
     self, CONTINUOUS_LANDERS, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAGE_RECURRENT_COPILOT,
     PAPER_LANDER, QUADROTOR, RECURRENT_LEARNER,
 };
@@ -16,7 +16,7 @@ fn check(name: &str, got: u64, want: u64) {
         got, want,
         "golden hash for {name} changed: got {got:#018x}, committed {want:#018x}. If the \
          simulation changed on purpose, re-mint with `sa golden` \
-         (it prints the constants for src/golden.rs); if not, determinism broke."
+         (it prints the constants for crates/episode/src/golden.rs); if not, determinism broke."
     );
 }
 

@@ -2,10 +2,10 @@
 //! where it differs, and the interface's promises (reward split, private goal, finished
 //! episodes).
 
-use shared_autonomy::episode::run_episode;
-use shared_autonomy::pilots::HeuristicLander;
-use shared_autonomy::sim::lander::{ResetOptions, W};
-use shared_autonomy::sim::{Env, Lander, LanderConfig, Outcome, SceneView, Step, Throttle};
+use sa_episode::episode::run_episode;
+use sa_episode::pilots::HeuristicLander;
+use sa_sim::lander::{ResetOptions, W};
+use sa_sim::{Env, Lander, LanderConfig, Outcome, SceneView, Step, Throttle};
 
 fn no_dispersion_gym() -> Lander {
     Lander::new(LanderConfig {
@@ -313,7 +313,7 @@ fn forgiving_legs_only_change_episodes_that_touched_the_hull() {
 /// normalised vertical speed; it comes down on its legs at 0.85 m/s).
 #[test]
 fn a_hull_touch_at_about_1_m_per_s_with_both_legs_down_is_forgiven() {
-    use shared_autonomy::sim::lander::H;
+    use sa_sim::lander::H;
     let play = |forgiving_legs: bool| {
         let cfg = LanderConfig {
             forgiving_legs,
@@ -344,7 +344,7 @@ fn a_hull_touch_at_about_1_m_per_s_with_both_legs_down_is_forgiven() {
 /// with both legs down once; a timeout is a failure; a landing off the pad never succeeds.
 #[test]
 fn the_human_landing_rule_succeeds_on_the_pad_and_fails_a_timeout() {
-    use shared_autonomy::sim::LandingRule;
+    use sa_sim::LandingRule;
     let play = |landing: LandingRule, max_steps: u32, pad_chunk: u32, hover: bool| {
         let cfg = LanderConfig {
             landing,
@@ -370,7 +370,7 @@ fn the_human_landing_rule_succeeds_on_the_pad_and_fails_a_timeout() {
 }
 
 /// The authors' preset on the paper's task, from a still start over the centre pad.
-fn still_over_the_centre_pad(preset: shared_autonomy::sim::Preset, max_steps: u32) -> Lander {
+fn still_over_the_centre_pad(preset: sa_sim::Preset, max_steps: u32) -> Lander {
     let mut l = Lander::new(LanderConfig {
         dispersion: false,
         max_steps,
@@ -388,7 +388,7 @@ fn still_over_the_centre_pad(preset: shared_autonomy::sim::Preset, max_steps: u3
 
 #[test]
 fn authors_engines_fire_at_throttle_three_quarters() {
-    use shared_autonomy::sim::Preset;
+    use sa_sim::Preset;
     // How much one main-engine tick adds to the vertical speed beyond a no-op tick.
     let kick = |preset| {
         let dv = |action| {
@@ -410,7 +410,7 @@ fn authors_engines_fire_at_throttle_three_quarters() {
 
 #[test]
 fn authors_rules_count_hovering_between_the_flags_until_the_limit_as_success() {
-    use shared_autonomy::sim::Preset;
+    use sa_sim::Preset;
     let run = |preset| {
         let mut l = still_over_the_centre_pad(preset, 5);
         let mut last = None;
@@ -427,10 +427,10 @@ fn authors_rules_count_hovering_between_the_flags_until_the_limit_as_success() {
 
 #[test]
 fn authors_rules_divide_height_by_half_the_width() {
-    use shared_autonomy::sim::Preset;
+    use sa_sim::Preset;
     let paper = still_over_the_centre_pad(Preset::Paper, 1000).observe();
     let authors = still_over_the_centre_pad(Preset::Authors, 1000).observe();
-    let h = shared_autonomy::sim::lander::H;
+    let h = sa_sim::lander::H;
     assert!((authors[1] - paper[1] * h / W).abs() < 1e-5);
     assert_eq!(authors[0], paper[0]);
 }
@@ -543,7 +543,7 @@ fn the_continuous_lander_and_gravity_match_gymnasium_in_flight() {
 
 /// Plays seeds 0..3 with a seeded action stream, stepping each action as `step` would.
 fn bits_of(env: &mut Lander, mut step: impl FnMut(&mut Lander, usize) -> Step) -> Vec<u32> {
-    let mut actions = shared_autonomy::sim::rng::SimRng::new(8);
+    let mut actions = sa_sim::rng::SimRng::new(8);
     let n = env.action_space().len() as i64;
     let mut out = Vec::new();
     for seed in 0..3 {

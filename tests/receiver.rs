@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use shared_autonomy::study::Session;
+use sa_study::Session;
 
 mod support;
 use support::{participant, sa, study, temp};
@@ -73,7 +73,7 @@ fn receiver_with(dir: &Path, flags: &[&str], max_files: Option<u32>) -> Receiver
 
 /// A session log the receiver merged pieces into, read back.
 fn read_session(path: &Path) -> Session {
-    shared_autonomy::study::log::read_log(&std::fs::read_to_string(path).unwrap())
+    sa_study::log::read_log(&std::fs::read_to_string(path).unwrap())
         .unwrap()
         .session
 }
@@ -299,7 +299,7 @@ fn send(addr: &str, method: &str, target: &str, body: &[u8]) -> (u16, serde_json
 }
 
 fn open_files_limit() -> usize {
-    shared_autonomy::receiver::serve::open_file_limit()
+    sa_receiver::serve::open_file_limit()
 }
 
 /// About 510 slow connections once exhausted a receiver's descriptors under `ulimit -n 1024`
@@ -725,7 +725,7 @@ fn pieces(whole: &Session) -> Vec<Session> {
 }
 
 /// A study file on disk for `--study`, with a withheld code.
-fn served_study(dir: &Path) -> (shared_autonomy::study::StudyDef, PathBuf) {
+fn served_study(dir: &Path) -> (sa_study::StudyDef, PathBuf) {
     let mut def = study(0, 1);
     def.upload = Some(serde_json::from_str(r#"{"url": "http://127.0.0.1:1/upload"}"#).unwrap());
     def.completion_code_from_receiver = true;
@@ -736,7 +736,7 @@ fn served_study(dir: &Path) -> (shared_autonomy::study::StudyDef, PathBuf) {
 }
 
 /// A receiver holding the served study with a withheld code, storing under `dir/up`.
-fn receiver_with_code(dir: &Path, code: &str) -> (shared_autonomy::study::StudyDef, Receiver) {
+fn receiver_with_code(dir: &Path, code: &str) -> (sa_study::StudyDef, Receiver) {
     let (def, file) = served_study(dir);
     let code = format!("lander-paper={code}");
     let r = receiver_with(
@@ -761,8 +761,8 @@ fn a_made_up_session_gets_no_completion_code() {
     let dir = temp("receive-forged-code");
     let (def, r) = receiver_with_code(&dir, "PAY-ME");
     let mut short = def.clone();
-    short.conditions = vec![shared_autonomy::study::Condition::Pilot];
-    short.counterbalance = shared_autonomy::study::Counterbalance::Fixed;
+    short.conditions = vec![sa_study::Condition::Pilot];
+    short.counterbalance = sa_study::Counterbalance::Fixed;
     let honest = participant(&def, "H1", 3);
     let mut forged = participant(&short, "F1", 3);
     forged.episodes.truncate(1);

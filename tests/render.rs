@@ -11,9 +11,9 @@
 
 use std::path::PathBuf;
 
-use shared_autonomy::render::offscreen::Offscreen;
-use shared_autonomy::render::{Exhaust, draw};
-use shared_autonomy::sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
+use sa_render::offscreen::Offscreen;
+use sa_render::{Exhaust, draw};
+use sa_sim::{Env, Lander, LanderConfig, Quadrotor, QuadrotorConfig};
 
 const CHANNEL_TOLERANCE: u8 = 8;
 const MAX_DIFFERENT_FRACTION: f64 = 0.005;
@@ -34,7 +34,11 @@ fn read_png(path: &PathBuf) -> (u32, u32, Vec<u8>) {
     let mut dec = png::Decoder::new(std::io::BufReader::new(file))
         .read_info()
         .unwrap();
-    let mut buf = vec![0; dec.output_buffer_size()];
+    let mut buf = vec![
+        0;
+        dec.output_buffer_size()
+            .expect("a reference image fits in memory")
+    ];
     let info = dec.next_frame(&mut buf).unwrap();
     buf.truncate(info.buffer_size());
     (info.width, info.height, buf)
@@ -128,8 +132,8 @@ fn quadrotor_from_above_matches_its_reference() {
 /// low in a corner looking across the room, and just above the pad looking down at it.
 #[test]
 fn quadrotor_first_person_views_match_their_references() {
-    use shared_autonomy::render::fpv;
-    use shared_autonomy::sim::SceneView;
+    use sa_render::fpv;
+    use sa_sim::SceneView;
     let mut env = Quadrotor::new(QuadrotorConfig::default());
     env.reset(5);
     let SceneView::Quadrotor(base) = env.view() else {
@@ -160,7 +164,7 @@ fn quadrotor_first_person_views_match_their_references() {
 /// views) the later one covers the earlier.
 #[test]
 fn a_nearer_triangle_drawn_first_stays_in_front() {
-    use shared_autonomy::render::Frame;
+    use sa_render::Frame;
     let tri = |z: f32, rgba: [f32; 4]| -> Vec<f32> {
         [[-0.8f32, -0.8], [0.8, -0.8], [0.0, 0.8]]
             .iter()

@@ -3,8 +3,8 @@
 //! input. The receiver has its own tests (tests/receiver.rs).
 #![cfg(not(target_arch = "wasm32"))]
 
-use shared_autonomy::study::Session;
-use shared_autonomy::study::analysis;
+use sa_study::Session;
+use sa_study::analysis;
 
 mod support;
 use support::{participant, sa, study, temp};
@@ -40,7 +40,7 @@ fn recorded_sessions_replay_and_the_analysis_pairs_participants() {
         .unwrap();
     assert_eq!((helpful.answers, helpful.mean), (4, 5.0));
     assert_eq!(a.paths.len(), 2 * 3);
-    let report = shared_autonomy::study::report::report(std::slice::from_ref(a));
+    let report = sa_study::report::report(std::slice::from_ref(a));
     assert!(report.contains("Repeated-measures ANOVA"));
     assert!(report.contains("0 did not reproduce"));
 }
@@ -177,7 +177,7 @@ fn check_study_prints_orders_and_refuses_bad_parameters() {
 /// update count stands still through the watch block whatever the order.
 #[test]
 fn a_watch_block_never_changes_the_copilot() {
-    use shared_autonomy::study::Condition;
+    use sa_study::Condition;
     // Enough episodes (of 80 steps) for the learner to start (1,000 transitions), in a
     // study with a watch block.
     let mut def = study(0, 15);

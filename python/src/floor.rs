@@ -66,8 +66,8 @@ impl _Floor {
 /// than its floor and this together allow.
 #[pyfunction]
 pub(crate) fn _native_speed(scene: &str, actions: Vec<i64>, seed: u64) -> PyResult<f64> {
-    use shared_autonomy::gym::recorded::Recorded;
-    use shared_autonomy::gym::{Bare, GymEnv, SceneId, SceneOptions};
+    use sa_gym::recorded::Recorded;
+    use sa_gym::{Bare, GymEnv, SceneId, SceneOptions};
     let id: SceneId = scene.parse().map_err(super::gym_err)?;
     let mut env = Recorded::new(Bare::new(id, &SceneOptions::default()).map_err(super::gym_err)?);
     env.reset(Some(seed)).map_err(super::gym_err)?;

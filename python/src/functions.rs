@@ -6,23 +6,21 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use shared_autonomy::agent::sharing::{
-    SharingRule, authors_cascade as cascade, shared_action as eq3,
-};
-use shared_autonomy::agent::weights;
-use shared_autonomy::experiments::{CopilotSpec, Rates, RunSpec, run_with};
-use shared_autonomy::golden;
-use shared_autonomy::gym::{SceneId, SceneOptions};
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::sim::rng::SimRng;
-use shared_autonomy::sim::{ActionSpace, SceneKind};
+use sa_agent::sharing::{authors_cascade as cascade, shared_action as eq3};
+use sa_agent::weights;
+use sa_episode::golden;
+use sa_episode::pilots::PilotKind;
+use sa_experiments::{CopilotSpec, Rates, RunSpec, run_with};
+use sa_gym::{SceneId, SceneOptions};
+use sa_sim::rng::SimRng;
+use sa_sim::{ActionSpace, SceneKind};
 
 use super::{InvalidAction, gym_err, value_err};
 
 fn space_of(scene: &str) -> PyResult<&'static ActionSpace> {
     let id: SceneId = scene.parse().map_err(gym_err)?;
     Ok(match id {
-        SceneId::GymLander => shared_autonomy::sim::lander::GYM_SPEC.actions,
+        SceneId::GymLander => sa_sim::lander::GYM_SPEC.actions,
         SceneId::Lander(_) => SceneKind::Lander.spec().actions,
         SceneId::Quadrotor(_) => SceneKind::Quadrotor.spec().actions,
     })
@@ -137,7 +135,7 @@ pub(crate) fn evaluate_copilot<'py>(
     let body = std::fs::read(path).map_err(|e| value_err(format!("reading {path}: {e}")))?;
     let mut copilot = weights::load_for(scene.spec(), &body, None)
         .map_err(|e| value_err(format!("{path}: {e}")))?
-        .with_sharing(SharingRule::of(preset));
+        .with_preset_sharing(preset);
     let greedy = CopilotSpec {
         learn: false,
         ..CopilotSpec::raw(alpha)

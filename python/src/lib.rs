@@ -1,4 +1,4 @@
-//! `shared_autonomy._core`: the library's Gymnasium layer (`shared_autonomy::gym`) and a few of
+//! `shared_autonomy._core`: the library's Gymnasium layer (`sa_gym`) and a few of
 //! its functions, bound for Python. Nothing is computed here that the library does not
 //! compute; this file converts arguments and results and maps errors onto Gymnasium's. The
 //! single environment is here; the vector environment is in `vector.rs`, the module's
@@ -19,14 +19,14 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-use shared_autonomy::golden;
-use shared_autonomy::gym::assisted::Assisted;
-use shared_autonomy::gym::recorded::{Recorded, Snapshot};
-use shared_autonomy::gym::{Bare, GymEnv, GymError, GymStep, SceneId, SceneOptions};
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::pilots::decoding::DecoderKind;
-use shared_autonomy::render::draw::draw;
-use shared_autonomy::render::offscreen::Offscreen;
+use sa_episode::golden;
+use sa_episode::pilots::PilotKind;
+use sa_episode::pilots::decoding::DecoderKind;
+use sa_gym::assisted::Assisted;
+use sa_gym::recorded::{Recorded, Snapshot};
+use sa_gym::{Bare, GymEnv, GymError, GymStep, SceneId, SceneOptions};
+use sa_render::draw::draw;
+use sa_render::offscreen::Offscreen;
 
 pyo3::import_exception!(gymnasium.error, InvalidAction);
 pyo3::import_exception!(gymnasium.error, ResetNeeded);
@@ -271,7 +271,7 @@ pub(crate) fn index_action(action: &Bound<'_, PyAny>) -> PyResult<i64> {
             .map_or_else(|_| "?".into(), |r| r.to_string_lossy().into_owned());
         InvalidAction::new_err(format!(
             "action {} is not an integer action",
-            shared_autonomy::gym::cut(&shown)
+            sa_gym::cut(&shown)
         ))
     })
 }
@@ -308,7 +308,7 @@ impl Env {
     }
 
     /// Pickling and deep copy: rebuilt from the same arguments, then the running episode
-    /// replayed (`shared_autonomy::gym::recorded`), so the copy continues bit for bit.
+    /// replayed (`sa_gym::recorded`), so the copy continues bit for bit.
     fn __reduce__<'py>(
         &self,
         py: Python<'py>,
@@ -421,7 +421,7 @@ impl Env {
 /// size, on first use) and appends its RGB bytes, row by row, to `out`.
 fn rgb_frame(
     offscreen: &mut Option<Offscreen>,
-    view: &shared_autonomy::sim::SceneView,
+    view: &sa_sim::SceneView,
     width: u32,
     height: u32,
     out: &mut Vec<u8>,

@@ -1,4 +1,4 @@
-//! `_core.VectorEnv`: the library's vector environment (`shared_autonomy::gym::vector`) bound
+//! `_core.VectorEnv`: the library's vector environment (`sa_gym::vector`) bound
 //! for Python, with Gymnasium's info masks, both autoreset modes and pickling.
 
 use numpy::{
@@ -9,9 +9,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use std::sync::Mutex;
 
-use shared_autonomy::gym::vector::{Autoreset, VectorEnv as RustVector, VectorSnapshot};
+use sa_gym::vector::{Autoreset, VectorEnv as RustVector, VectorSnapshot};
 
-use shared_autonomy::render::offscreen::Offscreen;
+use sa_render::offscreen::Offscreen;
 
 use super::{Args, ArgsTuple, bad_state, bounds, gym_err, lock, rgb_frame, value_err};
 
@@ -57,10 +57,7 @@ fn masked<'py>(
 /// pilot). Under same-step autoreset an ended environment's infos are its new episode's (its
 /// `pilot_action`), and the ended step's are in `final_info`, beside `final_obs`, as
 /// Gymnasium's `SyncVectorEnv` has them.
-fn batch_info<'py>(
-    py: Python<'py>,
-    b: &shared_autonomy::gym::vector::Batch,
-) -> PyResult<Bound<'py, PyDict>> {
+fn batch_info<'py>(py: Python<'py>, b: &sa_gym::vector::Batch) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = b.reward.len();
     let same_step = !b.final_obs.is_empty();
@@ -88,7 +85,7 @@ fn batch_info<'py>(
 /// The keys of a step's own infos, for the environments in `rows`.
 fn step_info(
     d: &Bound<'_, PyDict>,
-    b: &shared_autonomy::gym::vector::Batch,
+    b: &sa_gym::vector::Batch,
     rows: &[bool],
     pilot_action: &[i64],
 ) -> PyResult<()> {
@@ -344,11 +341,7 @@ type BatchOut<'py> = (
     Bound<'py, PyDict>,
 );
 
-fn batch_out(
-    py: Python<'_>,
-    b: shared_autonomy::gym::vector::Batch,
-    obs_dim: usize,
-) -> PyResult<BatchOut<'_>> {
+fn batch_out(py: Python<'_>, b: sa_gym::vector::Batch, obs_dim: usize) -> PyResult<BatchOut<'_>> {
     let info = batch_info(py, &b)?;
     let n = b.reward.len();
     Ok((

@@ -1,20 +1,20 @@
 //! `sa experiment ...`: the paper's simulation results, one command each. Arguments and
 //! printing only: planning, running, the tables and the figures are
-//! `shared_autonomy::experiments::{plan, store, tables, figures, output}`.
+//! `sa_experiments::{plan, store, tables, figures, output}`.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 
-use shared_autonomy::agent::sharing::SharingRule;
-use shared_autonomy::experiments::output::{Outcome, Output, execute};
-use shared_autonomy::experiments::plan::{
+use sa_agent::sharing::SharingRule;
+use sa_episode::pilots::PilotKind;
+use sa_episode::pilots::decoding::DEFAULT_BETA;
+use sa_experiments::output::{Outcome, Output, execute};
+use sa_experiments::plan::{
     Alphas, ExperimentKind, Plan, Request, Variant, parse_list, parse_shard,
 };
-use shared_autonomy::experiments::store::Maker;
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::pilots::decoding::DEFAULT_BETA;
-use shared_autonomy::sim::{Preset, SceneKind};
+use sa_experiments::store::Maker;
+use sa_sim::{Preset, SceneKind};
 
 #[derive(clap::Args)]
 pub struct ExperimentArgs {
@@ -23,7 +23,7 @@ pub struct ExperimentArgs {
     which: ExperimentKind,
     #[arg(long, default_value = "lander")]
     scene: SceneKind,
-    /// paper or authors (see `src/sim/preset.rs`); the authors' runs are 500,000
+    /// paper or authors (see `crates/sim/src/preset.rs`); the authors' runs are 500,000
     /// environment steps unless --steps says otherwise.
     #[arg(long, default_value = "paper")]
     preset: Preset,
@@ -133,7 +133,12 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
         plan.budget_text(),
         output.out.join(plan.dir_name()).display()
     );
-    match execute(&plan, &output, &Maker::here())? {
+    match execute(
+        &plan,
+        &output,
+        &Maker::here(),
+        &sa_figures::experiments::draw,
+    )? {
         Outcome::Slice {
             dir,
             runs,

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use shared_autonomy::sim::{Preset, SceneKind};
+use sa_sim::{Preset, SceneKind};
 
 use play::Policy;
 use train::TrainArgs;
@@ -36,7 +36,7 @@ enum Command {
     Play {
         #[arg(long, default_value = "lander")]
         scene: SceneKind,
-        /// paper or authors: the lander's engines and rules (see `src/sim/preset.rs`).
+        /// paper or authors: the lander's engines and rules (see `crates/sim/src/preset.rs`).
         #[arg(long, default_value = "paper")]
         preset: Preset,
         #[arg(long, value_enum, default_value = "heuristic")]
@@ -56,7 +56,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Drive a scene over JSON lines on stdin/stdout (see `src/sim/jsonl_driver.rs`).
+    /// Drive a scene over JSON lines on stdin/stdout (see `crates/sim/src/jsonl_driver.rs`).
     #[command(alias = "protocol")]
     Drive,
     /// Train a copilot online with a simulated pilot (Algorithm 1) and report its rates.
@@ -99,7 +99,7 @@ enum Command {
         #[arg(long, default_value = "")]
         actions: String,
     },
-    /// Print the golden hashes as the constants of `src/golden.rs` (to re-mint them after a
+    /// Print the golden hashes as the constants of `crates/episode/src/golden.rs` (to re-mint them after a
     /// deliberate change), marking those that moved.
     Golden,
     /// Simulation steps and copilot updates per second on one core (the page's `saSpeed`
@@ -162,7 +162,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Speed { seconds, json } => {
             let clock = std::time::Instant::now();
             let now = move || clock.elapsed().as_secs_f64();
-            let figures = shared_autonomy::experiments::speed::measure(&now, seconds);
+            let figures = sa_experiments::speed::measure(&now, seconds);
             if json {
                 println!("{}", serde_json::to_string(&figures)?);
             } else {

@@ -7,10 +7,10 @@ use std::io::{BufRead, Write};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 
-use shared_autonomy::experiments::{self, play::SimplePolicy};
-use shared_autonomy::sim::EnvConfig;
-use shared_autonomy::sim::jsonl_driver::Driver;
-use shared_autonomy::sim::{Preset, SceneKind};
+use sa_experiments::play::{self, SimplePolicy};
+use sa_sim::EnvConfig;
+use sa_sim::jsonl_driver::Driver;
+use sa_sim::{Preset, SceneKind};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Policy {
@@ -62,7 +62,7 @@ pub fn play(
             "ep", "seed", "outcome", "steps", "return"
         );
     }
-    let summary = experiments::play::play(&cfg, &policy, episodes, seed, |p| {
+    let summary = play::play(&cfg, &policy, episodes, seed, |p| {
         if json {
             println!(
                 "{}",
@@ -124,22 +124,22 @@ pub fn drive() -> Result<()> {
 
 /// The trajectory hash of one episode (the page computes the same).
 pub fn hash(scene: SceneKind, seed: u64, actions: &str) -> Result<()> {
-    let actions = shared_autonomy::sim::hash::parse_actions(actions)
-        .map_err(|e| anyhow::anyhow!("--actions: {e}"))?;
+    let actions =
+        sa_sim::hash::parse_actions(actions).map_err(|e| anyhow::anyhow!("--actions: {e}"))?;
     let n = scene.spec().actions.len();
     if let Some(a) = actions.iter().find(|&&a| a >= n) {
         bail!("--actions: action {a} out of range 0..{n}");
     }
     println!(
         "{:#018x}",
-        shared_autonomy::sim::hash::episode_hash(scene, seed, &actions)
+        sa_sim::hash::episode_hash(scene, seed, &actions)
     );
     Ok(())
 }
 
-/// Prints the golden hashes as constants for `src/golden.rs`, saying which moved.
+/// Prints the golden hashes as constants for `crates/episode/src/golden.rs`, saying which moved.
 pub fn golden() -> Result<()> {
-    for (name, now, committed) in shared_autonomy::golden::all() {
+    for (name, now, committed) in sa_episode::golden::all() {
         let note = if now == committed {
             String::new()
         } else {

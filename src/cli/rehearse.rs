@@ -8,12 +8,12 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use shared_autonomy::files::write_atomic;
-use shared_autonomy::game::protocol::verify_session;
-use shared_autonomy::game::rehearsal::{Model, cohort};
-use shared_autonomy::game::solo::{simulate, study_copilot};
-use shared_autonomy::study::record::Session;
-use shared_autonomy::study::{StudyDef, analysis, power};
+use sa_experiments::files::write_atomic;
+use sa_game::protocol::verify_session;
+use sa_game::rehearsal::{Model, cohort};
+use sa_game::solo::{simulate, study_copilot};
+use sa_study::record::Session;
+use sa_study::{StudyDef, analysis, power};
 
 #[derive(Args)]
 pub struct RehearseArgs {

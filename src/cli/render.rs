@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::episode::{Assist, Episode};
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::render::offscreen::Offscreen;
-use shared_autonomy::render::{Camera, Exhaust, draw_through};
-use shared_autonomy::sim::{EnvConfig, SceneKind};
+use sa_episode::episode::{Assist, Episode};
+use sa_episode::pilots::PilotKind;
+use sa_render::offscreen::Offscreen;
+use sa_render::{Camera, Exhaust, draw_through};
+use sa_sim::{EnvConfig, SceneKind};
 
 #[derive(clap::Args)]
 pub struct RenderArgs {

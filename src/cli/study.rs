@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::study::analysis;
-use shared_autonomy::study::log::parse_stored;
-use shared_autonomy::study::{Plan, Session, StudyDef};
+use sa_study::analysis;
+use sa_study::log::parse_stored;
+use sa_study::{Plan, Session, StudyDef};
 
 #[derive(clap::Args)]
 pub struct CheckArgs {
@@ -25,7 +25,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?;
     let def = StudyDef::parse(&text).with_context(|| format!("{}", args.file.display()))?;
-    let params = shared_autonomy::study::query_pairs(&args.params);
+    let params = sa_study::query_pairs(&args.params);
     let def = def.with_params(&params)?;
     let participant = params
         .iter()
@@ -50,7 +50,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
         println!("  participant number {n}: {}", order_text(&p));
     }
     if let Some(pid) = participant {
-        let n = shared_autonomy::study::plan::participant_number(&pid, number);
+        let n = sa_study::plan::participant_number(&pid, number);
         let p = Plan::new(&def, n);
         println!("participant '{pid}' is number {n}: {}", order_text(&p));
     }
@@ -153,9 +153,9 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         .cloned()
         .collect();
     let analyses = analysis::analyze_with(&studied, args.paths, &|def| {
-        shared_autonomy::game::solo::simulate(def).ok().flatten()
+        sa_game::solo::simulate(def).ok().flatten()
     });
-    let mut report = shared_autonomy::study::report::report(&analyses);
+    let mut report = sa_study::report::report(&analyses);
     report.push_str(&analysis::sessions_section(&sessions));
     if let Some(path) = &args.study {
         let text =
@@ -166,7 +166,7 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
             let d = def.differences(&s.study);
             if !d.is_empty() {
                 // Ids and values come from the uploads: escaped, as the report's own are.
-                let md = shared_autonomy::study::report::md;
+                let md = sa_study::report::md;
                 differ.push_str(&format!("- {}: {}\n", md(&s.session_id), md(&d.join("; "))));
             }
         }
@@ -190,7 +190,7 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
     )?;
     std::fs::write(args.out.join("episodes.csv"), Session::csv(&sessions))?;
     for a in &analyses {
-        shared_autonomy::study::figures::draw(a, &args.out)?;
+        sa_figures::study::draw(a, &args.out)?;
     }
     eprintln!(
         "{} sessions from {} files; report, analysis.json, episodes.csv and figures in {}",

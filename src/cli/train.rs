@@ -5,27 +5,27 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::agent::copilot::Copilot;
-use shared_autonomy::agent::dqn::{DqnConfig, TargetPeriod};
-use shared_autonomy::agent::encoder::Recurrence;
-use shared_autonomy::agent::sharing::SharingRule;
-use shared_autonomy::agent::weights;
-use shared_autonomy::episode::EpisodeRecord;
-use shared_autonomy::experiments::{
+use sa_agent::copilot::Copilot;
+use sa_agent::dqn::{DqnConfig, TargetPeriod};
+use sa_agent::encoder::Recurrence;
+use sa_agent::sharing::SharingRule;
+use sa_agent::weights;
+use sa_episode::episode::EpisodeRecord;
+use sa_episode::pilots::PilotKind;
+use sa_episode::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha};
+use sa_experiments::files::write_weights;
+use sa_experiments::{
     CopilotSpec, Rates, RunSpec, Selection, copilot_for, intervention_rate, learner_config,
     run_with, train_optimal_pilot,
 };
-use shared_autonomy::files::write_weights;
-use shared_autonomy::pilots::PilotKind;
-use shared_autonomy::pilots::decoding::{CopilotPlan, DEFAULT_BETA, DecoderKind, chosen_alpha};
-use shared_autonomy::sim::{Preset, SceneKind};
+use sa_sim::{Preset, SceneKind};
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
     #[arg(long, default_value = "lander")]
     pub scene: SceneKind,
     /// paper (the paper's text) or authors (what their notebooks ran): the scene's engines
-    /// and rules, the pilots, control sharing and the learner (see `src/sim/preset.rs`).
+    /// and rules, the pilots, control sharing and the learner (see `crates/sim/src/preset.rs`).
     #[arg(long, default_value = "paper")]
     pub preset: Preset,
     /// none, sensor, goal-signal, laggy, noisy, optimal or heuristic.
@@ -33,7 +33,7 @@ pub struct TrainArgs {
     pilot: PilotKind,
     /// Control-sharing tolerance; 0 is the copilot alone (epsilon-greedy exploration).
     /// Default: 0.8 for the raw embedding, the documented alpha of the pilot and decoder
-    /// otherwise (`chosen_alpha` in src/pilots/decoding.rs).
+    /// otherwise (`chosen_alpha` in crates/episode/src/pilots/decoding.rs).
     #[arg(long)]
     alpha: Option<f32>,
     /// Episodes at most (default: 500 under the paper's preset, no limit under the authors').
@@ -492,7 +492,7 @@ pub struct GoalDecoderArgs {
 }
 
 pub fn train_goal_decoder(a: GoalDecoderArgs) -> Result<()> {
-    use shared_autonomy::experiments::goal_decoder::{GoalDecoderTraining, train_goal_decoder};
+    use sa_experiments::goal_decoder::{GoalDecoderTraining, train_goal_decoder};
     if a.episodes == 0 || a.epochs == 0 || a.hidden == 0 || a.hidden > 1024 {
         bail!("--episodes and --epochs must be positive, --hidden in 1..=1024");
     }

@@ -5,10 +5,10 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use shared_autonomy::game::{Game, Keys, shipped_copilot};
-use shared_autonomy::sim::EnvConfig;
-use shared_autonomy::study::record::{Answers, EpisodeLog, Platform};
-use shared_autonomy::study::{Plan, Session, Stage, StudyDef};
+use sa_game::{Game, Keys, shipped_copilot};
+use sa_sim::EnvConfig;
+use sa_study::record::{Answers, EpisodeLog, Platform};
+use sa_study::{Plan, Session, Stage, StudyDef};
 
 pub fn study(practice: u32, episodes: u32) -> StudyDef {
     let mut d =
@@ -22,7 +22,7 @@ pub fn study(practice: u32, episodes: u32) -> StudyDef {
 /// A participant flying with a fixed key pattern; the session is built exactly as the page
 /// builds it, stage by stage.
 pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
-    let n = shared_autonomy::study::plan::participant_number(id, None);
+    let n = sa_study::plan::participant_number(id, None);
     let mut s = Session::new(
         def.clone(),
         id.into(),
@@ -73,7 +73,7 @@ pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
                         );
                         if b.condition.assisted() {
                             log.learned = g.learning;
-                            log.copilot_updates = Some(g.copilot.updates());
+                            log.copilot_updates = Some(g.copilot().updates());
                         }
                         s.episodes.push(log);
                         // Train to the end before the next episode, as the page does.
@@ -81,7 +81,7 @@ pub fn participant(def: &StudyDef, id: &str, thrust_every: u32) -> Session {
                         break;
                     }
                 }
-                copilot = Some(g.copilot);
+                copilot = Some(g.into_copilot());
             }
             Stage::Questionnaire { after_block } => s.answers.push(Answers {
                 after_block,

@@ -1,5 +1,5 @@
 //! `sa receive`: the arguments of the study receiver; everything it does is
-//! [`shared_autonomy::receiver`].
+//! [`sa_receiver`].
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -7,10 +7,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 
-use shared_autonomy::receiver::serve::{Listen, run};
-use shared_autonomy::receiver::{Config, Receiver};
-use shared_autonomy::study::StudyDef;
-use shared_autonomy::study::definition::is_study_id;
+use sa_receiver::serve::{Listen, run};
+use sa_receiver::{Config, Receiver};
+use sa_study::StudyDef;
+use sa_study::definition::is_study_id;
 
 #[derive(clap::Args)]
 pub struct ReceiveArgs {

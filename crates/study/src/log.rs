@@ -1,0 +1,169 @@
+//! A session as the receiver keeps it: an append-only log of JSON lines, one per accepted
+//! piece, so that storing a piece writes what the piece added and nothing else.
+//!
+//! Contract: the first line holds the session's header (a [`Session`] without episodes,
+//! answers or snapshots); every later line holds the items one piece added, and a header
+//! when the piece changed it (a time set, the browser described, another visit). Lines end
+//! in '\n'; a last line without one is a write a crash cut short, and is left out when the
+//! log is read (and cut off by [`read_log`]'s caller before it appends). Reading a log
+//! merges its lines with [`super::merge`]'s rules in one pass, so the result is the session
+//! the pieces make, checked as a parsed record is.
+
+use serde::{Deserialize, Serialize};
+
+use super::StudyError;
+use super::merge::merge;
+use super::record::{Answers, CopilotSnapshot, EpisodeLog, Session};
+
+/// One line of a session log.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogLine {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub header: Option<Session>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub episodes: Vec<EpisodeLog>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub answers: Vec<Answers>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub copilots: Vec<CopilotSnapshot>,
+}
+
+impl LogLine {
+    /// The line as written: compact JSON and its '\n'.
+    pub fn to_line(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec(self).expect("a log line serializes");
+        v.push(b'\n');
+        v
+    }
+}
+
+/// The empty session a piece's header starts a log with: its items and its later times
+/// cleared, as they arrive in pieces of their own.
+pub fn empty_header(piece: &Session) -> Session {
+    let mut h = piece.header();
+    h.answers.clear();
+    h.consented_at = None;
+    h.instructed_at = None;
+    h.completed_at = None;
+    h.environment = None;
+    h
+}
+
+/// A log read back: the merged session and how many bytes at its end are a torn line.
+pub struct ReadLog {
+    pub session: Session,
+    /// Bytes after the last '\n' (a write cut short); 0 for a whole log.
+    pub torn: usize,
+}
+
+/// Reads a session log (see the module contract).
+pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
+    let whole = text.rfind('\n').map_or(0, |i| i + 1);
+    let torn = text.len() - whole;
+    let mut lines = text[..whole].lines().enumerate();
+    let bad = |i: usize, m: String| StudyError::Record(format!("session log line {}: {m}", i + 1));
+    let (_, first) = lines
+        .next()
+        .ok_or_else(|| StudyError::Record("the session log is empty".into()))?;
+    let first: LogLine = serde_json::from_str(first).map_err(|e| bad(0, e.to_string()))?;
+    let mut base = first
+        .header
+        .ok_or_else(|| bad(0, "the first line has no header".into()))?;
+    // Every item into one piece, merged once: a log of n lines costs n, not n squared.
+    let mut all = base.clone();
+    all.episodes.extend(first.episodes);
+    all.answers.extend(first.answers);
+    all.copilots.extend(first.copilots);
+    for (i, line) in lines {
+        let l: LogLine = serde_json::from_str(line).map_err(|e| bad(i, e.to_string()))?;
+        if let Some(h) = l.header {
+            super::merge::same_session(&base, &h).map_err(|e| bad(i, e.to_string()))?;
+            super::merge::fill_header(&mut all, &h);
+        }
+        all.episodes.extend(l.episodes);
+        all.answers.extend(l.answers);
+        all.copilots.extend(l.copilots);
+    }
+    base.answers.clear();
+    merge(&mut base, all)?;
+    Ok(ReadLog {
+        session: base,
+        torn,
+    })
+}
+
+/// The sessions in a stored file: a receiver's session log (`.jsonl`), else an export
+/// (one session or a list).
+pub fn parse_stored(name: &str, text: &str) -> Result<Vec<Session>, StudyError> {
+    if name.ends_with(".jsonl") {
+        Ok(vec![read_log(text)?.session])
+    } else {
+        super::record::parse_export(text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::session;
+
+    fn log_of(s: &Session) -> Vec<u8> {
+        let mut out = LogLine {
+            header: Some(empty_header(s)),
+            ..LogLine::default()
+        }
+        .to_line();
+        for e in &s.episodes {
+            out.extend(
+                LogLine {
+                    episodes: vec![e.clone()],
+                    ..LogLine::default()
+                }
+                .to_line(),
+            );
+        }
+        let mut last = s.header();
+        last.answers.clear();
+        out.extend(
+            LogLine {
+                header: Some(last),
+                answers: s.answers.clone(),
+                ..LogLine::default()
+            }
+            .to_line(),
+        );
+        out
+    }
+
+    #[test]
+    fn a_log_reads_back_as_its_session_and_a_torn_line_is_left_out() {
+        let mut s = session("L1", 1, 2);
+        s.consented_at = Some("t".into());
+        let log = log_of(&s);
+        let back = read_log(std::str::from_utf8(&log).unwrap()).unwrap();
+        assert_eq!(back.torn, 0);
+        assert!(back.session == s, "the log's session differs");
+        let mut cut = log.clone();
+        cut.extend_from_slice(b"{\"episodes\":[{\"stu");
+        let back = read_log(std::str::from_utf8(&cut).unwrap()).unwrap();
+        assert_eq!(back.torn, 18);
+        assert!(back.session == s);
+    }
+
+    #[test]
+    fn a_log_line_of_another_session_is_refused() {
+        let s = session("L1", 1, 1);
+        let mut log = log_of(&s);
+        let mut other = empty_header(&s);
+        other.token = Some("0".repeat(32));
+        log.extend(
+            LogLine {
+                header: Some(other),
+                ..LogLine::default()
+            }
+            .to_line(),
+        );
+        assert!(read_log(std::str::from_utf8(&log).unwrap()).is_err());
+    }
+}

@@ -1,0 +1,199 @@
+//! The analysis as a Markdown report: per scene, the rates per condition and participant, the
+//! repeated-measures ANOVA, the binomial tests, the questionnaires and the replay check.
+
+use super::analysis::SceneAnalysis;
+use sa_stats::Anova;
+
+pub use super::markdown::md;
+pub use super::tables::conditions_table;
+
+fn fmt_p(p: f64) -> String {
+    if p < 0.001 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+fn fmt_anova(a: &Option<Anova>) -> String {
+    match a {
+        Some(a) => format!(
+            "F({:.0}, {:.0}) = {:.3}, p = {}",
+            a.df_effect,
+            a.df_error,
+            a.f,
+            fmt_p(a.p)
+        ),
+        None => "not computable (fewer than two participants with both conditions, or no error variance)".into(),
+    }
+}
+
+/// The report the analysis command prints, as Markdown.
+pub fn report(analyses: &[SceneAnalysis]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    for a in analyses {
+        let _ = writeln!(
+            out,
+            "# {} ({} participants; studies: {})\n",
+            a.scene.name(),
+            a.participants.len(),
+            a.studies
+                .iter()
+                .map(|s| md(s))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let _ = writeln!(out, "## Per participant (test blocks)\n");
+        let _ = writeln!(
+            out,
+            "| participant | condition | episodes | success | crash | action changes / step | copilot's action / step |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|");
+        for r in &a.rates {
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} |",
+                md(&r.participant),
+                r.condition.name(),
+                r.episodes,
+                r.success(),
+                r.crash(),
+                r.action_change_rate,
+                r.intervention_rate
+                    .map_or("-".into(), |v| format!("{v:.3}"))
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n## Overall (mean ± standard error over participants)\n"
+        );
+        out.push_str(&conditions_table(a));
+        let _ = writeln!(
+            out,
+            "\n## Repeated-measures ANOVA, factor: copilot present (pilot vs pilot-copilot, {} participants)\n",
+            a.anova_participants
+        );
+        let _ = writeln!(out, "- success rate: {}", fmt_anova(&a.anova_success));
+        let _ = writeln!(out, "- crash rate: {}", fmt_anova(&a.anova_crash));
+        let (better_s, better_c, better_both, paired) = super::power::better_assisted(a);
+        let _ = writeln!(
+            out,
+            "- assisted success above solo for {better_s} of {paired} participants, assisted crash below solo for {better_c}, both for {better_both}"
+        );
+        let _ = writeln!(
+            out,
+            "\n## Power\n\nFor the effect these sessions show, by the noncentral F (noncentrality N x F / {} for N participants; p < {}):\n",
+            a.anova_participants,
+            super::power::ALPHA
+        );
+        for p in super::power::noncentral(a) {
+            let _ = writeln!(
+                out,
+                "- {}: power {:.2} at {} participants; {} for {:.0}% power",
+                p.measure,
+                p.power_here,
+                p.participants,
+                p.needed.map_or(
+                    format!("more than {} participants", super::power::MAX_PARTICIPANTS),
+                    |n| format!("{n} participants")
+                ),
+                100.0 * super::power::TARGET
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n## Binomial tests of pilot-copilot against the solo copilot (two-sided, exact)\n"
+        );
+        if let Some(solo) = &a.solo_copilot {
+            let c = solo.counts;
+            let n = f64::from(c.episodes.max(1));
+            let _ = writeln!(
+                out,
+                "Solo copilot ({}): success {:.3}, crash {:.3} over {} episodes{}.{}\n",
+                solo.source,
+                f64::from(c.successes) / n,
+                f64::from(c.crashes) / n,
+                c.episodes,
+                if solo.source == "simulated" {
+                    ": the study's starting copilot alone on the assisted block's seeds"
+                } else {
+                    ", pooled over the blocks where participants watched it"
+                },
+                solo.paper.map_or(String::new(), |[s, k]| format!(
+                    " The paper's Figure 3 point (the authors' analysis constant, from \
+                     simulation): success {s:.3}, crash {k:.3}."
+                ))
+            );
+        }
+        if a.binomial.is_empty() {
+            let _ = writeln!(out, "No solo copilot to test against.");
+        } else {
+            let _ = writeln!(
+                out,
+                "| participant | measure | k / n | solo copilot rate | p |"
+            );
+            let _ = writeln!(out, "|---|---|---|---|---|");
+            for b in &a.binomial {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} / {} | {:.3} | {} |",
+                    md(&b.participant),
+                    b.measure,
+                    b.k,
+                    b.n,
+                    b.p0,
+                    fmt_p(b.p_value)
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\n## Questionnaires (7-point, 1 = strongly disagree)\n"
+        );
+        if a.questionnaire.is_empty() {
+            let _ = writeln!(out, "No answers.");
+        } else {
+            let _ = writeln!(
+                out,
+                "| after | item | n | mean ± se | median | counts 1..7 |"
+            );
+            let _ = writeln!(out, "|---|---|---|---|---|---|");
+            for q in &a.questionnaire {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} | {:.2} ± {:.2} | {} | {:?} |",
+                    md(&q.after),
+                    md(&q.item),
+                    q.answers,
+                    q.mean,
+                    q.se,
+                    q.median,
+                    q.counts
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\nReplayed {} test episodes through the simulator: {} did not reproduce their recorded observations.{}\n",
+            a.replayed,
+            a.replay_mismatches.len(),
+            a.replay_mismatches
+                .iter()
+                .map(|m| format!("\n- {}", md(m)))
+                .collect::<String>()
+        );
+        if !a.problems.is_empty() {
+            let _ = writeln!(
+                out,
+                "Records refused or corrected before counting ({}):\n{}",
+                a.problems.len(),
+                a.problems
+                    .iter()
+                    .map(|m| format!("- {}\n", md(m)))
+                    .collect::<String>()
+            );
+        }
+    }
+    out
+}

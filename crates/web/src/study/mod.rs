@@ -1,0 +1,435 @@
+//! Study mode in the page (`?study=NAME`): the participant's path from consent to the
+//! completion screen as a [`Driver`] of the frame loop, with every finished episode written
+//! to IndexedDB, resume on reload, export, and the optional upload.
+//!
+//! Contract: the cards' buttons queue [`Event`]s; the driver handles them at the start of the
+//! next frame, with the game in hand (no global, no callback touching the app). Each
+//! finished episode is committed before it counts as saved; reopening the same URL reads
+//! the record back and continues at the stage it implies, so a closed tab loses at most the
+//! episode in progress. Nothing leaves the browser unless the study names an upload address.
+//! What the page shows and the keys it stores under come from `study::progress`.
+
+pub mod cards;
+mod persistence;
+pub mod researcher;
+mod upload;
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen::JsValue;
+
+use super::app::{Ctx, Driver};
+use super::dom::{self, by_id, set_text};
+use super::{now, window};
+use sa_episode::episode::EpisodeRecord;
+use sa_game::protocol::{self, StoredLearner};
+use sa_game::shipped_copilot;
+use sa_study::progress::{episode_key, learner_key, meta_key, progress_text, snapshot_key};
+use sa_study::record::{CopilotSnapshot, Environment, EpisodeLog, Session, file_safe};
+use sa_study::{Plan, Stage};
+
+use cards::render_stage;
+pub use persistence::{PrepareError, prepare};
+use persistence::{Store, iso_now};
+
+/// Updates timed on a throwaway learner when the first block starts.
+const CALIBRATION_UPDATES: usize = 32;
+
+/// What a card's button asks for.
+pub enum Event {
+    Consented,
+    Instructed,
+    StartBlock { block: usize, episode: u32 },
+    Submit { after_block: Option<usize> },
+    DownloadJson,
+    DownloadCsv,
+}
+
+pub struct StudyRun {
+    pub plan: Plan,
+    pub session: Session,
+    store: Store,
+    /// The receiver's queue when the study is sent as it goes.
+    pieces: Option<upload::Pieces>,
+    /// Whether the browser agreed to keep the study's storage (`None`: not answered).
+    persisted: Rc<RefCell<Option<bool>>>,
+    pub stage: Stage,
+    /// The scene steps only while a block is being played.
+    pub playing: bool,
+    /// The block whose last episode finished, waiting for its training to end.
+    block_ending: Option<usize>,
+    /// An assisted episode's training is running; save the copilot when it ends.
+    copilot_dirty: bool,
+    /// Milliseconds an update takes on this device (wall time, as training runs between
+    /// frames): measured on a throwaway learner when the first block starts, then on the
+    /// copilot's own training.
+    ms_per_update: Option<f64>,
+    /// An episode's training under way: when it started and the update count before it.
+    training_since: Option<(f64, u64)>,
+    /// The fingerprint of the learner last stored.
+    learner_hash: Option<String>,
+    /// Whether the override cue is on screen.
+    pub cue_shown: bool,
+    episode_started_ms: f64,
+    /// The page was reopened on a session already under way.
+    resumed: bool,
+    upload: Rc<RefCell<String>>,
+    events: Rc<RefCell<Vec<Event>>>,
+}
+
+impl StudyRun {
+    fn sid(&self) -> String {
+        self.session.session_id.clone()
+    }
+
+    /// The session without its episodes and weights (those are stored one per record); sent
+    /// as a piece too, with the answers so far.
+    fn save_meta(&self) {
+        let meta = serde_json::to_string(&self.session.header()).expect("a session serializes");
+        if let Some(p) = &self.pieces {
+            p.push(meta.clone());
+        }
+        self.store.write(meta_key(&self.sid()), meta);
+    }
+
+    /// Sends an episode or a copilot snapshot as a piece: the header with that item.
+    fn send_piece(&self, episode: Option<&EpisodeLog>, copilot: Option<&CopilotSnapshot>) {
+        let Some(p) = &self.pieces else { return };
+        let mut piece = self.session.header();
+        piece.episodes.extend(episode.cloned());
+        piece.copilots.extend(copilot.cloned());
+        p.push(serde_json::to_string(&piece).expect("a session serializes"));
+    }
+
+    /// Queues every part of the session (after a reload: what was queued then is gone).
+    fn resend_everything(&self) {
+        for e in &self.session.episodes {
+            self.send_piece(Some(e), None);
+        }
+        for c in &self.session.copilots {
+            self.send_piece(None, Some(c));
+        }
+    }
+
+    fn advance(&mut self) {
+        self.stage = self
+            .session
+            .stage(&self.plan, !self.session.study.final_questions.is_empty());
+        if self.stage == Stage::Complete && self.session.completed_at.is_none() {
+            self.session.completed_at = Some(iso_now());
+            self.save_meta();
+        }
+    }
+
+    /// Saves the session's header, moves to the stage it now implies and shows its card.
+    fn save_and_advance(&mut self) {
+        self.save_meta();
+        self.advance();
+        render_stage(self, None);
+    }
+
+    fn json(&self) -> String {
+        serde_json::to_string(&self.session).expect("a session serializes")
+    }
+
+    fn file_stem(&self) -> String {
+        format!("study-{}", file_safe(&self.session.session_id))
+    }
+
+    fn download_json(&self) {
+        dom::download(
+            &format!("{}.json", self.file_stem()),
+            self.json().as_bytes(),
+            "application/json",
+        );
+    }
+
+    /// Shows the first card and wires the panel; the run then drives the page's frames.
+    pub fn install(self, note: Option<String>) -> StudyRun {
+        if let Some(b) = window().document().and_then(|d| d.body()) {
+            let _ = b.class_list().add_1("study-mode");
+        }
+        render_stage(&self, note.as_deref());
+        let q = self.events.clone();
+        cards::click("study-save-now", move || {
+            q.borrow_mut().push(Event::DownloadJson)
+        });
+        self
+    }
+
+    fn start_block(&mut self, ctx: &mut Ctx, block: usize, episode: u32) {
+        let def = self.session.study.clone();
+        let b = self.plan.blocks[block].clone();
+        if self.session.environment.is_none() {
+            let w = window();
+            let num = |v: Result<JsValue, JsValue>| v.ok().and_then(|v| v.as_f64()).unwrap_or(0.0);
+            self.session.environment = Some(Environment {
+                user_agent: w.navigator().user_agent().unwrap_or_default(),
+                window_width: num(w.inner_width()) as u32,
+                window_height: num(w.inner_height()) as u32,
+                device_pixel_ratio: w.device_pixel_ratio(),
+                refresh_hz: ctx.stats.refresh_hz(),
+                backend: ctx.gpu.backend.clone(),
+                fullscreen: w
+                    .document()
+                    .is_some_and(|d| d.fullscreen_element().is_some()),
+            });
+            self.save_meta();
+        }
+        // The copilot carries over from block to block.
+        let copilot = ctx.game.replace_copilot(shipped_copilot(def.scene));
+        let mut game = match protocol::block_game(&def, &self.plan, block, copilot) {
+            Ok(g) => g,
+            Err(e) => {
+                dom::show_fatal(&format!("The block could not start: {e}"));
+                return;
+            }
+        };
+        if self.ms_per_update.is_none() {
+            // How long an update takes here, on a throwaway learner: every pause is padded
+            // to the training it would hold (protocol::pause_s), in every condition.
+            let t0 = now();
+            game.copilot().time_updates(CALIBRATION_UPDATES);
+            let cpu = (now() - t0) / CALIBRATION_UPDATES as f64;
+            // Training between episodes takes at most PAUSE_TRAIN_BUDGET_MS of each frame,
+            // so its wall time is its CPU time stretched by the frame's period over that.
+            let hz = ctx.stats.refresh_hz();
+            let frame_ms = if hz.is_finite() && hz > 1.0 {
+                1e3 / hz
+            } else {
+                1e3 / 60.0
+            };
+            self.ms_per_update =
+                Some(cpu * (frame_ms / super::app::PAUSE_TRAIN_BUDGET_MS).max(1.0));
+        }
+        set_text("hud-hint", &sa_study::cards::block_hint(&def, b.condition));
+        game.restart_at(episode);
+        ctx.game = game;
+        ctx.exhaust.clear();
+        self.stage = Stage::Block { block, episode };
+        self.playing = true;
+        self.episode_started_ms = now();
+        cards::hide_card();
+        if let Ok(c) = by_id("game") {
+            let _ = c.unchecked_into::<web_sys::HtmlElement>().focus();
+        }
+    }
+
+    fn submit(&mut self, after_block: Option<usize>) {
+        let def = &self.session.study;
+        let items = match after_block {
+            Some(_) => &def.block_questions,
+            None => &def.final_questions,
+        };
+        let condition = after_block.map(|b| self.plan.blocks[b].condition);
+        match cards::read_answers(items, after_block, condition) {
+            Ok(answers) => {
+                self.session.answers.push(answers);
+                self.save_and_advance();
+            }
+            Err(missing) => set_text(
+                "study-form-error",
+                &format!("Please answer: {}", missing.join(" · ")),
+            ),
+        }
+    }
+
+    fn stage_json(&self) -> serde_json::Value {
+        match self.stage {
+            Stage::Consent => serde_json::json!({"stage": "consent"}),
+            Stage::Instructions => serde_json::json!({"stage": "instructions"}),
+            Stage::Block { block, episode } => {
+                serde_json::json!({"stage": "block", "block": block, "episode": episode})
+            }
+            Stage::Questionnaire { after_block } => {
+                serde_json::json!({"stage": "questionnaire", "after_block": after_block})
+            }
+            Stage::Complete => serde_json::json!({"stage": "complete"}),
+        }
+    }
+}
+
+impl Driver for StudyRun {
+    fn shows_belief(&self) -> bool {
+        false
+    }
+
+    fn playing(&self) -> bool {
+        self.playing
+    }
+
+    fn before_frame(&mut self, ctx: &mut Ctx) {
+        if self.playing && ctx.game.between() && self.episode_started_ms > 0.0 {
+            // The next episode starts after the pause, in this frame or a later one: stamped
+            // before the frame runs, it is the start of the frame that starts it, not of the
+            // one before (a whole frame early on a slow machine: recorded pauses came out
+            // shorter than they were).
+            self.episode_started_ms = now();
+        }
+        let events = std::mem::take(&mut *self.events.borrow_mut());
+        for e in events {
+            match e {
+                Event::Consented => {
+                    self.session.consented_at = Some(iso_now());
+                    self.save_and_advance();
+                }
+                Event::Instructed => {
+                    self.session.instructed_at = Some(iso_now());
+                    self.save_and_advance();
+                }
+                Event::StartBlock { block, episode } => self.start_block(ctx, block, episode),
+                Event::Submit { after_block } => self.submit(after_block),
+                Event::DownloadJson => self.download_json(),
+                Event::DownloadCsv => dom::download(
+                    &format!("{}.csv", self.file_stem()),
+                    Session::csv(std::slice::from_ref(&self.session)).as_bytes(),
+                    "text/csv",
+                ),
+            }
+        }
+    }
+
+    fn episode_finished(&mut self, ctx: &mut Ctx, r: EpisodeRecord) {
+        let steps = std::mem::take(&mut ctx.game.steps);
+        let clock = now();
+        let Stage::Block { block, episode } = self.stage else {
+            return;
+        };
+        let b = self.plan.blocks[block].clone();
+        let mut log = protocol::episode_log(
+            &self.session.study,
+            &self.session.participant,
+            &b,
+            episode,
+            &r,
+            steps,
+            self.episode_started_ms,
+            clock,
+            &ctx.game,
+        );
+        log.devices = ctx.devices.take();
+        // The game counts the pause down by frame times, the next of which runs from this
+        // frame's timestamp, before the end was stamped (this frame's work, longer on a busy
+        // machine): the pause is lengthened by that, so it runs its whole length from the
+        // recorded end.
+        let stamped_late_s = ctx.last_time.map_or(0.0, |t| (clock - t).max(0.0) / 1000.0);
+        ctx.game.set_pause(
+            protocol::pause_s(
+                &self.session.study,
+                protocol::episode_limit(&ctx.game),
+                self.ms_per_update,
+            ) + stamped_late_s,
+        );
+        if ctx.game.training().pending > 0 {
+            self.training_since = Some((clock, ctx.game.copilot().updates()));
+        }
+        self.store.write(
+            episode_key(&self.sid(), &log),
+            serde_json::to_string(&log).expect("an episode serializes"),
+        );
+        self.send_piece(Some(&log), None);
+        let log_learned = log.learned;
+        self.session.episodes.push(log);
+        self.episode_started_ms = clock;
+        if log_learned {
+            self.copilot_dirty = true;
+        }
+        if episode + 1 >= b.episodes {
+            self.playing = false;
+            self.block_ending = Some(block);
+        } else {
+            self.stage = Stage::Block {
+                block,
+                episode: episode + 1,
+            };
+        }
+    }
+
+    /// Saves the copilot once training ends, closes a finished block, refreshes the bar.
+    fn after_frame(&mut self, ctx: &mut Ctx) {
+        let pending = ctx.game.training().pending;
+        if pending == 0
+            && let Some((since, before)) = self.training_since.take()
+        {
+            // What training took here, in wall time: the pauses pad to the slower of it and
+            // the calibration.
+            let made = ctx.game.copilot().updates() - before;
+            if made > 0 {
+                let ms = (now() - since) / made as f64;
+                self.ms_per_update = Some(self.ms_per_update.map_or(ms, |m| m.max(0.5 * (m + ms))));
+            }
+        }
+        if pending == 0 && self.copilot_dirty {
+            self.copilot_dirty = false;
+            let learner = StoredLearner::of(&self.session, ctx.game.copilot());
+            self.learner_hash = Some(learner.fingerprint());
+            self.store.write(
+                learner_key(&self.sid()),
+                serde_json::to_string(&learner).expect("a learner serializes"),
+            );
+            if let Some(block) = self.block_ending {
+                let snap = protocol::block_snapshot(&self.session.study, block, ctx.game.copilot());
+                self.store.write(
+                    snapshot_key(&self.sid(), block),
+                    serde_json::to_string(&snap).expect("a snapshot serializes"),
+                );
+                self.send_piece(None, Some(&snap));
+                self.session.copilots.push(snap);
+            }
+        }
+        if pending == 0 && !self.copilot_dirty && self.block_ending.take().is_some() {
+            self.advance();
+            render_stage(self, None);
+        }
+        let text = progress_text(&self.plan, self.stage, &self.store.save.borrow());
+        set_text("study-bar", &text);
+        let def = &self.session.study;
+        let cue = def.override_cue && self.playing && ctx.overrode && ctx.keys.bits() != 0;
+        if cue != self.cue_shown {
+            self.cue_shown = cue;
+            if let Ok(e) = by_id("cue") {
+                e.set_text_content(Some(&sa_study::cards::override_cue_text(def)));
+                let _ = if cue {
+                    e.class_list().remove_1("hidden")
+                } else {
+                    e.class_list().add_1("hidden")
+                };
+            }
+        }
+    }
+
+    fn state_json(&self) -> String {
+        let s = self.store.save.borrow();
+        serde_json::json!({
+            "stage": self.stage_json(),
+            "playing": self.playing,
+            // A finished block waiting for the copilot's training before the next stage.
+            "closing": self.block_ending.is_some(),
+            "session_id": self.session.session_id,
+            "participant_number": self.session.participant_number,
+            "order": self.session.order,
+            "episodes": self.session.episodes.len(),
+            "answers": self.session.answers.len(),
+            "copilots": self.session.copilots.len(),
+            "visits": self.session.visits,
+            "resumed": self.resumed,
+            "pending_writes": s.pending,
+            "saved_writes": s.saved,
+            "save_failed": s.failed,
+            "upload": *self.upload.borrow(),
+            "pieces_unsent": self.pieces.as_ref().map(|p| p.unsent()),
+            "pieces_sent": self.pieces.as_ref().map(|p| *p.sent.borrow()),
+            "pieces_refused": self.pieces.as_ref().map(|p| p.refused.borrow().clone()),
+            "storage_persisted": *self.persisted.borrow(),
+            "number_source": self.session.number_source,
+            "pilot_run": self.session.pilot_run,
+            "preview": self.session.preview,
+            "completed": self.session.completed_at.is_some(),
+            "ms_per_update": self.ms_per_update,
+            "learner_hash": self.learner_hash,
+        })
+        .to_string()
+    }
+}
