@@ -87,10 +87,11 @@ pub struct Copilot {
 enum Sharing {
     /// Equation 3 or the authors' cascade, at the alpha `act` is given.
     ByAlpha(SharingRule),
-    /// Intervention assistance, judged by the goal-conditioned value `judge`.
+    /// Intervention assistance, judged by the goal-conditioned value `judge` (boxed: a judge
+    /// is a network and its buffers, the other variant a byte).
     Intervention {
         rule: Intervention,
-        judge: GoalValue,
+        judge: Box<GoalValue>,
     },
 }
 
@@ -239,7 +240,10 @@ impl Copilot {
 
     /// The same copilot sharing control by intervention assistance, judged by `judge`.
     pub fn with_intervention(mut self, rule: Intervention, judge: GoalValue) -> Self {
-        self.sharing = Sharing::Intervention { rule, judge };
+        self.sharing = Sharing::Intervention {
+            rule,
+            judge: Box::new(judge),
+        };
         self
     }
 
