@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use sa_study::Session;
 
 mod support;
-use support::{participant, sa, study, temp};
+use support::{participant, study, temp};
 
 struct Receiver {
     child: std::process::Child,
@@ -258,13 +258,7 @@ fn the_receiver_answers_hostile_requests_with_a_status() {
 /// `sa analyze` over a receiver's folder: the report it wrote.
 fn analyze_report(dir: &Path) -> String {
     let out = dir.join("analysis");
-    let o = sa(&[
-        "analyze",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    support::analyze(&[dir], &out, &[]);
     std::fs::read_to_string(out.join("report.md")).unwrap()
 }
 

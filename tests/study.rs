@@ -74,14 +74,7 @@ fn analyze_writes_the_report_and_figures_and_refuses_a_truncated_file() {
         .unwrap();
     }
     let out = dir.join("out");
-    let o = sa(&[
-        "analyze",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
+    let text = support::analyze(&[&dir], &out, &[]);
     assert!(text.contains("# lander (3 participants"), "{text}");
     for f in [
         "report.md",
@@ -105,18 +98,11 @@ fn analyze_writes_the_report_and_figures_and_refuses_a_truncated_file() {
     assert_eq!(csv.lines().count(), 1 + 3 * 4);
     // Against the shipped file, these shortened sessions are named with what differs.
     let (a, b, c) = (dir.join("A.json"), dir.join("B.json"), dir.join("C.json"));
-    let o = sa(&[
-        "analyze",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        c.to_str().unwrap(),
-        "--out",
-        temp("analyze-study").to_str().unwrap(),
-        "--study",
-        "assets/studies/lander-paper.json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
+    let text = support::analyze(
+        &[&a, &b, &c],
+        &temp("analyze-study"),
+        &["--study", "assets/studies/lander-paper.json"],
+    );
     assert!(text.contains("run with other settings"), "{text}");
     // Markdown-escaped, as every id and value from an upload is in the report.
     assert!(

@@ -6,7 +6,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use sa_agent::sharing::{authors_cascade as cascade, shared_action as eq3};
+use sa_agent::sharing::{authors_cascade as cascade, check_alpha, shared_action as eq3};
 use sa_agent::weights;
 use sa_episode::golden;
 use sa_episode::pilots::PilotKind;
@@ -40,9 +40,7 @@ fn check_q(q: &[f32], pilot: usize, alpha: f32, space: &ActionSpace) -> PyResult
             space.len()
         )));
     }
-    if !(0.0..=1.0).contains(&alpha) {
-        return Err(value_err(format!("alpha must be in [0, 1], got {alpha}")));
-    }
+    check_alpha(alpha).map_err(value_err)?;
     if q.iter().any(|v| !v.is_finite()) {
         return Err(value_err("Q values must be finite"));
     }
@@ -127,10 +125,9 @@ pub(crate) fn evaluate_copilot<'py>(
     let preset = preset.parse().map_err(value_err)?;
     let scene: SceneKind = scene.parse().map_err(value_err)?;
     let pilot: PilotKind = pilot.parse().map_err(value_err)?;
-    if !(0.0..=1.0).contains(&alpha) || episodes == 0 || episodes > 1_000_000 {
-        return Err(value_err(
-            "alpha must be in [0, 1] and episodes in 1..=1000000",
-        ));
+    check_alpha(alpha).map_err(value_err)?;
+    if episodes == 0 || episodes > 1_000_000 {
+        return Err(value_err("episodes must be in 1..=1000000"));
     }
     let body = std::fs::read(path).map_err(|e| value_err(format!("reading {path}: {e}")))?;
     let mut copilot = weights::load_for(scene.spec(), &body, None)

@@ -50,11 +50,11 @@ fn value_err(e: impl ToString) -> PyErr {
 /// rebuilt from them before its state is put back (`__reduce__`).
 #[derive(Clone)]
 struct Args {
-    scene: String,
-    pilot: Option<String>,
-    decoder: String,
+    scene: SceneId,
+    pilot: Option<PilotKind>,
+    decoder: DecoderKind,
     beta: f32,
-    options: String,
+    options: SceneOptions,
 }
 
 type ArgsTuple = (String, Option<String>, String, f32, String);
@@ -69,23 +69,44 @@ type Stepped<'py> = (
     Bound<'py, PyDict>,
 );
 impl Args {
-    fn new(scene: &str, pilot: Option<&str>, decoder: &str, beta: f32, options: &str) -> Args {
-        Args {
-            scene: scene.into(),
-            pilot: pilot.map(Into::into),
-            decoder: decoder.into(),
-            beta,
-            options: options.into(),
+    /// The Python arguments, parsed once into the core's types (a bad one is refused here,
+    /// naming it, before anything is built).
+    fn new(
+        scene: &str,
+        pilot: Option<&str>,
+        decoder: &str,
+        beta: f32,
+        options: &str,
+    ) -> PyResult<Args> {
+        let scene: SceneId = scene.parse().map_err(gym_err)?;
+        let options: SceneOptions = serde_json::from_str(options)
+            .map_err(|e| value_err(format!("bad environment options: {e}")))?;
+        let decoder: DecoderKind = decoder.parse().map_err(value_err)?;
+        if pilot.is_none() && decoder != DecoderKind::Raw {
+            return Err(value_err(
+                "decoder is an option of the assisted environments (give a pilot)",
+            ));
         }
+        let pilot = pilot
+            .map(|p| p.parse::<PilotKind>().map_err(value_err))
+            .transpose()?;
+        Ok(Args {
+            scene,
+            pilot,
+            decoder,
+            beta,
+            options,
+        })
     }
 
+    /// The arguments as Python passes them, for pickling: each reads back as itself.
     fn tuple(&self) -> ArgsTuple {
         (
-            self.scene.clone(),
-            self.pilot.clone(),
-            self.decoder.clone(),
+            self.scene.name().into(),
+            self.pilot.map(|p| p.to_string()),
+            self.decoder.to_string(),
             self.beta,
-            self.options.clone(),
+            serde_json::to_string(&self.options).expect("options serialise"),
         )
     }
 
@@ -99,8 +120,14 @@ impl Args {
             ));
         }
         Ok(Args {
-            pilot: pilot.map(Into::into).or_else(|| self.pilot.clone()),
-            decoder: decoder.map_or_else(|| self.decoder.clone(), Into::into),
+            pilot: match pilot {
+                Some(p) => Some(p.parse().map_err(value_err)?),
+                None => self.pilot,
+            },
+            decoder: match decoder {
+                Some(d) => d.parse().map_err(value_err)?,
+                None => self.decoder,
+            },
             ..self.clone()
         })
     }
@@ -132,23 +159,14 @@ impl Args {
 
     /// One environment of either kind, recording its state for copies.
     fn build(&self) -> PyResult<Box<dyn GymEnv>> {
-        let id: SceneId = self.scene.parse().map_err(gym_err)?;
-        let opts: SceneOptions = serde_json::from_str(&self.options)
-            .map_err(|e| value_err(format!("bad environment options: {e}")))?;
-        Ok(match self.pilot.as_deref() {
-            None if self.decoder != "raw" => {
-                return Err(value_err(
-                    "decoder is an option of the assisted environments (give a pilot)",
-                ));
-            }
-            None => Box::new(Recorded::new(Bare::new(id, &opts).map_err(gym_err)?)),
-            Some(p) => {
-                let pilot: PilotKind = p.parse().map_err(value_err)?;
-                let decoder: DecoderKind = self.decoder.parse().map_err(value_err)?;
-                Box::new(Recorded::new(
-                    Assisted::new(id, &opts, pilot, decoder, self.beta).map_err(gym_err)?,
-                ))
-            }
+        Ok(match self.pilot {
+            None => Box::new(Recorded::new(
+                Bare::new(self.scene, &self.options).map_err(gym_err)?,
+            )),
+            Some(pilot) => Box::new(Recorded::new(
+                Assisted::new(self.scene, &self.options, pilot, self.decoder, self.beta)
+                    .map_err(gym_err)?,
+            )),
         })
     }
 }
@@ -298,7 +316,7 @@ impl Env {
         beta: f32,
         options: &str,
     ) -> PyResult<Self> {
-        let args = Args::new(scene, pilot, decoder, beta, options);
+        let args = Args::new(scene, pilot, decoder, beta, options)?;
         Ok(Env(Mutex::new(EnvState {
             inner: args.build()?,
             cache: InfoCache::default(),

@@ -146,7 +146,7 @@ impl VectorEnv {
         if !(1..=65_536).contains(&num_envs) {
             return Err(value_err("num_envs must be in 1..=65536"));
         }
-        let args = Args::new(scene, pilot, decoder, beta, options);
+        let args = Args::new(scene, pilot, decoder, beta, options)?;
         let envs = (0..num_envs)
             .map(|_| args.build())
             .collect::<PyResult<Vec<_>>>()?;

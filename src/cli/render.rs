@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
+use sa_agent::sharing::check_alpha;
 use sa_episode::episode::{Assist, Episode};
 use sa_episode::pilots::PilotKind;
 use sa_render::offscreen::Offscreen;
@@ -55,9 +56,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
         None => None,
     };
     let alpha = a.alpha.unwrap_or(a.pilot.paper_alpha());
-    if !(0.0..=1.0).contains(&alpha) {
-        bail!("--alpha must be in [0, 1], got {alpha}");
-    }
+    check_alpha(alpha).context("--alpha")?;
     let camera = a.view.unwrap_or(Camera::default_for(a.scene));
     if !camera.fits(a.scene) {
         bail!(

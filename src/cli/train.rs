@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use sa_agent::copilot::Copilot;
 use sa_agent::dqn::{DqnConfig, TargetPeriod};
 use sa_agent::encoder::Recurrence;
-use sa_agent::sharing::SharingRule;
+use sa_agent::sharing::{SharingRule, check_alpha};
 use sa_agent::weights;
 use sa_episode::episode::EpisodeRecord;
 use sa_episode::pilots::PilotKind;
@@ -234,9 +234,7 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         (None, DecoderKind::Raw) => 0.8,
         (None, d) => chosen_alpha(pilot_kind, d, warm_start, !no_train).unwrap_or(0.8),
     };
-    if !(0.0..=1.0).contains(&alpha) {
-        bail!("--alpha must be in [0, 1], got {alpha}");
-    }
+    check_alpha(alpha).context("--alpha")?;
     let steps = steps.or(preset.run_steps());
     let episodes = episodes.unwrap_or(if steps.is_some() { u32::MAX } else { 500 });
     if no_pilot_input && (decoder != DecoderKind::Raw || warm_start) {

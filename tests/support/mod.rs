@@ -124,3 +124,15 @@ pub fn sa(args: &[&str]) -> std::process::Output {
         .output()
         .expect("run sa")
 }
+
+/// `sa analyze INPUTS.. --out OUT EXTRA..`, which must succeed: what it printed. The study
+/// and receiver tests analyse through here.
+pub fn analyze(inputs: &[&std::path::Path], out: &std::path::Path, extra: &[&str]) -> String {
+    let mut args = vec!["analyze"];
+    args.extend(inputs.iter().map(|p| p.to_str().unwrap()));
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    let o = sa(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}

@@ -14,7 +14,19 @@ use core::str::FromStr;
 
 use super::argmax;
 use super::intervention::Intervention;
+use sa_sim::error::OutOfRange;
 use sa_sim::{ActionSpace, Preset};
+
+/// The one range check of a control-sharing alpha, for every place a person gives one (a
+/// URL, a study file, the CLI, Python): in [0, 1], NaN refused, so all of them refuse the
+/// same values in the same words.
+pub fn check_alpha(alpha: f32) -> Result<f32, OutOfRange> {
+    if (0.0..=1.0).contains(&alpha) {
+        Ok(alpha)
+    } else {
+        Err(OutOfRange::new("alpha", "in [0, 1]", alpha))
+    }
+}
 
 /// Which control-sharing rule a copilot uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

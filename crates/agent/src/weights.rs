@@ -230,6 +230,21 @@ pub fn save_goal_decoder(net: &Lstm, meta: &GoalDecoderMeta) -> Vec<u8> {
     serialize_f32(&data, "goal_decoder", json)
 }
 
+/// The checks every saved network's record passes first, copilot or goal decoder: the
+/// format this build reads, and the scene it was trained on.
+fn check_record(version: u32, found: &str, scene: &str) -> Result<(), WeightsError> {
+    if version != FORMAT_VERSION {
+        return Err(WeightsError::Version { found: version });
+    }
+    if found != scene {
+        return Err(WeightsError::Scene {
+            expected: scene.into(),
+            found: found.into(),
+        });
+    }
+    Ok(())
+}
+
 /// Reads a goal decoder for `scene` whose input is `input` wide and whose output is the
 /// scene's goal (`output` values); everything is checked before the network is built.
 pub fn load_goal_decoder(
@@ -247,17 +262,7 @@ pub fn load_goal_decoder(
         .ok_or_else(|| WeightsError::Meta("the file holds no goal decoder record".into()))?;
     let meta: GoalDecoderMeta =
         serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
-    if meta.format_version != FORMAT_VERSION {
-        return Err(WeightsError::Version {
-            found: meta.format_version,
-        });
-    }
-    if meta.scene != scene {
-        return Err(WeightsError::Scene {
-            expected: scene.into(),
-            found: meta.scene,
-        });
-    }
+    check_record(meta.format_version, &meta.scene, scene)?;
     if meta.input != input
         || meta.output != output
         || meta.hidden == 0
@@ -383,17 +388,7 @@ pub fn load_into(
             return Err(WeightsError::Mismatch);
         }
     }
-    if meta.format_version != FORMAT_VERSION {
-        return Err(WeightsError::Version {
-            found: meta.format_version,
-        });
-    }
-    if meta.scene != scene {
-        return Err(WeightsError::Scene {
-            expected: scene.into(),
-            found: meta.scene,
-        });
-    }
+    check_record(meta.format_version, &meta.scene, scene)?;
     let expected = copilot.dqn.q.sizes().to_vec();
     if meta.sizes != expected || meta.input_mode != copilot.input_mode.name() {
         return Err(WeightsError::Architecture {

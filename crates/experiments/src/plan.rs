@@ -11,11 +11,12 @@ use std::str::FromStr;
 use serde::Serialize;
 
 use super::{CopilotSpec, RunSpec, assistance};
-use sa_agent::sharing::{SharingError, SharingRule};
+use sa_agent::sharing::{SharingError, SharingRule, check_alpha};
 use sa_episode::pilots::decoding::{
     CopilotPlan, DEFAULT_BETA, DecoderKind, DecodingError, chosen_alpha, goal_candidates,
 };
 use sa_episode::pilots::{PilotCalls, PilotError, PilotKind};
+use sa_sim::error::OutOfRange;
 use sa_sim::{Preset, SceneKind};
 
 /// Which of the paper's simulation results to make.
@@ -186,8 +187,8 @@ pub enum PlanError {
     ChosenOutsideDecoders,
     #[error("--alphas: '{0}' is not a number")]
     AlphaNotANumber(String),
-    #[error("--alphas: {0} is outside [0, 1]")]
-    AlphaOutOfRange(f32),
+    #[error("--alphas: {0}")]
+    Alpha(OutOfRange),
     #[error(
         "unknown variant '{0}' (raw, bayes, bayes-warm, bayes-frozen, lstm, lstm-warm, lstm-frozen)"
     )]
@@ -227,10 +228,7 @@ impl FromStr for Alphas {
                     .trim()
                     .parse()
                     .map_err(|_| PlanError::AlphaNotANumber(v.to_string()))?;
-                if !(0.0..=1.0).contains(&a) {
-                    return Err(PlanError::AlphaOutOfRange(a));
-                }
-                Ok(a)
+                check_alpha(a).map_err(PlanError::Alpha)
             })
             .collect::<Result<_, _>>()
             .map(Alphas::List)

@@ -17,7 +17,6 @@ pub mod settings;
 pub mod solo;
 pub mod task;
 
-use sa_sim::error::OutOfRange;
 use serde::Serialize;
 
 use sa_agent::copilot::Copilot;
@@ -221,9 +220,7 @@ impl Game {
             Mode::Simulated(k) | Mode::SimulatedCopilot(k) => Some(k.make_for(scene, preset)?),
             _ => None,
         };
-        if !(0.0..=1.0).contains(&alpha) {
-            return Err(OutOfRange::new("alpha", "in [0, 1]", alpha).into());
-        }
+        sa_agent::sharing::check_alpha(alpha)?;
         let ep = Episode::begin(env.as_mut(), 0, episode_seed(seed, 0));
         let mut g = Game {
             scene,

@@ -131,8 +131,9 @@ pub fn episode_limit(game: &Game) -> u32 {
 const PAUSE_MARGIN: f64 = 1.25;
 
 /// Plays episode `episode` of `game` natively: one tick per call of `keys` (given the game
-/// and the tick's index), page clock times from `t0_ms` at the scene's rate, then the
-/// episode's training (the pause costs no time). Returns the record and the steps.
+/// and the tick's index), page clock times from `t0_ms` at the scene's rate. Returns the
+/// record and the steps; the episode's training is the caller's, after it makes the record
+/// ([`train_after_episode`]).
 pub fn play_episode(
     game: &mut Game,
     episode: u32,
@@ -150,11 +151,16 @@ pub fn play_episode(
         i += 1;
         if let Some(rec) = r.finished {
             let steps = std::mem::take(&mut game.steps);
-            // Every pending update at once: the same result as the page's slices.
-            game.frame(0.0, Keys::default(), u32::MAX);
             return (rec, steps);
         }
     }
+}
+
+/// The training a finished episode owes, all at once: the same result as the page's
+/// slices in the pause. Called after the episode's record is made ([`episode_log`]), as the
+/// page makes it, so `copilot_updates` counts the updates before this episode's training.
+pub fn train_after_episode(game: &mut Game) {
+    game.frame(0.0, Keys::default(), u32::MAX);
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -243,6 +249,7 @@ pub fn replay_session(s: &Session, copilot: Copilot, from: usize) -> Result<Repl
             e.ended_at_ms,
             g,
         );
+        train_after_episode(g);
         log.trajectory.t_ms.clone_from(&t.t_ms);
         log.realtime = e.realtime;
         log.devices.clone_from(&e.devices);
@@ -481,6 +488,26 @@ mod tests {
     /// nothing until the replay refilled, so a reload changed what it learned. Whatever the
     /// page has stored when it is reopened (the learner after the last episode, one that lags
     /// an episode behind, a corrupt one, none), it continues with the copilot it had.
+    /// The page records `copilot_updates` before the episode's own training and the native
+    /// protocol recorded it after, so `sa rehearse --replay` refused every exported session
+    /// in which the copilot had learned.
+    #[test]
+    fn copilot_updates_count_the_training_before_the_episode_as_the_page_records_them() {
+        let def = short_study();
+        let (whole, copilot) = rehearsed(&def);
+        let pretrained = start(&def).updates();
+        let learned: Vec<&EpisodeLog> = whole.episodes.iter().filter(|e| e.learned).collect();
+        assert!(learned.len() >= 2);
+        // The first learning episode's record is made before any of this session's training.
+        assert_eq!(learned[0].copilot_updates, Some(pretrained));
+        let last = learned.last().unwrap().copilot_updates.unwrap();
+        assert!(last > pretrained, "the copilot trained within the block");
+        assert!(copilot.updates() > last, "and after its last episode");
+        // A page's export replays: the same counts, recorded the page's way.
+        let replayed = replay_session(&whole, start(&def), 0).unwrap();
+        assert_eq!(replayed.copilot.updates(), copilot.updates());
+    }
+
     #[test]
     fn a_reload_mid_block_ends_with_the_same_copilot_bit_for_bit() {
         let def = short_study();

@@ -176,6 +176,7 @@ pub fn rehearse(
                 clock_ms,
                 &game,
             );
+            super::protocol::train_after_episode(&mut game);
             clock_ms += 1e3 * pause_s(def, super::protocol::episode_limit(&game), None);
             s.episodes.push(log);
         }

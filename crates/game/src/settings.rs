@@ -7,7 +7,7 @@
 //! link that does not say what its author meant never starts a game that looks right.
 
 use crate::Mode;
-use sa_agent::sharing::SharingRule;
+use sa_agent::sharing::{SharingRule, check_alpha};
 use sa_episode::pilots::decoding::{DecoderKind, goal_candidates};
 use sa_render::Camera;
 use sa_sim::{Preset, SceneKind};
@@ -114,10 +114,7 @@ pub fn settings(params: &[(String, String)]) -> Result<Settings, ParamError> {
             let v: f32 = a
                 .parse()
                 .map_err(|_| ParamError::bad("alpha", format!("'{a}' is not a number")))?;
-            if !(0.0..=1.0).contains(&v) {
-                return Err(ParamError::bad("alpha", format!("{v} is outside [0, 1]")));
-            }
-            v
+            check_alpha(v).map_err(|e| ParamError::bad("alpha", e.to_string()))?
         }
         None => 0.6,
     };

@@ -22,7 +22,7 @@ pub mod vector;
 
 use core::str::FromStr;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use sa_episode::episode::Episode;
 use sa_sim::rng::SimRng;
@@ -149,8 +149,28 @@ impl FromStr for SceneId {
     }
 }
 
-/// Settings a caller may change, all optional (the scene's defaults otherwise).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+impl SceneId {
+    /// The name [`FromStr`] reads back (the preset always spelled out).
+    pub fn name(self) -> &'static str {
+        match self {
+            SceneId::Lander(Preset::Paper) => "lander-paper",
+            SceneId::Lander(Preset::Authors) => "lander-authors",
+            SceneId::GymLander => "gym-lander",
+            SceneId::Quadrotor(Preset::Paper) => "quadrotor-paper",
+            SceneId::Quadrotor(Preset::Authors) => "quadrotor-authors",
+        }
+    }
+}
+
+impl std::fmt::Display for SceneId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Settings a caller may change, all optional (the scene's defaults otherwise). Written
+/// back as JSON (`Serialize`) when a Python environment is pickled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SceneOptions {
     pub max_episode_steps: Option<u32>,
@@ -366,6 +386,30 @@ mod tests {
 
     fn bare(id: SceneId) -> Bare {
         Bare::new(id, &SceneOptions::default()).unwrap()
+    }
+
+    /// The Python package kept its arguments as strings and parsed them on every build; it
+    /// now parses them once and writes these back when pickled, so both must read back.
+    #[test]
+    fn scene_ids_and_options_read_back_what_they_write() {
+        for id in [
+            SceneId::Lander(Preset::Paper),
+            SceneId::Lander(Preset::Authors),
+            SceneId::GymLander,
+            SceneId::Quadrotor(Preset::Paper),
+            SceneId::Quadrotor(Preset::Authors),
+        ] {
+            assert_eq!(id.name().parse::<SceneId>().unwrap(), id);
+        }
+        let opts = SceneOptions {
+            max_episode_steps: Some(3000),
+            gravity: Some(-6.5),
+            wind_power: Some(0.1),
+            continuous: true,
+            ..SceneOptions::default()
+        };
+        let json = serde_json::to_string(&opts).unwrap();
+        assert_eq!(serde_json::from_str::<SceneOptions>(&json).unwrap(), opts);
     }
 
     #[test]

@@ -6,25 +6,24 @@
 //! mid-write are removed at start ([`sweep_temporary`]). Appends ([`append_synced`]) are
 //! synced before they return. Study folders are named by validated ids only.
 //!
-//! Hand-written rather than `tempfile`'s persist: the one rule the receiver needs, a
-//! hard link that refuses to replace, is three calls.
+//! The temporary file and the link that refuses to replace are `tempfile`'s
+//! (`persist_noclobber`).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::ReceiverError;
+use sa_sim::hash::Fnv1a;
 use sa_study::definition::is_study_id;
 
 /// The longest study id the receiver makes a folder for.
 pub const MAX_STUDY_ID: usize = 100;
 
-/// FNV-1a of `s`: the participant part of a session log's name (ids that sanitize alike keep
-/// apart) and the checksum of an assignment line. Not a defence: nothing here is secret.
+/// FNV-1a of `s` (the scenes' one, [`Fnv1a`]): the participant part of a session log's name
+/// (ids that sanitize alike keep apart) and the checksum of an assignment line. Not a
+/// defence: nothing here is secret.
 pub fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
+    Fnv1a::of(s.as_bytes())
 }
 
 /// Whether `study` may name a study folder here (a study id, at most [`MAX_STUDY_ID`]).
@@ -46,25 +45,6 @@ pub fn study_dir(dir: &Path, study: &str) -> Result<PathBuf, ReceiverError> {
     Ok(sub)
 }
 
-/// A name no other write of this process uses.
-pub fn temporary(sub: &Path, what: &str) -> PathBuf {
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    sub.join(format!(
-        ".{what}-{}-{}.tmp",
-        std::process::id(),
-        NEXT.fetch_add(1, Ordering::Relaxed)
-    ))
-}
-
-fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(path)?;
-    f.write_all(bytes)?;
-    f.sync_all()
-}
-
 pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
     std::fs::File::open(dir)?.sync_all()
 }
@@ -76,35 +56,29 @@ pub fn write_new(
     bytes: &[u8],
     name: impl Fn(u32) -> String,
 ) -> Result<PathBuf, ReceiverError> {
-    let tmp = temporary(sub, "upload");
-    if let Err(e) = write_synced(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e.into());
-    }
-    let mut linked = None;
+    // A hidden `.upload-*.tmp` (swept at start if a crash leaves it), synced, then linked
+    // to the first free name by tempfile's `persist_noclobber`, which never replaces a file.
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".upload-")
+        .suffix(".tmp")
+        .tempfile_in(sub)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
     for k in 0..10_000 {
         let path = sub.join(name(k));
-        match std::fs::hard_link(&tmp, &path) {
-            Ok(()) => {
-                linked = Some(path);
-                break;
+        match tmp.persist_noclobber(&path) {
+            Ok(_) => {
+                sync_dir(sub)?;
+                return Ok(path);
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(e.into());
-            }
+            Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => tmp = e.file,
+            Err(e) => return Err(e.error.into()),
         }
     }
-    let _ = std::fs::remove_file(&tmp);
-    let path = linked.ok_or_else(|| {
-        ReceiverError::Io(std::io::Error::other(format!(
-            "no free file name in {}",
-            sub.display()
-        )))
-    })?;
-    sync_dir(sub)?;
-    Ok(path)
+    Err(ReceiverError::Io(std::io::Error::other(format!(
+        "no free file name in {}",
+        sub.display()
+    ))))
 }
 
 /// Appends `bytes` to `path` (made if missing, its folder synced then) and syncs it.

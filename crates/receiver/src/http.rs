@@ -15,6 +15,7 @@
 //! reads the answer rather than a reset; a worker's answer is written and the connection
 //! closed, with nothing read after it.
 
+use ::http::StatusCode;
 use std::collections::HashMap;
 use std::io::{self, Read, Write};
 use std::net::IpAddr;
@@ -54,6 +55,40 @@ pub enum Route {
     Unknown,
 }
 
+/// The receiver's routes, matched in this one place: the front end asks which need a body
+/// ([`Endpoint::route`]), the receiver what each request is ([`Endpoint::of`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Endpoint {
+    /// `OPTIONS` on any path: a browser's preflight.
+    Preflight,
+    Health,
+    Assign,
+    Upload,
+    Piece,
+}
+
+impl Endpoint {
+    pub fn of(method: &str, path: &str) -> Option<Endpoint> {
+        match (method, path) {
+            ("OPTIONS", _) => Some(Endpoint::Preflight),
+            ("GET", "/health") => Some(Endpoint::Health),
+            ("GET", "/assign") => Some(Endpoint::Assign),
+            ("POST", "/upload") => Some(Endpoint::Upload),
+            ("POST", "/piece") => Some(Endpoint::Piece),
+            _ => None,
+        }
+    }
+
+    /// What the front end reads of a request before a worker answers it.
+    pub fn route(method: &str, path: &str) -> Route {
+        match Endpoint::of(method, path) {
+            None => Route::Unknown,
+            Some(Endpoint::Upload | Endpoint::Piece) => Route::Body,
+            Some(_) => Route::NoBody,
+        }
+    }
+}
+
 /// Counters the workers give back as they finish a request.
 #[derive(Default)]
 pub struct InUse {
@@ -69,14 +104,19 @@ pub struct Job {
     pub reserved: usize,
 }
 
-pub fn response(status: &str, body: &str) -> String {
-    let retry = if status.starts_with("429") || status.starts_with("503") {
+pub fn response(status: StatusCode, body: &str) -> String {
+    let retry = if matches!(
+        status,
+        StatusCode::TOO_MANY_REQUESTS | StatusCode::SERVICE_UNAVAILABLE
+    ) {
         "Retry-After: 5\r\n"
     } else {
         ""
     };
     format!(
-        "HTTP/1.1 {status}\r\nAccess-Control-Allow-Origin: *\r\nAccess-Control-Allow-Methods: POST, OPTIONS, GET\r\nAccess-Control-Allow-Headers: Content-Type\r\nAccess-Control-Max-Age: 600\r\nContent-Type: application/json\r\nContent-Length: {}\r\n{retry}Connection: close\r\n\r\n{body}",
+        "HTTP/1.1 {} {}\r\nAccess-Control-Allow-Origin: *\r\nAccess-Control-Allow-Methods: POST, OPTIONS, GET\r\nAccess-Control-Allow-Headers: Content-Type\r\nAccess-Control-Max-Age: 600\r\nContent-Type: application/json\r\nContent-Length: {}\r\n{retry}Connection: close\r\n\r\n{body}",
+        status.as_u16(),
+        status.canonical_reason().unwrap_or(""),
         body.len()
     )
 }
@@ -87,7 +127,7 @@ pub fn json_err(m: &str) -> String {
 
 /// Writes a worker's answer and closes: nothing is read after it (a client that keeps
 /// sending would otherwise hold the worker).
-pub fn answer(stream: &std::net::TcpStream, status: &str, body: &str) {
+pub fn answer(stream: &std::net::TcpStream, status: StatusCode, body: &str) {
     let mut s = stream;
     let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
     let _ = s.write_all(response(status, body).as_bytes());
@@ -219,7 +259,7 @@ pub fn serve(
                 if answer {
                     refuse(
                         &mut c,
-                        "408 Request Timeout",
+                        StatusCode::REQUEST_TIMEOUT,
                         &format!(
                             "the request arrived slower than {} bytes a second",
                             limits.min_rate
@@ -288,7 +328,7 @@ fn evict_oldest(poll: &Poll, conns: &mut HashMap<Token, Conn>, in_use: &InUse) -
     release(&mut c, in_use);
     let _ = c.stream.write(
         response(
-            "503 Service Unavailable",
+            StatusCode::SERVICE_UNAVAILABLE,
             &json_err("the receiver has too many connections open; try again in a moment"),
         )
         .as_bytes(),
@@ -306,7 +346,7 @@ fn release(c: &mut Conn, in_use: &InUse) {
 enum Step {
     Keep,
     Close,
-    Refuse(&'static str, String),
+    Refuse(StatusCode, String),
     Dispatch(Request),
 }
 
@@ -323,7 +363,7 @@ fn hold(conn: &mut Conn, n: usize, limits: &Limits, in_use: &InUse) -> bool {
 
 fn busy() -> Step {
     Step::Refuse(
-        "503 Service Unavailable",
+        StatusCode::SERVICE_UNAVAILABLE,
         "the receiver is busy with other uploads; try again in a moment".into(),
     )
 }
@@ -377,7 +417,7 @@ fn advance(
                 match route(&head.method, path_of(&head.target)) {
                     Route::Unknown => {
                         return Step::Refuse(
-                            "404 Not Found",
+                            StatusCode::NOT_FOUND,
                             "POST a session to /upload (or a piece to /piece)".into(),
                         );
                     }
@@ -393,19 +433,19 @@ fn advance(
                 }
                 if head.chunked {
                     return Step::Refuse(
-                        "411 Length Required",
+                        StatusCode::LENGTH_REQUIRED,
                         "send the upload with a Content-Length, not chunked".into(),
                     );
                 }
                 let Some(length) = head.length else {
                     return Step::Refuse(
-                        "411 Length Required",
+                        StatusCode::LENGTH_REQUIRED,
                         "Content-Length is required".into(),
                     );
                 };
                 if length > limits.max_body {
                     return Step::Refuse(
-                        "413 Payload Too Large",
+                        StatusCode::PAYLOAD_TOO_LARGE,
                         format!("the upload is larger than {} MiB", limits.max_body >> 20),
                     );
                 }
@@ -428,7 +468,7 @@ fn advance(
             State::Body { request, length } => {
                 if n == 0 {
                     return Step::Refuse(
-                        "400 Bad Request",
+                        StatusCode::BAD_REQUEST,
                         format!(
                             "the body ended after {} of its {} bytes (Content-Length)",
                             request.body.len(),
@@ -459,7 +499,7 @@ fn advance(
 
 fn too_long() -> Step {
     Step::Refuse(
-        "431 Request Header Fields Too Large",
+        StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
         "the request line and headers are too long, or there are too many headers".into(),
     )
 }
@@ -479,7 +519,7 @@ struct Head {
 }
 
 fn bad(m: String) -> Step {
-    Step::Refuse("400 Bad Request", m)
+    Step::Refuse(StatusCode::BAD_REQUEST, m)
 }
 
 /// The head, once it is whole (`None` before); strict about what a body's length is.
@@ -528,7 +568,7 @@ fn parse_head(buf: &[u8], limits: &Limits) -> Result<Option<Head>, Step> {
 }
 
 /// Writes a refusal without blocking (a short answer fits the socket's buffer) and drains.
-fn refuse(conn: &mut Conn, status: &str, message: &str) {
+fn refuse(conn: &mut Conn, status: StatusCode, message: &str) {
     let _ = conn
         .stream
         .write(response(status, &json_err(message)).as_bytes());
@@ -552,7 +592,7 @@ fn dispatch(
         release(&mut conn, in_use);
         refuse(
             &mut conn,
-            "503 Service Unavailable",
+            StatusCode::SERVICE_UNAVAILABLE,
             "the receiver is busy; try again in a moment",
         );
         keep(conn);

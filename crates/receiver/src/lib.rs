@@ -27,6 +27,7 @@ pub mod log;
 pub mod serve;
 pub mod sessions;
 
+use ::http::StatusCode;
 use std::collections::HashMap;
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -34,6 +35,7 @@ use std::time::Instant;
 
 use sa_study::definition::StudyDef;
 use sa_study::record::{is_token, parse_export};
+use sa_study::startup::check_participant_id;
 use sa_study::verify::earned;
 use sa_study::{Session, query_pairs_strict};
 
@@ -64,14 +66,14 @@ pub enum ReceiverError {
 }
 
 impl ReceiverError {
-    fn status(&self) -> &'static str {
+    fn status(&self) -> StatusCode {
         match self {
-            ReceiverError::Refused(_) => "400 Bad Request",
-            ReceiverError::Forbidden(_) => "403 Forbidden",
-            ReceiverError::Conflict(_) => "409 Conflict",
-            ReceiverError::Full(_) => "507 Insufficient Storage",
-            ReceiverError::TooMany(_) => "429 Too Many Requests",
-            ReceiverError::Io(_) => "500 Internal Server Error",
+            ReceiverError::Refused(_) => StatusCode::BAD_REQUEST,
+            ReceiverError::Forbidden(_) => StatusCode::FORBIDDEN,
+            ReceiverError::Conflict(_) => StatusCode::CONFLICT,
+            ReceiverError::Full(_) => StatusCode::INSUFFICIENT_STORAGE,
+            ReceiverError::TooMany(_) => StatusCode::TOO_MANY_REQUESTS,
+            ReceiverError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 }
@@ -179,28 +181,28 @@ impl Receiver {
     }
 
     /// Answers one request: a status line and a JSON body.
-    pub fn handle(&self, r: &Request) -> (&'static str, String) {
-        let result = match (r.method.as_str(), r.path()) {
-            ("OPTIONS", _) => return ("204 No Content", String::new()),
-            ("GET", "/health") => {
+    pub fn handle(&self, r: &Request) -> (StatusCode, String) {
+        let result = match http::Endpoint::of(&r.method, r.path()) {
+            Some(http::Endpoint::Preflight) => return (StatusCode::NO_CONTENT, String::new()),
+            Some(http::Endpoint::Health) => {
                 return (
-                    "200 OK",
+                    StatusCode::OK,
                     serde_json::json!({ "ok": true, "log_lines_dropped": log::dropped() })
                         .to_string(),
                 );
             }
-            ("GET", "/assign") => self.assign(r),
-            ("POST", "/upload") => self.upload(r),
-            ("POST", "/piece") => self.piece(r),
-            _ => {
+            Some(http::Endpoint::Assign) => self.assign(r),
+            Some(http::Endpoint::Upload) => self.upload(r),
+            Some(http::Endpoint::Piece) => self.piece(r),
+            None => {
                 return (
-                    "404 Not Found",
+                    StatusCode::NOT_FOUND,
                     json_err("POST a session to /upload (or a piece to /piece)"),
                 );
             }
         };
         match result {
-            Ok(v) => ("200 OK", v.to_string()),
+            Ok(v) => (StatusCode::OK, v.to_string()),
             Err(e) => {
                 if matches!(e, ReceiverError::Io(_)) {
                     note!("{} {}: {e}", r.method, r.path());
@@ -315,14 +317,7 @@ impl Receiver {
             ));
         };
         let def = self.study(study)?;
-        if participant.is_empty()
-            || participant.len() > 128
-            || participant.chars().any(char::is_control)
-        {
-            return Err(ReceiverError::Refused(
-                "'participant' must be 1 to 128 characters, none of them control characters".into(),
-            ));
-        }
+        check_participant_id(participant).map_err(|e| ReceiverError::Refused(e.to_string()))?;
         self.usage.reserve(study, 0)?;
         let n = self
             .assignments

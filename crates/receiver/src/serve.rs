@@ -6,13 +6,14 @@
 //! happens; a worker thread that ends all the same is replaced by the supervisor within a
 //! second. No thread is spawned per request.
 
+use ::http::StatusCode;
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::Receiver as Queue;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use super::http::{self, InUse, Job, Limits, Route, answer, json_err};
+use super::http::{self, Endpoint, InUse, Job, Limits, Route, answer, json_err};
 use super::log::note;
 use super::{Receiver, ReceiverError};
 
@@ -31,11 +32,7 @@ pub struct Listen {
 }
 
 fn route(method: &str, path: &str) -> Route {
-    match (method, path) {
-        ("OPTIONS", _) | ("GET", "/health" | "/assign") => Route::NoBody,
-        ("POST", "/upload" | "/piece") => Route::Body,
-        _ => Route::Unknown,
-    }
+    Endpoint::route(method, path)
 }
 
 /// The process's soft limit on open descriptors (Linux reports it in /proc; elsewhere the
@@ -81,7 +78,7 @@ fn work(queue: &Mutex<Queue<Job>>, receiver: &Receiver, in_use: &InUse) {
                         job.request.target
                     );
                     (
-                        "500 Internal Server Error",
+                        StatusCode::INTERNAL_SERVER_ERROR,
                         json_err("the receiver failed on this request; try again"),
                     )
                 });

@@ -18,6 +18,13 @@ impl Default for Fnv1a {
 }
 
 impl Fnv1a {
+    /// The hash of `bytes` alone (the receiver's log names and assignment checksums).
+    pub fn of(bytes: &[u8]) -> u64 {
+        let mut h = Fnv1a::default();
+        h.bytes(bytes);
+        h.finish()
+    }
+
     pub fn bytes(&mut self, bytes: &[u8]) {
         for &b in bytes {
             self.0 ^= b as u64;
@@ -115,4 +122,18 @@ pub fn parse_actions(s: &str) -> Result<Vec<usize>, NotAnAction> {
         .filter(|p| !p.is_empty())
         .map(|p| p.parse().map_err(|_| NotAnAction(p.to_string())))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Fnv1a;
+
+    /// The receiver kept a second FNV-1a of its own; both must be the published function
+    /// (the 64-bit FNV-1a test vectors: the empty string, "a", "foobar").
+    #[test]
+    fn fnv1a_is_the_published_64_bit_function() {
+        assert_eq!(Fnv1a::of(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(Fnv1a::of(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(Fnv1a::of(b"foobar"), 0x8594_4171_f739_67e8);
+    }
 }

@@ -3,6 +3,12 @@
 //! (the F distribution's tail for the repeated-measures ANOVA, the exact two-sided binomial
 //! test).
 //!
+//! The special functions and the central F and binomial distributions are statrs's. What
+//! is hand-written here, and why: the noncentral F's tail ([`ncf_sf`]; statrs has none), the
+//! two-sided binomial test's rule for ties (SciPy's `binomtest`, which statrs does not
+//! define), the repeated-measures ANOVA and its power (statrs has no ANOVA), each pinned to
+//! SciPy or statsmodels below.
+//!
 //! Contract: pure functions on slices. An empty input gives NaN rather than a panic, and a
 //! single value has a standard error of zero. The tests match SciPy / statsmodels to at least
 //! 1e-9 relative on the values pinned below (which name the calls that produced them);
@@ -77,35 +83,13 @@ pub fn band(series: &[Vec<f64>]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// ln Γ(x) for x > 0 (Lanczos approximation, g = 7, nine terms; about 15 digits).
+/// ln Γ(x) for x > 0 (statrs's Lanczos approximation).
 pub fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection keeps the series in its accurate range.
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + G + 0.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+    statrs::function::gamma::ln_gamma(x)
 }
 
-/// The regularized incomplete beta function I_x(a, b).
+/// The regularized incomplete beta function I_x(a, b) (statrs's), 0 and 1 at and past the
+/// ends of [0, 1] instead of statrs's panic.
 pub fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;
@@ -113,58 +97,20 @@ pub fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
     if x >= 1.0 {
         return 1.0;
     }
-    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    // The continued fraction converges fast for x below the mean; use the symmetry otherwise.
-    if x < (a + 1.0) / (a + b + 2.0) {
-        ln_front.exp() * beta_fraction(a, b, x) / a
-    } else {
-        1.0 - ln_front.exp() * beta_fraction(b, a, 1.0 - x) / b
-    }
+    statrs::function::beta::beta_reg(a, b, x)
 }
 
-/// The continued fraction of the incomplete beta function, by the modified Lentz method.
-fn beta_fraction(a: f64, b: f64, x: f64) -> f64 {
-    const TINY: f64 = 1e-300;
-    let mut c = 1.0;
-    let mut d = 1.0 - (a + b) * x / (a + 1.0);
-    if d.abs() < TINY {
-        d = TINY;
-    }
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..500 {
-        let m = f64::from(m);
-        for step in 0..2 {
-            let num = if step == 0 {
-                m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m))
-            } else {
-                -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0))
-            };
-            d = 1.0 + num * d;
-            if d.abs() < TINY {
-                d = TINY;
-            }
-            c = 1.0 + num / c;
-            if c.abs() < TINY {
-                c = TINY;
-            }
-            d = 1.0 / d;
-            let delta = c * d;
-            h *= delta;
-            if step == 1 && (delta - 1.0).abs() < 1e-16 {
-                return h;
-            }
-        }
-    }
-    h
-}
-
-/// P(F > f) for the F distribution with (d1, d2) degrees of freedom.
+/// P(F > f) for the F distribution with (d1, d2) degrees of freedom (statrs's
+/// Fisher-Snedecor; 1 for f <= 0).
 pub fn f_sf(f: f64, d1: f64, d2: f64) -> f64 {
+    use statrs::distribution::{ContinuousCDF, FisherSnedecor};
     if f <= 0.0 {
         return 1.0;
     }
-    beta_inc(d2 / 2.0, d1 / 2.0, d2 / (d2 + d1 * f))
+    match FisherSnedecor::new(d1, d2) {
+        Ok(dist) => dist.sf(f),
+        Err(_) => f64::NAN,
+    }
 }
 
 /// P(F > f) for the noncentral F distribution with (d1, d2) degrees of freedom and
@@ -244,20 +190,13 @@ pub fn participants_for_power(
     (2..=max).find(|&n| rm_anova_power(observed, n_observed, n, alpha) >= power)
 }
 
-/// P(X = k) for X ~ Binomial(n, p).
+/// P(X = k) for X ~ Binomial(n, p) (statrs's; NaN for p outside [0, 1]).
 pub fn binom_pmf(k: u64, n: u64, p: f64) -> f64 {
-    if k > n {
-        return 0.0;
+    use statrs::distribution::{Binomial, Discrete};
+    match Binomial::new(p, n) {
+        Ok(dist) => dist.pmf(k),
+        Err(_) => f64::NAN,
     }
-    if p <= 0.0 {
-        return if k == 0 { 1.0 } else { 0.0 };
-    }
-    if p >= 1.0 {
-        return if k == n { 1.0 } else { 0.0 };
-    }
-    let (k, n) = (k as f64, n as f64);
-    let ln_choose = ln_gamma(n + 1.0) - ln_gamma(k + 1.0) - ln_gamma(n - k + 1.0);
-    (ln_choose + k * p.ln() + (n - k) * (1.0 - p).ln()).exp()
 }
 
 /// Exact two-sided binomial test of k successes in n trials against p: the probability of

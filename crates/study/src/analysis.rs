@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use super::definition::{Condition, ItemKind};
 use super::plan::Plan;
+use super::problem::{Mismatch, Problem, Questionnaire};
 use super::record::{EpisodeLog, Session};
 use super::verify::{Blocks, verify_episodes};
 use sa_sim::{Outcome, SceneKind, SceneView};
@@ -95,13 +96,30 @@ pub struct SoloCounts {
     pub crashes: u32,
 }
 
+/// Where the solo copilot's rates come from (`watched` or `simulated` in `analysis.json`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SoloSource {
+    /// Pooled over the participants' blocks watching it (`copilot`).
+    Watched,
+    /// The study's starting copilot alone on the assisted block's seeds (the authors'
+    /// protocol has no watch block; see `game::solo`).
+    Simulated,
+}
+
+impl std::fmt::Display for SoloSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SoloSource::Watched => "watched",
+            SoloSource::Simulated => "simulated",
+        })
+    }
+}
+
 /// The solo copilot the assisted rates are tested against, and where its rates come from.
 #[derive(Clone, Debug, Serialize)]
 pub struct SoloCopilot {
-    /// `watched`: pooled over the participants' blocks watching it (`copilot`);
-    /// `simulated`: the study's starting copilot alone on the assisted block's seeds (the
-    /// authors' protocol has no watch block; see `game::solo`).
-    pub source: &'static str,
+    pub source: SoloSource,
     pub counts: SoloCounts,
     /// The paper's Figure 3 point for the scene (success, crash), when it has one.
     pub paper: Option<[f64; 2]>,
@@ -150,11 +168,11 @@ pub struct SceneAnalysis {
     pub paths: Vec<PathSample>,
     /// Episodes whose replay did not reproduce the recorded observations or outcome (not
     /// counted).
-    pub replay_mismatches: Vec<String>,
+    pub replay_mismatches: Vec<Mismatch>,
     pub replayed: usize,
     /// Records refused or corrected before counting: duplicates, episodes outside the
     /// plan, actions or answers out of range, flags that disagree with the replay.
-    pub problems: Vec<String>,
+    pub problems: Vec<Problem>,
     /// The paper's Figure 3 beyond the rates (see `study::figure3`).
     pub figure3: super::figure3::Figure3,
 }
@@ -256,12 +274,12 @@ fn one_per_participant<'a>(
                 .iter()
                 .filter(|o| o.participant == s.participant)
                 .count();
-            out.problems.push(format!(
-                "{} has {sessions} sessions (a second browser, or someone else using the id);                  the one started at {} with {} checked test episodes is not counted",
-                s.session_id,
-                s.started_at,
-                checked.episodes[i].len()
-            ));
+            out.problems.push(Problem::SecondSession {
+                session: s.session_id.clone(),
+                sessions,
+                started_at: s.started_at.clone(),
+                checked: checked.episodes[i].len(),
+            });
         }
     }
     let kept: Vec<&Session> = (0..group.len())
@@ -369,10 +387,10 @@ fn analyze_study(
         .filter(|r| r.condition == Condition::Copilot)
         .collect();
     let counts = if watched.is_empty() {
-        simulate(&all[0].study).map(|c| ("simulated", c))
+        simulate(&all[0].study).map(|c| (SoloSource::Simulated, c))
     } else {
         Some((
-            "watched",
+            SoloSource::Watched,
             SoloCounts {
                 episodes: watched.iter().map(|r| r.episodes).sum(),
                 successes: watched.iter().map(|r| r.successes).sum(),
@@ -435,7 +453,7 @@ fn analyze_study(
 
 /// Likert answers per questionnaire and item; an answer outside 1..=7 is named in
 /// `problems` and not counted.
-fn summarize_answers(group: &[&Session], problems: &mut Vec<String>) -> Vec<ItemSummary> {
+fn summarize_answers(group: &[&Session], problems: &mut Vec<Problem>) -> Vec<ItemSummary> {
     let mut values: BTreeMap<(String, String), Vec<u8>> = BTreeMap::new();
     for s in group {
         let plan = Plan::new(&s.study, s.participant_number);
@@ -447,21 +465,19 @@ fn summarize_answers(group: &[&Session], problems: &mut Vec<String>) -> Vec<Item
             };
             let which = a
                 .after_block
-                .map_or("the final questionnaire".to_string(), |b| {
-                    format!("the questionnaire after block {b}")
-                });
+                .map_or(Questionnaire::Final, Questionnaire::AfterBlock);
             if !asked {
-                problems.push(format!(
-                    "{}: answers to {which}, which its plan does not ask, not counted",
-                    s.session_id
-                ));
+                problems.push(Problem::UnaskedAnswers {
+                    session: s.session_id.clone(),
+                    which,
+                });
                 continue;
             }
             if !answered.insert(a.after_block) {
-                problems.push(format!(
-                    "{}: {which} answered more than once, counted once",
-                    s.session_id
-                ));
+                problems.push(Problem::AnsweredTwice {
+                    session: s.session_id.clone(),
+                    which,
+                });
                 continue;
             }
             let after = match a.after_block {
@@ -475,10 +491,12 @@ fn summarize_answers(group: &[&Session], problems: &mut Vec<String>) -> Vec<Item
             for item in items.iter().filter(|i| i.kind == ItemKind::Likert7) {
                 if let Some(v) = a.likert.get(&item.id) {
                     if !(1..=7).contains(v) {
-                        problems.push(format!(
-                            "{} {after} questionnaire, item {}: answer {v} is outside 1..7, not counted",
-                            s.session_id, item.id
-                        ));
+                        problems.push(Problem::LikertOutOfRange {
+                            session: s.session_id.clone(),
+                            after: after.clone(),
+                            item: item.id.clone(),
+                            value: *v,
+                        });
                         continue;
                     }
                     values
@@ -526,8 +544,8 @@ struct Checked<'a> {
     episodes: Vec<Vec<(&'a EpisodeLog, Outcome)>>,
     /// Figure paths, with the index in the group of the session each came from.
     paths: Vec<(usize, PathSample)>,
-    mismatches: Vec<String>,
-    problems: Vec<String>,
+    mismatches: Vec<Mismatch>,
+    problems: Vec<Problem>,
     replayed: usize,
 }
 
@@ -654,7 +672,7 @@ mod tests {
         assert_eq!(a.anova_success, rm_anova(&want));
         assert_eq!(a.binomial.len(), 6);
         let s = a.solo_copilot.as_ref().unwrap();
-        assert_eq!((s.source, s.counts), ("simulated", solo));
+        assert_eq!((s.source, s.counts), (SoloSource::Simulated, solo));
         assert_eq!(a.binomial[0].p0, 0.1);
         assert!(report(std::slice::from_ref(a)).contains("Solo copilot (simulated)"));
     }
@@ -671,7 +689,10 @@ mod tests {
         assert_eq!(s.episodes.len(), 1 + 3 * 2);
         let a = &analyze_with(&[s], 0, &|_| panic!("not simulated with a watch block"))[0];
         let solo = a.solo_copilot.as_ref().expect("watched");
-        assert_eq!((solo.source, solo.counts.episodes), ("watched", 2));
+        assert_eq!(
+            (solo.source, solo.counts.episodes),
+            (SoloSource::Watched, 2)
+        );
     }
 
     #[test]
@@ -716,7 +737,11 @@ mod tests {
         let succ = |x: &SceneAnalysis| x.rates.iter().map(|r| r.successes).sum::<u32>();
         assert_eq!(succ(a), succ(b));
         assert_eq!(b.problems.len(), 1);
-        assert!(b.problems[0].contains("flags"), "{:?}", b.problems);
+        assert!(
+            matches!(b.problems[0], Problem::FlagsDisagree { .. }),
+            "{:?}",
+            b.problems
+        );
         assert!(report(std::slice::from_ref(b)).contains("refused or corrected"));
     }
 
@@ -747,10 +772,14 @@ mod tests {
             eps(a) - 1,
             "only the honest episodes, less the bad action's"
         );
-        let joined = b.problems.join("\n");
-        assert_eq!(b.problems.len(), 4, "{joined}");
-        assert!(joined.contains("more than once") && joined.contains("not in the study's plan"));
-        assert!(joined.contains("action 200"));
+        assert_eq!(b.problems.len(), 4, "{:?}", b.problems);
+        let has = |f: fn(&Problem) -> bool| b.problems.iter().any(f);
+        assert!(has(|p| matches!(p, Problem::RecordedTwice(_))));
+        assert!(has(|p| matches!(p, Problem::NotInPlan(_))));
+        assert!(has(|p| matches!(
+            p,
+            Problem::ActionOutOfRange { action: 200, .. }
+        )));
     }
 
     /// A Likert answer of 255 once entered the mean of a 7-point scale.
@@ -774,7 +803,9 @@ mod tests {
                 .all(|q| q.item != item || q.answers == 0)
         );
         assert!(
-            a.problems.iter().any(|p| p.contains("255")),
+            a.problems
+                .iter()
+                .any(|p| matches!(p, Problem::LikertOutOfRange { value: 255, .. })),
             "{:?}",
             a.problems
         );
@@ -823,7 +854,9 @@ mod tests {
         let eps = |x: &SceneAnalysis| x.rates.iter().map(|r| r.episodes).sum::<u32>();
         assert_eq!(eps(a), eps(honest));
         assert!(
-            a.problems.iter().any(|p| p.contains("2 sessions")),
+            a.problems
+                .iter()
+                .any(|p| matches!(p, Problem::SecondSession { sessions: 2, .. })),
             "{:?}",
             a.problems
         );
@@ -849,7 +882,11 @@ mod tests {
         let a = &analyze(&[s], 0)[0];
         let q = a.questionnaire.iter().find(|q| q.item == item).unwrap();
         assert_eq!((q.answers, q.mean), (1, 4.0));
-        assert!(a.problems.iter().any(|p| p.contains("more than once")));
+        assert!(
+            a.problems
+                .iter()
+                .any(|p| matches!(p, Problem::AnsweredTwice { .. }))
+        );
     }
 
     /// Time was not kept: a 1,000-tick episode once took 21.2 s at a 29.9 Hz display and

@@ -443,8 +443,8 @@ impl StudyDef {
                 format!("{} is over 1000", self.practice_episodes),
             ));
         }
-        if !(0.0..=1.0).contains(&self.alpha) {
-            return Err(field("alpha", format!("{} is outside [0, 1]", self.alpha)));
+        if let Err(e) = sa_agent::sharing::check_alpha(self.alpha) {
+            return Err(field("alpha", e.to_string()));
         }
         if self.decoder == DecoderKind::Bayes {
             sa_episode::pilots::decoding::goal_candidates(self.scene)

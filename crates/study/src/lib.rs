@@ -22,10 +22,12 @@ pub mod merge;
 pub mod overrides;
 pub mod plan;
 pub mod power;
+pub mod problem;
 pub mod progress;
 pub mod record;
 pub mod report;
 pub mod sessions;
+pub mod startup;
 pub mod tables;
 pub mod verify;
 
@@ -48,7 +50,9 @@ pub enum StudyError {
     Param { name: String, message: String },
     #[error("the session record is not readable: {0}")]
     Record(String),
-    #[error("the session record has schema version {found}; this build reads version {expected}")]
+    #[error(
+        "the session record has schema version {found}; this build reads versions 1 to {expected}"
+    )]
     SchemaVersion { found: u32, expected: u32 },
     #[error("the session has not earned its completion code: {0}")]
     NotEarned(String),
@@ -81,13 +85,14 @@ pub fn nearest<'a>(name: &str, known: &[&'a str]) -> Option<&'a str> {
 /// The pairs of a URL query string (`?a=1&b=x+y`), percent-decoded, in order; bytes that
 /// are not UTF-8 become U+FFFD (what a page shows; the receiver uses [`query_pairs_strict`]).
 pub fn query_pairs(q: &str) -> Vec<(String, String)> {
-    pairs(q)
-        .map(|(k, v)| (decode(k).into_owned(), decode(v).into_owned()))
+    form_urlencoded::parse(q.trim_start_matches('?').as_bytes())
+        .map(|(k, v)| (k.into_owned(), v.into_owned()))
         .collect()
 }
 
 /// [`query_pairs`], refusing a parameter whose decoded bytes are not UTF-8 (so that `%FF`
-/// and `%FE` can never name one participant).
+/// and `%FE` can never name one participant). Split here and decoded by `percent-encoding`:
+/// `form_urlencoded` decodes lossily only, which is what this refuses.
 pub fn query_pairs_strict(q: &str) -> Result<Vec<(String, String)>, StudyError> {
     pairs(q)
         .map(|(k, v)| {
@@ -113,13 +118,12 @@ fn pairs(q: &str) -> impl Iterator<Item = (&str, &str)> {
         .map(|p| p.split_once('=').unwrap_or((p, "")))
 }
 
-fn decode(s: &str) -> std::borrow::Cow<'static, str> {
+/// A name in an error message, readable whatever its bytes.
+fn decode(s: &str) -> String {
     let plus = s.replace('+', " ");
-    std::borrow::Cow::Owned(
-        percent_encoding::percent_decode_str(&plus)
-            .decode_utf8_lossy()
-            .into_owned(),
-    )
+    percent_encoding::percent_decode_str(&plus)
+        .decode_utf8_lossy()
+        .into_owned()
 }
 
 #[cfg(test)]

@@ -16,8 +16,13 @@ use super::plan::BlockKind;
 use sa_episode::episode::{EpisodeRecord, Trajectory};
 use sa_sim::Outcome;
 
-/// Bump on any change to the fields below, and describe the change in the schema document.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The version this build writes. Bump on any change to the fields below, and describe the
+/// change in the schema document's changelog (`docs/study-schema.md`).
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// The oldest version this build reads: version 2 only added fields, each read as its
+/// default where a version 1 record lacks it.
+pub const OLDEST_READ: u32 = 1;
 
 /// Ids a recruitment platform passed in the URL.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -407,13 +412,33 @@ impl Session {
         )
     }
 
-    /// One row per episode, for spreadsheets.
+    /// One row per episode, for spreadsheets (quoting by the `csv` crate; the guard against
+    /// formulas, [`csv_cell`], is ours: no CSV writer knows what a spreadsheet will run).
     pub fn csv(sessions: &[Session]) -> String {
-        let mut out = String::from(
-            "study,participant,participant_number,block,block_kind,condition,episode,seed,alpha,\
-             outcome,success,crash,return_general,return_feedback,length,overrides,\
-             action_changes,keys_held_steps,started_at_ms,ended_at_ms\n",
-        );
+        let mut out = csv::Writer::from_writer(Vec::new());
+        let header = [
+            "study",
+            "participant",
+            "participant_number",
+            "block",
+            "block_kind",
+            "condition",
+            "episode",
+            "seed",
+            "alpha",
+            "outcome",
+            "success",
+            "crash",
+            "return_general",
+            "return_feedback",
+            "length",
+            "overrides",
+            "action_changes",
+            "keys_held_steps",
+            "started_at_ms",
+            "ended_at_ms",
+        ];
+        out.write_record(header).expect("writing to memory");
         for s in sessions {
             for e in &s.episodes {
                 let kind = match e.block_kind {
@@ -447,30 +472,25 @@ impl Session {
                     format!("{:.1}", e.started_at_ms),
                     format!("{:.1}", e.ended_at_ms),
                 ];
-                out.push_str(&cells.join(","));
-                out.push('\n');
+                out.write_record(&cells).expect("writing to memory");
             }
         }
-        out
+        let bytes = out.into_inner().expect("writing to memory");
+        String::from_utf8(bytes).expect("every cell is text")
     }
 }
 
-/// A text cell for spreadsheets: quoted when it must be, and a cell a spreadsheet could run
-/// as a formula is prefixed with `'` so it stays text. A participant id comes from the URL, so
-/// every line of the cell is looked at past its leading blanks and quotes, not only the
-/// first character: `=`, `+`, `-`, `@`, tab or carriage return there makes it a formula.
+/// A text cell for spreadsheets: a cell a spreadsheet could run as a formula is prefixed with
+/// `'` so it stays text (the writer quotes it where it must). A participant id comes from the
+/// URL, so every line of the cell is looked at past its leading blanks and quotes, not only
+/// the first character: `=`, `+`, `-`, `@`, tab or carriage return there makes it a formula.
 fn csv_cell(s: &str) -> String {
     let formula = s.split('\n').any(|line| {
         line.trim_start_matches([' ', '"', '\''])
             .starts_with(['=', '+', '-', '@', '\t', '\r'])
     }) || s.starts_with(['\t', '\r']);
-    let s = if formula {
+    if formula {
         format!("'{s}")
-    } else {
-        s.to_string()
-    };
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s.to_string()
     }
@@ -519,7 +539,7 @@ impl VersionOnly {
             .as_ref()
             .and_then(serde_json::Value::as_u64)
             .ok_or_else(|| StudyError::Record("no schema_version field".into()))?;
-        if found != u64::from(SCHEMA_VERSION) {
+        if !(u64::from(OLDEST_READ)..=u64::from(SCHEMA_VERSION)).contains(&found) {
             return Err(StudyError::SchemaVersion {
                 found: found as u32,
                 expected: SCHEMA_VERSION,
@@ -558,15 +578,17 @@ mod tests {
         let e = Session::parse(cut).unwrap_err().to_string();
         assert!(e.contains("cut short"), "{e}");
         let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
-        v["schema_version"] = 2.into();
+        v["schema_version"] = 3.into();
         assert_eq!(
             Session::from_value(v.clone()).unwrap_err(),
             StudyError::SchemaVersion {
-                found: 2,
+                found: 3,
                 expected: SCHEMA_VERSION
             }
         );
+        // Version 1 only lacked fields that read as their defaults.
         v["schema_version"] = 1.into();
+        assert!(Session::from_value(v.clone()).is_ok());
         v["episodes"][0]["trajectory"]["keys"] = serde_json::json!([1]);
         let e = Session::from_value(v.clone()).unwrap_err().to_string();
         assert!(e.contains("episode record 1") && e.contains("keys"), "{e}");
@@ -607,6 +629,13 @@ mod tests {
     /// A participant id from the URL reached spreadsheets as a formula.
     #[test]
     fn csv_cells_that_a_spreadsheet_would_run_stay_text() {
+        // The cell as the file holds it: guarded, then quoted by the writer.
+        let csv_cell = |s: &str| {
+            let mut w = csv::Writer::from_writer(Vec::new());
+            w.write_record([super::csv_cell(s)]).unwrap();
+            let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+            text.strip_suffix('\n').unwrap().to_string()
+        };
         assert_eq!(csv_cell("=HYPERLINK(\"x\")"), "\"'=HYPERLINK(\"\"x\"\")\"");
         assert_eq!(csv_cell("+1"), "'+1");
         assert_eq!(csv_cell("@SUM(A1)"), "'@SUM(A1)");

@@ -115,7 +115,7 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
                 f64::from(c.successes) / n,
                 f64::from(c.crashes) / n,
                 c.episodes,
-                if solo.source == "simulated" {
+                if solo.source == super::analysis::SoloSource::Simulated {
                     ": the study's starting copilot alone on the assisted block's seeds"
                 } else {
                     ", pooled over the blocks where participants watched it"
@@ -180,7 +180,7 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
             a.replay_mismatches.len(),
             a.replay_mismatches
                 .iter()
-                .map(|m| format!("\n- {}", md(m)))
+                .map(|m| format!("\n- {}", md(&m.to_string())))
                 .collect::<String>()
         );
         if !a.problems.is_empty() {
@@ -190,7 +190,7 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
                 a.problems.len(),
                 a.problems
                     .iter()
-                    .map(|m| format!("- {}\n", md(m)))
+                    .map(|m| format!("- {}\n", md(&m.to_string())))
                     .collect::<String>()
             );
         }

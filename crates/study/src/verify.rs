@@ -9,6 +9,7 @@
 //! needs: the study as served (up to what its links may change), every planned episode and
 //! questionnaire present, and every episode, practice included, counted.
 
+use super::problem::{EpisodeId, Mismatch, Problem};
 use std::collections::BTreeSet;
 
 use super::StudyError;
@@ -32,9 +33,9 @@ pub struct Counted<'a> {
 pub struct Verified<'a> {
     pub counted: Vec<Counted<'a>>,
     /// Episodes refused before their replay, or counted with a correction, and why.
-    pub problems: Vec<String>,
+    pub problems: Vec<Problem>,
     /// Episodes whose replay did not reproduce the record (not counted).
-    pub mismatches: Vec<String>,
+    pub mismatches: Vec<Mismatch>,
     /// Episodes replayed.
     pub replayed: usize,
 }
@@ -66,27 +67,30 @@ pub fn verify_episodes(s: &Session, blocks: Blocks, keep_paths: bool) -> Verifie
         .iter()
         .filter(|e| blocks == Blocks::All || e.block_kind == BlockKind::Test)
     {
-        let name = format!("{} block {} episode {}", s.session_id, e.block, e.episode);
+        let name = EpisodeId {
+            session: s.session_id.clone(),
+            block: e.block,
+            episode: e.episode,
+        };
         let Some(block) = plan
             .blocks
             .get(e.block)
             .filter(|b| e.episode < b.episodes && b.kind == e.block_kind)
         else {
-            out.problems
-                .push(format!("{name}: not in the study's plan, not counted"));
+            out.problems.push(Problem::NotInPlan(name));
             continue;
         };
         if !seen.insert((e.block, e.episode)) {
-            out.problems
-                .push(format!("{name}: recorded more than once, counted once"));
+            out.problems.push(Problem::RecordedTwice(name));
             continue;
         }
         let planned = plan.episode_seed(block, e.episode);
         if e.seed != planned {
-            out.problems.push(format!(
-                "{name}: seed {} is not the plan's {planned}, not counted",
-                e.seed
-            ));
+            out.problems.push(Problem::SeedNotPlanned {
+                episode: name,
+                seed: e.seed,
+                planned,
+            });
             continue;
         }
         if let Some(a) = e
@@ -95,9 +99,11 @@ pub fn verify_episodes(s: &Session, blocks: Blocks, keep_paths: bool) -> Verifie
             .iter()
             .find(|&&a| usize::from(a) >= n_actions)
         {
-            out.problems.push(format!(
-                "{name}: action {a} is outside the scene's 0..{n_actions}, not counted"
-            ));
+            out.problems.push(Problem::ActionOutOfRange {
+                episode: name,
+                action: *a,
+                actions: n_actions,
+            });
             continue;
         }
         out.replayed += 1;
@@ -117,19 +123,21 @@ pub fn verify_episodes(s: &Session, blocks: Blocks, keep_paths: bool) -> Verifie
         let outcome = match outcome {
             Ok(Some(o)) if o == e.outcome => o,
             _ => {
-                out.mismatches.push(format!("{name} (seed {})", e.seed));
+                out.mismatches.push(Mismatch {
+                    episode: name,
+                    seed: e.seed,
+                });
                 continue;
             }
         };
         let (success, crash) = (outcome == Outcome::Success, outcome.is_crash());
         if (e.success, e.crash) != (success, crash) {
-            out.problems.push(format!(
-                "{name}: the recorded success/crash flags ({}/{}) disagree with the replayed \
-                 outcome ({}); counted as replayed",
-                e.success,
-                e.crash,
-                outcome.name()
-            ));
+            out.problems.push(Problem::FlagsDisagree {
+                episode: name.clone(),
+                success: e.success,
+                crash: e.crash,
+                replayed: outcome,
+            });
         }
         out.counted.push(Counted {
             episode: e,
@@ -173,7 +181,7 @@ pub fn earned(s: &Session, served: &StudyDef) -> Result<(), StudyError> {
     let planned: usize = plan.blocks.iter().map(|b| b.episodes as usize).sum();
     let v = verify_episodes(s, Blocks::All, false);
     if let Some(p) = v.problems.first() {
-        return no(p.clone());
+        return no(p.to_string());
     }
     if let Some(m) = v.mismatches.first() {
         return no(format!("{m}: the replay did not reproduce the record"));
@@ -275,7 +283,10 @@ mod tests {
         let v = verify_episodes(&s, Blocks::Test, false);
         assert_eq!(v.counted.len(), test.len() - 2);
         assert_eq!(
-            v.problems.iter().filter(|p| p.contains("seed")).count(),
+            v.problems
+                .iter()
+                .filter(|p| matches!(p, Problem::SeedNotPlanned { .. }))
+                .count(),
             2,
             "{:?}",
             v.problems

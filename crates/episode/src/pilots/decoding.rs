@@ -3,7 +3,7 @@
 //! inference with the optimal pilot as the known user model, or a goal predicted by an LSTM
 //! trained on the pilot's rollouts (known goal space).
 //!
-//! Contract: [`assisted_copilot`] is the one constructor the CLI, the experiments and the
+//! Contract: [`assisted_copilot`] is the constructor the CLI, the experiments and the
 //! page use for an assisted copilot, so a decoder is wired the same way everywhere. The
 //! Bayesian decoder's user model is the preset's shipped optimal pilot; its candidate goals
 //! are the scene's finite goal set (the lander's nine pad places). A warm start copies that

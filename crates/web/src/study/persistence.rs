@@ -21,11 +21,11 @@ use crate::idb::Db;
 use crate::window;
 use sa_game::load_copilot;
 use sa_game::protocol::{Resumed, resume_copilot};
-use sa_study::plan::participant_number;
 use sa_study::progress::{
     SaveState, episodes_prefix, learner_key, meta_key, session_of_meta_key, snapshots_prefix,
 };
-use sa_study::record::{NumberSource, Platform, Session};
+use sa_study::record::Session;
+use sa_study::startup::{StartRequest, continue_session};
 use sa_study::{Plan, StudyDef, query_pairs};
 
 /// The session's database (if the browser has one) and what its writes have come to.
@@ -234,72 +234,34 @@ fn token() -> Result<String, PrepareError> {
 /// Reads the study, the URL and the stored session. Errors are for the researcher.
 pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     let params = query_pairs(search);
-    let get = |k: &str| {
-        params
-            .iter()
-            .find(|(n, _)| n == k)
-            .map(|(_, v)| v.clone())
-            .filter(|v| !v.is_empty())
-    };
-    let name = get("study").ok_or("no study named")?;
-    if !name
-        .chars()
-        .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
-        || name.starts_with('.')
-    {
-        return Err(format!("URL parameter 'study': '{name}' is not a study file name").into());
-    }
+    let req = StartRequest::from_params(&params).map_err(|e| format!("{e}."))?;
+    let name = &req.study;
     let url = format!("studies/{name}.json");
     let text = crate::fetch::bytes(&url)
         .await
         .map_err(|e| format!("The study '{name}' could not be loaded: {e}."))?;
-    let def = StudyDef::parse_served(&name, &text).map_err(|e| match e {
+    let def = StudyDef::parse_served(name, &text).map_err(|e| match e {
         sa_study::StudyError::Param { .. } => format!("{e}."),
         e => format!("The study file {url} is not valid: {e}."),
     })?;
     let def = def.with_params(&params).map_err(|e| format!("{e}."))?;
-    let preview = sa_study::overrides::wants_preview(&params);
-    let def = if preview { def.previewed() } else { def };
-    let number = match get("number") {
-        Some(n) => Some(
-            n.parse::<u64>()
-                .map_err(|_| format!("URL parameter 'number': '{n}' is not a whole number"))?,
-        ),
-        None => None,
-    };
+    let def = if req.preview { def.previewed() } else { def };
     let storage = window().local_storage().ok().flatten();
-    // A preview never shares a session (or its storage) with a real participant's.
-    let remembered_key = format!(
-        "shared-autonomy.study.{}.{}participant",
-        def.id,
-        if preview { "preview-" } else { "" }
-    );
-    let participant = match get("participant").or_else(|| get("PROLIFIC_PID")) {
-        Some(p) => p,
-        None => {
-            // Reopening the same URL must find the same session.
-            let stored = storage
-                .as_ref()
-                .and_then(|s| s.get_item(&remembered_key).ok().flatten());
-            match stored {
-                Some(s) => s,
-                None => random_id()?,
+    let remembered_key = req.remembered_key(&def.id);
+    let remembered = storage
+        .as_ref()
+        .and_then(|s| s.get_item(&remembered_key).ok().flatten());
+    // The fresh id is drawn only when neither the link nor this browser has one.
+    let mut no_random = None;
+    let participant = req
+        .participant_id(remembered, || match random_id() {
+            Ok(id) => id,
+            Err(e) => {
+                no_random = Some(e);
+                String::new()
             }
-        }
-    };
-    let participant = if preview && !participant.starts_with("preview-") {
-        format!("preview-{participant}")
-    } else {
-        participant
-    };
-    if participant.is_empty()
-        || participant.len() > 128
-        || participant.chars().any(|c| c.is_control())
-    {
-        return Err(
-            "URL parameter 'participant': empty, too long or has control characters".into(),
-        );
-    }
+        })
+        .map_err(|e| no_random.take().unwrap_or_else(|| format!("{e}").into()))?;
     if let Some(s) = &storage {
         let _ = s.set_item(&remembered_key, &participant);
     }
@@ -331,61 +293,27 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         }
     };
     let resumed = stored.is_some();
-    let session = match stored {
-        Some(mut s) => {
-            s.visits += 1;
-            // A session begun before sessions had tokens gets one now, for its pieces.
-            if s.token.is_none() {
-                s.token = Some(token()?);
-            }
-            if s.study != def {
-                note = Some(
-                    "This session was started with other study settings; it continues with those."
-                        .into(),
-                );
-            }
-            s
-        }
+    let token = token()?;
+    let (session, said) = match stored {
+        Some(s) => continue_session(s, &def, || token),
         None => {
-            let (number, source) = match (number, &def.assign_url) {
-                (Some(n), _) => (n, NumberSource::Link),
-                (None, Some(url)) => match assigned_number(url, &def.id, &participant).await {
-                    Ok(n) => (n, NumberSource::Receiver),
-                    Err(error) => {
-                        let error = error.to_string();
-                        web_sys::console::warn_1(&format!("assign: {error}").into());
-                        (
-                            participant_number(&participant, None),
-                            NumberSource::HashAfterAssignFailed { error },
-                        )
-                    }
-                },
-                (None, None) => (participant_number(&participant, None), NumberSource::Hash),
+            let assigned = match (&req.number, &def.assign_url) {
+                (None, Some(url)) => Some(
+                    assigned_number(url, &def.id, &participant)
+                        .await
+                        .map_err(|e| {
+                            let error = e.to_string();
+                            web_sys::console::warn_1(&format!("assign: {error}").into());
+                            error
+                        }),
+                ),
+                _ => None,
             };
-            let mut s = Session::new(
-                def.clone(),
-                participant.clone(),
-                number,
-                Platform {
-                    prolific_pid: get("PROLIFIC_PID"),
-                    study_id: get("STUDY_ID"),
-                    session_id: get("SESSION_ID"),
-                },
-                iso_now(),
-            );
-            s.number_source = source;
-            s.pilot_run = get("pilot").is_some_and(|v| v != "0");
-            s.token = Some(token()?);
-            s.preview = preview;
-            if preview {
-                note = Some(
-                    "A preview of the study: one practice episode and two per block; nothing is sent to the researcher."
-                        .into(),
-                );
-            }
-            s
+            let number = req.number(&participant, assigned);
+            req.new_session(&def, &participant, number, iso_now(), token)
         }
     };
+    note = said.or(note);
     session.study.validate().map_err(PageError::from)?;
     let def = session.study.clone();
     // Before consent: a phone participant of a study it cannot fly is told so.
