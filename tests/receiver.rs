@@ -729,8 +729,13 @@ fn served_study(dir: &Path) -> (sa_study::StudyDef, PathBuf) {
     (def, file)
 }
 
-/// A receiver holding the served study with a withheld code, storing under `dir/up`.
+/// A receiver holding the served study with a withheld code, storing under `dir/up`, that
+/// does not time the pieces (`--pace 0`: these tests send a session's pieces at once).
 fn receiver_with_code(dir: &Path, code: &str) -> (sa_study::StudyDef, Receiver) {
+    receiver_with_code_paced(dir, code, "0")
+}
+
+fn receiver_with_code_paced(dir: &Path, code: &str, pace: &str) -> (sa_study::StudyDef, Receiver) {
     let (def, file) = served_study(dir);
     let code = format!("lander-paper={code}");
     let r = receiver_with(
@@ -740,6 +745,8 @@ fn receiver_with_code(dir: &Path, code: &str) -> (sa_study::StudyDef, Receiver) 
             file.to_str().unwrap(),
             "--completion-code",
             &code,
+            "--pace",
+            pace,
         ],
         None,
     );
@@ -776,6 +783,22 @@ fn a_made_up_session_gets_no_completion_code() {
         &serde_json::to_vec(&tampered).unwrap(),
     );
     assert!(v.get("completion_code").is_none(), "{v}");
+    // A whole session uploaded without its pieces earns nothing: nothing of it was timed.
+    let (code, v) = send(
+        &r.addr,
+        "POST",
+        "/upload",
+        &serde_json::to_vec(&honest).unwrap(),
+    );
+    assert_eq!(code, 200, "{v}");
+    assert!(v.get("completion_code").is_none(), "{v}");
+    // Its pieces earn it, and then the upload is answered the code too.
+    for p in pieces(&honest) {
+        assert_eq!(
+            send(&r.addr, "POST", "/piece", &serde_json::to_vec(&p).unwrap()).0,
+            200
+        );
+    }
     let (code, v) = send(
         &r.addr,
         "POST",
@@ -787,6 +810,61 @@ fn a_made_up_session_gets_no_completion_code() {
         (200, Some("PAY-ME")),
         "{v}"
     );
+}
+
+/// A bot made with our own simulator (`sa rehearse`'s sessions, a fresh token each) got
+/// the withheld code in about 4.5 s, against about 30 minutes for a person. The receiver
+/// times the pieces as they come: a session whose pieces arrive faster than they could be
+/// played earns nothing, through `/piece` or `/upload`; the same session sent at the pace
+/// of its play earns the code.
+#[test]
+fn a_bot_sending_a_flown_session_at_once_earns_no_code_and_a_paced_one_does() {
+    let dir = temp("receive-bot");
+    let (def, r) = receiver_with_code_paced(&dir, "PAID", "0.8");
+    let post = |p: &Session| send(&r.addr, "POST", "/piece", &serde_json::to_vec(p).unwrap());
+    let bot = participant(&def, "B1", 3);
+    let play_s: f64 = bot
+        .episodes
+        .iter()
+        .map(|e| f64::from(e.length) / 50.0)
+        .sum();
+    assert!(
+        play_s > 1.0,
+        "the study is long enough to time ({play_s} s)"
+    );
+    let started = Instant::now();
+    for p in pieces(&bot) {
+        let (code, v) = post(&p);
+        assert_eq!(code, 200, "{v}");
+        assert!(
+            v.get("completion_code").is_none(),
+            "the bot got the code: {v}"
+        );
+    }
+    assert!(started.elapsed().as_secs_f64() < play_s * 0.8);
+    let (_, v) = send(
+        &r.addr,
+        "POST",
+        "/upload",
+        &serde_json::to_vec(&bot).unwrap(),
+    );
+    assert!(
+        v.get("completion_code").is_none(),
+        "the bot's upload got the code: {v}"
+    );
+    // A person's page sends each episode as it ends.
+    let person = participant(&def, "P1", 3);
+    let mut last = None;
+    for p in pieces(&person) {
+        for e in &p.episodes {
+            std::thread::sleep(Duration::from_millis(u64::from(e.length) * 20));
+        }
+        let (code, v) = post(&p);
+        assert_eq!(code, 200, "{v}");
+        last = Some(v);
+    }
+    let v = last.unwrap();
+    assert_eq!(v["completion_code"].as_str(), Some("PAID"), "{v}");
 }
 
 /// Eight connections announcing 32 MiB bodies and sending nothing once reserved the whole
@@ -1319,4 +1397,122 @@ fn strict_http_and_ids() {
     let mut resp = String::new();
     s.read_to_string(&mut resp).unwrap();
     assert!(resp.starts_with("HTTP/1.1 400"), "{resp}");
+}
+
+/// A tmpfs of `size` mounted on `dir` for the test's life (root only, as CI runs).
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    fn mount(dir: &Path, size: &str) -> Option<SmallDisk> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| SmallDisk(dir.to_path_buf()))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// Writes zeros into `path` until the disk refuses more; returns the bytes written.
+fn fill(path: &Path) -> u64 {
+    let mut f = std::fs::File::create(path).unwrap();
+    let block = vec![0u8; 4096];
+    let mut n = 0;
+    while f.write_all(&block).is_ok() {
+        n += block.len() as u64;
+    }
+    let _ = f.sync_all();
+    n
+}
+
+/// A full disk once corrupted a session for good: the failed append left a 42-50 KB
+/// partial line, the retried piece was appended after it and answered 200, the final piece
+/// then got 500, after a restart every piece of the session did, and `sa analyze` refused
+/// the folder. Answers named the server's absolute path. On a real 4 MB tmpfs: a piece that
+/// does not fit is answered 507, leaves the log as it was and names no path; once space is
+/// freed the same piece is stored, the session completes, a restarted receiver reads it
+/// and takes a resent piece, and the analysis counts it.
+#[test]
+fn a_full_disk_loses_nothing_and_the_session_completes_once_space_frees() {
+    let dir = temp("receive-full-disk");
+    let disk_dir = dir.join("disk");
+    let Some(disk) = SmallDisk::mount(&disk_dir, "4m") else {
+        eprintln!("not run: mounting a tmpfs needs root (CI runs as root)");
+        return;
+    };
+    let disk = &disk.0;
+    let whole = participant(&study(0, 2), "F1", 3);
+    let all = pieces(&whole);
+    let half = all.len() / 2;
+    let r = receiver(disk);
+    let post = |r: &Receiver, p: &Session| {
+        send(&r.addr, "POST", "/piece", &serde_json::to_vec(p).unwrap())
+    };
+    for p in &all[..half] {
+        let (code, v) = post(&r, p);
+        assert_eq!(code, 200, "{v}");
+    }
+    let sessions = disk.join("lander-paper/sessions");
+    let log = std::fs::read_dir(&sessions)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .next()
+        .expect("the session's log");
+    let filler = disk.join("filler");
+    assert!(fill(&filler) > 0);
+    let before = std::fs::read(&log).unwrap();
+    let (code, v) = post(&r, &all[half]);
+    assert_eq!(code, 507, "{v}");
+    assert!(
+        !v.to_string().contains(disk.to_str().unwrap()),
+        "the answer names the server's path: {v}"
+    );
+    assert_eq!(
+        std::fs::read(&log).unwrap(),
+        before,
+        "the failed append left part of its line"
+    );
+    std::fs::remove_file(&filler).unwrap();
+    for p in &all[half..] {
+        let (code, v) = post(&r, p);
+        assert_eq!(code, 200, "{v}");
+    }
+    assert!(read_session(&log) == whole, "the stored session differs");
+    drop(r);
+    let r = receiver(disk);
+    let (code, v) = post(&r, &all[1]);
+    assert_eq!(
+        code, 200,
+        "a restarted receiver refused a resent piece: {v}"
+    );
+    let out = dir.join("analysis");
+    let printed = support::analyze(&[disk], &out, &[]);
+    assert!(printed.contains("# lander (1 participants"), "{printed}");
+}
+
+/// `""`-like, blank, control-character and 10,000-character participant ids were stored by
+/// `/piece` and `/upload` (and earned the code) while `/assign` refused some of them: every
+/// route now holds ids to the page's one rule.
+#[test]
+fn a_participant_id_the_page_would_refuse_is_refused_on_every_route() {
+    let dir = temp("receive-ids");
+    let r = receiver(&dir);
+    let long = "x".repeat(10_000);
+    for id in ["   ", "\t", "a\nb", long.as_str()] {
+        let s = participant(&study(0, 1), id, 3);
+        let body = serde_json::to_vec(&s).unwrap();
+        for route in ["/piece", "/upload"] {
+            let (code, v) = send(&r.addr, "POST", route, &body);
+            assert_eq!(code, 400, "{route} took {:?}: {v}", &id[..id.len().min(8)]);
+        }
+    }
+    assert_eq!(stored(&dir), 0);
 }

@@ -17,6 +17,47 @@ const COLS: usize = 16;
 #[cfg(not(target_arch = "x86_64"))]
 const COLS: usize = 8;
 
+/// The kernels' one blocking: `rows x n_out` outputs walked in `ROWS x COLS` blocks, then
+/// `ROWS x 8`, then a `ROWS`-row tail of fewer than 8 columns, and the last rows one at a
+/// time. A kernel says what one block computes ([`Blocks`]); which outputs share a block is
+/// all this decides, never the order of any output's sum.
+#[inline(always)]
+fn tiled(k: &mut impl Blocks, rows_total: usize, n_out: usize) {
+    let mut r0 = 0;
+    while r0 < rows_total {
+        let rows = ROWS.min(rows_total - r0);
+        let mut j = 0;
+        while j < n_out {
+            let cols = COLS.min(n_out - j);
+            if rows == ROWS && cols == COLS {
+                k.block::<ROWS, COLS>(r0, j);
+            } else if rows == ROWS && cols >= 8 {
+                k.block::<ROWS, 8>(r0, j);
+                j += 8;
+                continue;
+            } else if rows == ROWS {
+                k.tail::<ROWS>(r0, j, cols);
+            } else {
+                for r in r0..r0 + rows {
+                    k.row(r, j, cols);
+                }
+            }
+            j += cols;
+        }
+        r0 += rows;
+    }
+}
+
+/// One matrix kernel's blocks, walked by [`tiled`].
+trait Blocks {
+    /// An `R x C` block of outputs from row `r0` and column `j`.
+    fn block<const R: usize, const C: usize>(&mut self, r0: usize, j: usize);
+    /// `R` rows of the last `cols < 8` columns from column `j`.
+    fn tail<const R: usize>(&mut self, r0: usize, j: usize, cols: usize);
+    /// One row of `cols` columns from column `j` (the rows past the last full block).
+    fn row(&mut self, r: usize, j: usize, cols: usize);
+}
+
 /// `Y = b + X W` for a minibatch, `W` row-major by input. A block of `ROWS x COLS` outputs is
 /// accumulated in registers while the inputs stream past, so each loaded weight serves
 /// `ROWS` rows; every output is `b + x_0 w_0 + x_1 w_1 + ...` summed in input order.
@@ -31,43 +72,74 @@ fn affine_body(
     y: &mut [f32],
 ) {
     assert!(x.len() >= batch * n_in && w.len() >= n_in * n_out && y.len() >= batch * n_out);
-    let mut r0 = 0;
-    while r0 < batch {
-        let rows = ROWS.min(batch - r0);
-        let mut j = 0;
-        while j < n_out {
-            let cols = COLS.min(n_out - j);
-            if rows == ROWS && cols == COLS {
-                affine_block::<ROWS, COLS>(x, w, b, n_in, n_out, r0, j, y);
-            } else if rows == ROWS && cols >= 8 {
-                affine_block::<ROWS, 8>(x, w, b, n_in, n_out, r0, j, y);
-                j += 8;
-                continue;
-            } else if rows == ROWS {
-                affine_tail::<ROWS>(x, w, b, n_in, n_out, r0, j, cols, y);
+    tiled(
+        &mut Affine {
+            x,
+            w,
+            b,
+            n_in,
+            n_out,
+            y,
+        },
+        batch,
+        n_out,
+    );
+}
+
+struct Affine<'a> {
+    x: &'a [f32],
+    w: &'a [f32],
+    b: &'a [f32],
+    n_in: usize,
+    n_out: usize,
+    y: &'a mut [f32],
+}
+
+impl Blocks for Affine<'_> {
+    #[inline(always)]
+    fn block<const R: usize, const C: usize>(&mut self, r0: usize, j: usize) {
+        let Affine {
+            x,
+            w,
+            b,
+            n_in,
+            n_out,
+            ..
+        } = *self;
+        affine_block::<R, C>(x, w, b, n_in, n_out, r0, j, self.y);
+    }
+
+    #[inline(always)]
+    fn tail<const R: usize>(&mut self, r0: usize, j: usize, cols: usize) {
+        let Affine {
+            x,
+            w,
+            b,
+            n_in,
+            n_out,
+            ..
+        } = *self;
+        affine_tail::<R>(x, w, b, n_in, n_out, r0, j, cols, self.y);
+    }
+
+    /// The last rows of a minibatch, and the single row the policy evaluates every tick:
+    /// still a vector of columns.
+    #[inline(always)]
+    fn row(&mut self, r: usize, j: usize, cols: usize) {
+        let mut c0 = j;
+        while c0 < j + cols {
+            let left = j + cols - c0;
+            if left >= COLS {
+                self.block::<1, COLS>(r, c0);
+                c0 += COLS;
+            } else if left >= 8 {
+                self.block::<1, 8>(r, c0);
+                c0 += 8;
             } else {
-                // The last rows of a minibatch, and the single row the policy evaluates
-                // every tick: one row at a time, still a vector of columns.
-                for r in r0..r0 + rows {
-                    let mut c0 = j;
-                    while c0 < j + cols {
-                        let left = j + cols - c0;
-                        if left >= COLS {
-                            affine_block::<1, COLS>(x, w, b, n_in, n_out, r, c0, y);
-                            c0 += COLS;
-                        } else if left >= 8 {
-                            affine_block::<1, 8>(x, w, b, n_in, n_out, r, c0, y);
-                            c0 += 8;
-                        } else {
-                            affine_tail::<1>(x, w, b, n_in, n_out, r, c0, left, y);
-                            c0 += left;
-                        }
-                    }
-                }
+                self.tail::<1>(r, c0, left);
+                c0 += left;
             }
-            j += cols;
         }
-        r0 += rows;
     }
 }
 
@@ -146,34 +218,66 @@ fn outer_accumulate_body(
     gw: &mut [f32],
 ) {
     assert!(x.len() >= batch * n_in && dy.len() >= batch * n_out && gw.len() >= n_in * n_out);
-    let mut i0 = 0;
-    while i0 < n_in {
-        let rows = ROWS.min(n_in - i0);
-        let mut j = 0;
-        while j < n_out {
-            let cols = COLS.min(n_out - j);
-            if rows == ROWS && cols == COLS {
-                outer_block::<ROWS, COLS>(x, dy, batch, n_in, n_out, i0, j, gw);
-            } else if rows == ROWS && cols >= 8 {
-                outer_block::<ROWS, 8>(x, dy, batch, n_in, n_out, i0, j, gw);
-                j += 8;
-                continue;
-            } else if rows == ROWS {
-                outer_tail::<ROWS>(x, dy, batch, n_in, n_out, i0, j, cols, gw);
-            } else {
-                for i in i0..i0 + rows {
-                    for c in j..j + cols {
-                        let mut acc = gw[i * n_out + c];
-                        for r in 0..batch {
-                            acc += x[r * n_in + i] * dy[r * n_out + c];
-                        }
-                        gw[i * n_out + c] = acc;
-                    }
-                }
+    tiled(
+        &mut Outer {
+            x,
+            dy,
+            batch,
+            n_in,
+            n_out,
+            gw,
+        },
+        n_in,
+        n_out,
+    );
+}
+
+struct Outer<'a> {
+    x: &'a [f32],
+    dy: &'a [f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    gw: &'a mut [f32],
+}
+
+impl Blocks for Outer<'_> {
+    #[inline(always)]
+    fn block<const R: usize, const C: usize>(&mut self, i0: usize, j: usize) {
+        let Outer {
+            x,
+            dy,
+            batch,
+            n_in,
+            n_out,
+            ..
+        } = *self;
+        outer_block::<R, C>(x, dy, batch, n_in, n_out, i0, j, self.gw);
+    }
+
+    #[inline(always)]
+    fn tail<const R: usize>(&mut self, i0: usize, j: usize, cols: usize) {
+        let Outer {
+            x,
+            dy,
+            batch,
+            n_in,
+            n_out,
+            ..
+        } = *self;
+        outer_tail::<R>(x, dy, batch, n_in, n_out, i0, j, cols, self.gw);
+    }
+
+    #[inline(always)]
+    fn row(&mut self, i: usize, j: usize, cols: usize) {
+        let (n_in, n_out) = (self.n_in, self.n_out);
+        for c in j..j + cols {
+            let mut acc = self.gw[i * n_out + c];
+            for r in 0..self.batch {
+                acc += self.x[r * n_in + i] * self.dy[r * n_out + c];
             }
-            j += cols;
+            self.gw[i * n_out + c] = acc;
         }
-        i0 += rows;
     }
 }
 

@@ -81,15 +81,22 @@ pub fn write_new(
     ))))
 }
 
-/// Appends `bytes` to `path` (made if missing, its folder synced then) and syncs it.
+/// Appends `bytes` to `path` (made if missing, its folder synced then) and syncs it; on a
+/// failure the file is cut back to what it held, so no part of `bytes` stays.
 pub fn append_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let new = !path.exists();
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(path)?;
-    f.write_all(bytes)?;
-    f.sync_data()?;
+    let before = f.metadata()?.len();
+    if let Err(e) = f.write_all(bytes).and_then(|()| f.sync_data()) {
+        // A full disk once left part of the line here, and the next append, once space
+        // freed, was glued to it: the session's log no longer read. The file goes back to
+        // what it held (cutting frees space; it needs none).
+        let _ = f.set_len(before).and_then(|()| f.sync_data());
+        return Err(e);
+    }
     if new && let Some(d) = path.parent() {
         sync_dir(d)?;
     }

@@ -12,7 +12,9 @@
 //!   unknown fields are refused. Disk is reserved per study and in all before any write.
 //! - A completion code is answered only to a session that earned it: the study as served,
 //!   every planned episode and questionnaire, each episode's seed the plan's and its replay
-//!   exact ([`sa_study::verify::earned`], the analysis's own check).
+//!   exact ([`sa_study::verify::earned`], the analysis's own check), and its pieces came no
+//!   faster than their play, by the receiver's own clock ([`sa_study::log::paced`], at
+//!   `--pace`); a whole session uploaded without its pieces is never answered a code.
 //! - `/assign` answers the participant's own number, drawn from shuffled blocks
 //!   ([`assign`]); `/assign` and `/piece` are rate-limited per client address.
 //! - Every failure is answered with a status; a slow or hostile client costs a descriptor
@@ -34,6 +36,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use sa_study::definition::StudyDef;
+use sa_study::log::{Arrival, paced};
 use sa_study::record::{is_token, parse_export};
 use sa_study::startup::check_participant_id;
 use sa_study::verify::earned;
@@ -60,9 +63,28 @@ pub enum ReceiverError {
     /// Too many requests from this client: 429.
     #[error("{0}")]
     TooMany(String),
-    /// The disk or the system failed: 500.
+    /// The disk or the system failed: 500. The detail (which may name the server's paths)
+    /// goes to the log; the client is told only that it was not stored.
     #[error("storage: {0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
+}
+
+/// A full disk (or quota) is 507, as a used-up quota is: the client's page keeps the piece
+/// and sends it again later. Any other failure is 500.
+impl From<std::io::Error> for ReceiverError {
+    fn from(e: std::io::Error) -> ReceiverError {
+        use std::io::ErrorKind;
+        match e.kind() {
+            ErrorKind::StorageFull | ErrorKind::QuotaExceeded => {
+                note!("the disk is full: {e}");
+                ReceiverError::Full(
+                    "the receiver's disk is full; nothing of this request was stored, try again later"
+                        .into(),
+                )
+            }
+            _ => ReceiverError::Io(e),
+        }
+    }
 }
 
 impl ReceiverError {
@@ -95,6 +117,9 @@ pub struct Config {
     /// Token buckets per client address: (burst, per second).
     pub assign_rate: (f64, f64),
     pub piece_rate: (f64, f64),
+    /// The least share of real time a session's play may have taken to earn its code
+    /// ([`sa_study::log::paced`]); 0 turns the check off.
+    pub pace: f64,
 }
 
 /// The receiver's state; [`Receiver::handle`] answers one whole request.
@@ -110,6 +135,7 @@ pub struct Receiver {
     piece_limit: limits::RateLimit,
     assignments: assign::Assignments,
     sessions: sessions::Sessions,
+    pace: f64,
 }
 
 /// A whole request, as the front end read it.
@@ -177,6 +203,7 @@ impl Receiver {
             piece_limit: limits::RateLimit::new(c.piece_rate.0, c.piece_rate.1),
             assignments,
             sessions: sessions::Sessions::default(),
+            pace: c.pace,
         })
     }
 
@@ -204,10 +231,15 @@ impl Receiver {
         match result {
             Ok(v) => (StatusCode::OK, v.to_string()),
             Err(e) => {
-                if matches!(e, ReceiverError::Io(_)) {
-                    note!("{} {}: {e}", r.method, r.path());
-                }
-                (e.status(), json_err(&e.to_string()))
+                let said = match &e {
+                    ReceiverError::Io(_) => {
+                        note!("{} {}: {e}", r.method, r.path());
+                        "the receiver could not store this; nothing of it was kept, try again later"
+                            .to_string()
+                    }
+                    e => e.to_string(),
+                };
+                (e.status(), json_err(&said))
             }
         }
     }
@@ -235,6 +267,9 @@ impl Receiver {
     /// A session may be stored: its token is there, its study is served, and it ran the
     /// served study's plan (up to the fields its links may change).
     fn admit(&self, s: &Session) -> Result<(), ReceiverError> {
+        // The page's rule for ids: blank, control-character and 10,000-character ids were
+        // taken here (and earned the code) while `/assign` refused them.
+        check_participant_id(&s.participant).map_err(|e| ReceiverError::Refused(e.to_string()))?;
         if s.preview {
             return Err(ReceiverError::Refused(
                 "a preview session (preview=1) is never collected".into(),
@@ -280,7 +315,10 @@ impl Receiver {
     }
 
     /// The completion code, if the session's study has one here and the session earned it.
-    fn code_for(&self, s: &Session, from_log: bool) -> Result<Option<&str>, ReceiverError> {
+    /// A session earns it through its pieces only, as the receiver stored and timed them: a
+    /// whole session uploaded at once could have been made in seconds by a program flying
+    /// the simulator, so an upload is answered the code of the pieces its session sent.
+    fn code_for(&self, s: &Session) -> Result<Option<&str>, ReceiverError> {
         let (Some(code), Some(def)) = (self.codes.get(&s.study.id), self.studies.get(&s.study.id))
         else {
             return Ok(None);
@@ -288,18 +326,27 @@ impl Receiver {
         if !s.study.completion_code_from_receiver {
             return Ok(None);
         }
-        let decide = |whole: &Session| match earned(whole, def) {
-            Ok(()) => true,
-            Err(e) => {
-                note!("no completion code for {}: {e}", whole.session_id);
-                false
+        let pace = self.pace;
+        let decide = |whole: &Session, arrivals: &[Arrival]| {
+            let fps = whole.study.scene.spec().fps;
+            let checked = earned(whole, def)
+                .map_err(|e| e.to_string())
+                .and_then(|()| {
+                    if pace > 0.0 {
+                        paced(arrivals, fps, pace)
+                    } else {
+                        Ok(())
+                    }
+                });
+            match checked {
+                Ok(()) => true,
+                Err(e) => {
+                    note!("no completion code for {}: {e}", whole.session_id);
+                    false
+                }
             }
         };
-        let ok = if from_log {
-            self.sessions.verdict(&self.dir, s, decide)?
-        } else {
-            decide(s)
-        };
+        let ok = self.sessions.verdict(&self.dir, s, decide)?;
         Ok(ok.then_some(code.as_str()))
     }
 
@@ -377,7 +424,7 @@ impl Receiver {
             );
             stored.push(name.display().to_string());
             if code.is_none() {
-                code = self.code_for(s, false)?;
+                code = self.code_for(s)?;
             }
         }
         let mut answer = serde_json::json!({ "ok": true, "stored": stored });
@@ -423,7 +470,7 @@ impl Receiver {
             "complete": stored.complete,
         });
         if stored.complete
-            && let Some(c) = self.code_for(&piece, true)?
+            && let Some(c) = self.code_for(&piece)?
         {
             answer["completion_code"] = c.into();
         }

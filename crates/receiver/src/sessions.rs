@@ -22,7 +22,7 @@ use super::files::{append_synced, study_dir, truncate};
 use super::limits::Usage;
 use super::log::note;
 use sa_study::Session;
-use sa_study::log::{LogLine, empty_header, read_log};
+use sa_study::log::{Arrival, LogLine, empty_header, read_log};
 use sa_study::merge::{fill_header, same_session};
 use sa_study::plan::Plan;
 use sa_study::record::file_safe;
@@ -75,6 +75,13 @@ fn content_hash<T: serde::Serialize>(item: &T) -> u64 {
         .expect("a record serializes")
         .hash(&mut h);
     h.finish()
+}
+
+/// The receiver's clock in Unix ms, stamped on each line it stores (the pieces' pace).
+fn now_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// Where a session's log lives.
@@ -279,6 +286,7 @@ impl Sessions {
         if added == 0 && line.header.is_none() {
             return Ok(o.stored(0, already));
         }
+        line.received_ms = Some(now_ms());
         let bytes = line.to_line();
         usage.reserve(&piece.study.id, bytes.len() as u64)?;
         if let Err(e) = append_synced(&o.path, &bytes) {
@@ -308,7 +316,7 @@ impl Sessions {
         &self,
         dir: &Path,
         piece: &Session,
-        decide: impl FnOnce(&Session) -> bool,
+        decide: impl FnOnce(&Session, &[Arrival]) -> bool,
     ) -> Result<bool, ReceiverError> {
         let entry = self.entry(log_path(dir, piece)?)?;
         let mut o = entry.lock().unwrap_or_else(|p| p.into_inner());
@@ -316,11 +324,16 @@ impl Sessions {
         if let Some(v) = o.verdict {
             return Ok(v);
         }
-        let text = std::fs::read_to_string(&o.path)?;
-        let s = read_log(&text)
-            .map_err(|e| ReceiverError::Io(std::io::Error::other(e.to_string())))?
-            .session;
-        let v = decide(&s);
+        let text = match std::fs::read_to_string(&o.path) {
+            Ok(t) if !t.is_empty() => t,
+            // No pieces of this session came: nothing was timed, so nothing is earned.
+            Ok(_) => return Ok(false),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+            Err(e) => return Err(e.into()),
+        };
+        let log =
+            read_log(&text).map_err(|e| ReceiverError::Io(std::io::Error::other(e.to_string())))?;
+        let v = decide(&log.session, &log.arrivals);
         o.verdict = Some(v);
         Ok(v)
     }

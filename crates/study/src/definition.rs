@@ -568,6 +568,13 @@ impl StudyDef {
                     "the code is withheld from the page, so completion_code must be null",
                 ));
             }
+            if self.upload.as_ref().is_some_and(|u| !u.pieces) {
+                return Err(field(
+                    "completion_code_from_receiver",
+                    "needs upload.pieces: the receiver gives the code to a session whose \
+                     pieces it saw come at the pace of play",
+                ));
+            }
         }
         Ok(())
     }

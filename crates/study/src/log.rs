@@ -27,6 +27,10 @@ pub struct LogLine {
     pub answers: Vec<Answers>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub copilots: Vec<CopilotSnapshot>,
+    /// The receiver's clock when it stored the line (Unix ms): set by the receiver, never
+    /// read from a piece, so a client cannot choose it. Absent in logs of older receivers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub received_ms: Option<u64>,
 }
 
 impl LogLine {
@@ -55,6 +59,45 @@ pub struct ReadLog {
     pub session: Session,
     /// Bytes after the last '\n' (a write cut short); 0 for a whole log.
     pub torn: usize,
+    /// Each line's arrival, in order.
+    pub arrivals: Vec<Arrival>,
+}
+
+/// When the receiver stored a line, and the ticks of play its episodes hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Arrival {
+    pub received_ms: Option<u64>,
+    pub ticks: u64,
+}
+
+/// Whether a log's pieces came no faster than they could have been played: by each stamped
+/// line, the play its episodes and every earlier line's hold (at `fps` ticks a second) must
+/// fit, at `fraction` of real time, into the time since the first stamped line. A person's
+/// pieces pass (the page sends each episode as it ends, and plays in real time with pauses
+/// between); a program that flies the simulator and sends a whole study's pieces in seconds
+/// does not. Lines without a stamp (an older receiver's) are counted but not timed. The
+/// error says where the pieces ran ahead of play.
+pub fn paced(arrivals: &[Arrival], fps: u32, fraction: f64) -> Result<(), String> {
+    let ms_per_tick = 1e3 / f64::from(fps.max(1));
+    // (when, ticks so far): the first line's own episodes were played before it came.
+    let mut first: Option<(u64, u64)> = None;
+    let mut ticks = 0u64;
+    for a in arrivals {
+        ticks += a.ticks;
+        let Some(at) = a.received_ms else { continue };
+        let (start, base) = *first.get_or_insert((at, ticks));
+        let played_ms = (ticks - base) as f64 * ms_per_tick;
+        let took_ms = at.saturating_sub(start) as f64;
+        if took_ms < played_ms * fraction {
+            return Err(format!(
+                "its pieces came faster than they could be played: {:.1} s of play arrived \
+                 in {:.1} s",
+                played_ms / 1e3,
+                took_ms / 1e3
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Reads a session log (see the module contract).
@@ -67,6 +110,11 @@ pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
         .next()
         .ok_or_else(|| StudyError::Record("the session log is empty".into()))?;
     let first: LogLine = serde_json::from_str(first).map_err(|e| bad(0, e.to_string()))?;
+    let arrival = |l: &LogLine| Arrival {
+        received_ms: l.received_ms,
+        ticks: l.episodes.iter().map(|e| u64::from(e.length)).sum(),
+    };
+    let mut arrivals = vec![arrival(&first)];
     let mut base = first
         .header
         .ok_or_else(|| bad(0, "the first line has no header".into()))?;
@@ -77,6 +125,7 @@ pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
     all.copilots.extend(first.copilots);
     for (i, line) in lines {
         let l: LogLine = serde_json::from_str(line).map_err(|e| bad(i, e.to_string()))?;
+        arrivals.push(arrival(&l));
         if let Some(h) = l.header {
             super::merge::same_session(&base, &h).map_err(|e| bad(i, e.to_string()))?;
             super::merge::fill_header(&mut all, &h);
@@ -90,6 +139,7 @@ pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
     Ok(ReadLog {
         session: base,
         torn,
+        arrivals,
     })
 }
 
@@ -107,6 +157,39 @@ pub fn parse_stored(name: &str, text: &str) -> Result<Vec<Session>, StudyError> 
 mod tests {
     use super::*;
     use crate::fixtures::session;
+
+    /// A bot built on our own simulator got the withheld completion code in about 4.5 s:
+    /// a whole study's pieces, sent as fast as they were made, passed every check.
+    #[test]
+    fn pieces_faster_than_play_are_not_paced_and_a_persons_are() {
+        let at = |ms: u64, ticks: u64| Arrival {
+            received_ms: Some(ms),
+            ticks,
+        };
+        // 50 Hz: 500 ticks are 10 s of play.
+        let person = [at(0, 0), at(10_500, 500), at(22_000, 500), at(23_000, 0)];
+        assert_eq!(paced(&person, 50, 0.8), Ok(()));
+        let bot = [at(0, 0), at(200, 500), at(400, 500), at(500, 0)];
+        let e = paced(&bot, 50, 0.8).unwrap_err();
+        assert!(e.contains("10.0 s of play arrived in 0.2 s"), "{e}");
+        // Pieces a page kept while offline may come late in a burst; what counts is that
+        // the play fits into the time since the first piece, so a bot takes a person's time.
+        let offline = [at(0, 0), at(10_000, 500), at(30_000, 500), at(30_100, 500)];
+        assert_eq!(paced(&offline, 50, 0.8), Ok(()));
+        let early = [at(0, 0), at(10_000, 500), at(12_000, 500)];
+        assert!(paced(&early, 50, 0.8).is_err());
+        // The first line's own episodes were played before it came; unstamped lines (an
+        // older receiver's) are counted, not timed.
+        let older = [
+            Arrival {
+                received_ms: None,
+                ticks: 500,
+            },
+            at(50_000, 500),
+            at(60_000, 500),
+        ];
+        assert_eq!(paced(&older, 50, 0.8), Ok(()));
+    }
 
     fn log_of(s: &Session) -> Vec<u8> {
         let mut out = LogLine {

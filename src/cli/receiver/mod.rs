@@ -66,6 +66,12 @@ pub struct ReceiveArgs {
     /// are answered 408.
     #[arg(long, default_value_t = 8)]
     min_rate_kib: usize,
+    /// The least share of real time a session's play may have taken to earn its code: its
+    /// pieces, timed by the receiver as they come, must have arrived no faster than this
+    /// share of the play they hold (0 to 1; 0 turns the check off, for tests of other
+    /// things).
+    #[arg(long, default_value_t = 0.8)]
+    pace: f64,
 }
 
 pub fn receive(args: ReceiveArgs) -> Result<()> {
@@ -78,6 +84,9 @@ pub fn receive(args: ReceiveArgs) -> Result<()> {
             bail!("--completion-code '{c}': the study must be a study id and the code non-empty");
         }
         codes.push((study.to_string(), code.to_string()));
+    }
+    if !(0.0..=1.0).contains(&args.pace) {
+        bail!("--pace must be in [0, 1], got {}", args.pace);
     }
     let mut studies = Vec::new();
     for p in &args.studies {
@@ -96,6 +105,7 @@ pub fn receive(args: ReceiveArgs) -> Result<()> {
         max_sessions_per_upload: 16,
         assign_rate: (args.assign_burst, args.assign_per_minute / 60.0),
         piece_rate: (args.piece_burst, args.pieces_per_second),
+        pace: args.pace,
     })?;
     let dir = args.dir.clone();
     run(
