@@ -27,9 +27,20 @@ impl Drop for Receiver {
 }
 
 /// A receiver that collects any study (`--open`), as the fault tests' small studies are
-/// not shipped files.
+/// not shipped files, takes as many uploads from this one address as the tests send (the
+/// limit has its own test), and serves the pages of a test site, `http://page`.
 fn receiver(dir: &Path) -> Receiver {
-    receiver_with(dir, &["--open"], None)
+    receiver_with(
+        dir,
+        &[
+            "--open",
+            "--upload-burst",
+            "100000",
+            "--allow-origin",
+            "http://page",
+        ],
+        None,
+    )
 }
 
 /// A receiver with extra flags, optionally under a descriptor limit (`ulimit -n`).
@@ -143,13 +154,22 @@ fn the_receiver_stores_valid_sessions_and_refuses_the_rest() {
         b"",
     );
     assert!(pre.starts_with("HTTP/1.1 204"), "{pre}");
-    assert!(pre.contains("Access-Control-Allow-Origin: *"));
+    assert!(
+        pre.contains("Access-Control-Allow-Origin: http://page\r\n"),
+        "{pre}"
+    );
     let session = participant(&study(0, 1), "R1", 3);
     let json = serde_json::to_string(&session).unwrap();
     let ok = post(&r.addr, json.as_bytes());
     assert!(ok.starts_with("HTTP/1.1 200"), "{ok}");
-    // The same upload twice is kept twice, never overwritten.
+    // The same upload again is the file already stored; another is kept beside it, never
+    // over it.
     assert!(post(&r.addr, json.as_bytes()).starts_with("HTTP/1.1 200"));
+    assert_eq!(stored(&dir), 1);
+    let mut again = session.clone();
+    again.visits += 1;
+    let again = serde_json::to_string(&again).unwrap();
+    assert!(post(&r.addr, again.as_bytes()).starts_with("HTTP/1.1 200"));
     assert_eq!(stored(&dir), 2);
     for bad in [
         &json.as_bytes()[..json.len() / 2],
@@ -165,9 +185,9 @@ fn the_receiver_stores_valid_sessions_and_refuses_the_rest() {
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
-    let back = Session::parse(&std::fs::read_to_string(&files[0]).unwrap()).unwrap();
+    let back = |f: &PathBuf| Session::parse(&std::fs::read_to_string(f).unwrap()).unwrap();
     assert!(
-        back == session,
+        files.iter().any(|f| back(f) == session),
         "the stored upload differs from the one sent"
     );
 }
@@ -178,11 +198,20 @@ fn the_receiver_stores_valid_sessions_and_refuses_the_rest() {
 fn concurrent_uploads_of_one_participant_each_keep_their_file() {
     let dir = temp("receive-concurrent");
     let r = receiver(&dir);
-    let json = serde_json::to_string(&participant(&study(0, 1), "C1", 3)).unwrap();
+    // 200 different uploads of one participant (a copy of the same one is stored once).
+    let base = participant(&study(0, 1), "C1", 3);
+    let jsons: Vec<String> = (0..200)
+        .map(|i| {
+            let mut s = base.clone();
+            s.visits = i + 1;
+            serde_json::to_string(&s).unwrap()
+        })
+        .collect();
     let ok: usize = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..200)
-            .map(|_| {
-                let (addr, json) = (&r.addr, &json);
+        let handles: Vec<_> = jsons
+            .iter()
+            .map(|json| {
+                let addr = &r.addr;
                 scope.spawn(move || {
                     // A busy receiver answers 503, or past its queues closes the connection;
                     // the page retries either way, and so does this.
@@ -1120,7 +1149,15 @@ fn studies_quotas_and_fields_are_capped() {
     // Open mode: at most --max-studies ids, and a quota per study.
     let r = receiver_with(
         &dir.join("open"),
-        &["--open", "--max-studies", "2", "--max-study-mib", "1"],
+        &[
+            "--open",
+            "--max-studies",
+            "2",
+            "--max-study-mib",
+            "1",
+            "--upload-burst",
+            "100000",
+        ],
         None,
     );
     for id in ["lander-paper", "a2", "a3"] {
@@ -1132,10 +1169,15 @@ fn studies_quotas_and_fields_are_capped() {
         );
         assert_eq!(code, if id == "a3" { 403 } else { 200 }, "{id}");
     }
-    let body = serde_json::to_vec(&good).unwrap();
-    let fits = (1usize << 20) / body.len();
-    let codes: Vec<u16> = (0..fits + 3)
-        .map(|_| send(&r.addr, "POST", "/upload", &body).0)
+    // Different uploads (a copy of one is stored once, and costs nothing more).
+    let body = |i: u32| {
+        let mut s = good.clone();
+        s.visits = i + 1;
+        serde_json::to_vec(&s).unwrap()
+    };
+    let fits = (1usize << 20) / body(0).len();
+    let codes: Vec<u16> = (0..fits as u32 + 3)
+        .map(|i| send(&r.addr, "POST", "/upload", &body(i)).0)
         .collect();
     assert!(
         codes[..fits.saturating_sub(1)].iter().all(|&c| c == 200),
@@ -1357,10 +1399,18 @@ fn strict_http_and_ids() {
         "POST /piece HTTP/1.1\r\nContent-Length : 2\r\n\r\n",
         "POST /piece HTTP/1.1\r\nContent-Length: +2\r\n\r\n",
         "POST /piece HTTP/1.1\r\nContent-Length: 0x2\r\n\r\n",
+        // A second Transfer-Encoding once overrode the first (answered 200).
+        "POST /piece HTTP/1.1\r\nTransfer-Encoding: chunked\r\nTransfer-Encoding: identity\r\nContent-Length: 2\r\n\r\n",
+        "POST /piece HTTP/1.1\r\nTransfer-Encoding: identity\r\nContent-Length: 2\r\n\r\n",
+        // A pipelined second request was dropped without an answer.
+        "GET /health HTTP/1.1\r\n\r\nGET /health HTTP/1.1\r\n\r\n",
     ] {
         let resp = http(&r.addr, head, body);
         assert!(resp.starts_with("HTTP/1.1 400"), "{head:?}: {resp}");
     }
+    // The absolute form names the same route (it got 404).
+    let resp = http(&r.addr, "GET http://127.0.0.1/health HTTP/1.1\r\n\r\n", b"");
+    assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
     let long = "s".repeat(300);
     let (code, v) = send(
         &r.addr,
@@ -1506,7 +1556,14 @@ fn a_participant_id_the_page_would_refuse_is_refused_on_every_route() {
     let dir = temp("receive-ids");
     let r = receiver(&dir);
     let long = "x".repeat(10_000);
-    for id in ["   ", "\t", "a\nb", long.as_str()] {
+    for id in [
+        "   ",
+        "\t",
+        "a\nb",
+        "P\u{200B}1",
+        "P\u{202E}1",
+        long.as_str(),
+    ] {
         let s = participant(&study(0, 1), id, 3);
         let body = serde_json::to_vec(&s).unwrap();
         for route in ["/piece", "/upload"] {
@@ -1515,4 +1572,139 @@ fn a_participant_id_the_page_would_refuse_is_refused_on_every_route() {
         }
     }
     assert_eq!(stored(&dir), 0);
+}
+
+/// One address once sent 200 complete uploads in 67 s and the receiver stored 480 MB of
+/// copies. The same upload again is the file already stored, and an address past its burst
+/// is answered 429 with a Retry-After.
+#[test]
+fn uploads_are_limited_per_address_and_a_copy_is_stored_once() {
+    let dir = temp("receive-upload-limit");
+    let r = receiver_with(&dir, &["--open", "--upload-burst", "5"], None);
+    let s = participant(&study(0, 1), "U1", 3);
+    let body = serde_json::to_vec(&s).unwrap();
+    let mut names = Vec::new();
+    for _ in 0..3 {
+        let (code, v) = send(&r.addr, "POST", "/upload", &body);
+        assert_eq!(code, 200, "{v}");
+        names.push(v["stored"][0].as_str().unwrap().to_string());
+    }
+    assert!(
+        names.iter().all(|n| n == &names[0] && !n.contains('/')),
+        "{names:?}"
+    );
+    assert_eq!(stored(&dir), 1, "three copies of one upload are one file");
+    let mut limited = None;
+    for i in 0..10 {
+        let mut other = s.clone();
+        other.visits = i + 2;
+        let resp = http(
+            &r.addr,
+            &format!(
+                "POST /upload HTTP/1.1\r\nContent-Length: {}\r\n\r\n",
+                serde_json::to_vec(&other).unwrap().len()
+            ),
+            &serde_json::to_vec(&other).unwrap(),
+        );
+        if resp.starts_with("HTTP/1.1 429") {
+            limited = Some((i, resp));
+            break;
+        }
+    }
+    let (i, resp) = limited.expect("the address was never limited");
+    assert_eq!(i, 2, "the burst of 5 is used up by 3 + 2 uploads");
+    assert!(resp.contains("Retry-After"), "{resp}");
+}
+
+/// Any web page could use the receiver (`Access-Control-Allow-Origin: *` on every route, a
+/// preflight answered on any path, `Origin` never checked), so another site could send its
+/// visitors' browsers, each a new address past the per-address limits. With
+/// `--allow-origin`, only the study's site may; tools that send no `Origin` still can.
+#[test]
+fn only_the_studys_own_site_may_use_a_receiver_that_names_it() {
+    let dir = temp("receive-origin");
+    let r = receiver_with(
+        &dir,
+        &["--open", "--allow-origin", "https://lab.example.org"],
+        None,
+    );
+    let s = serde_json::to_vec(&participant(&study(0, 1), "O1", 3)).unwrap();
+    let post = |origin: &str| {
+        http(
+            &r.addr,
+            &format!(
+                "POST /upload HTTP/1.1\r\n{origin}Content-Type: text/plain\r\nContent-Length: {}\r\n\r\n",
+                s.len()
+            ),
+            &s,
+        )
+    };
+    let evil = post("Origin: https://evil.example\r\n");
+    assert!(evil.starts_with("HTTP/1.1 403"), "{evil}");
+    assert!(
+        !evil.contains("Allow-Origin: https://evil.example"),
+        "{evil}"
+    );
+    let ours = post("Origin: https://lab.example.org\r\n");
+    assert!(ours.starts_with("HTTP/1.1 200"), "{ours}");
+    assert!(
+        ours.contains("Access-Control-Allow-Origin: https://lab.example.org\r\n"),
+        "{ours}"
+    );
+    assert!(
+        post("").starts_with("HTTP/1.1 200"),
+        "a tool without Origin"
+    );
+    assert_eq!(stored(&dir), 1, "two uploads of one session are one file");
+    let pre = |path: &str| http(&r.addr, &format!("OPTIONS {path} HTTP/1.1\r\n\r\n"), b"");
+    assert!(pre("/piece").starts_with("HTTP/1.1 204"));
+    assert!(
+        pre("/nowhere").starts_with("HTTP/1.1 404"),
+        "a preflight on any path"
+    );
+    // Without --allow-origin, no site's page may; a tool still can.
+    let closed = receiver(&dir.join("closed"));
+    let resp = http(
+        &closed.addr,
+        &format!(
+            "POST /upload HTTP/1.1\r\nOrigin: http://127.0.0.1:9\r\nContent-Length: {}\r\n\r\n",
+            s.len()
+        ),
+        &s,
+    );
+    assert!(resp.starts_with("HTTP/1.1 403"), "{resp}");
+    assert!(!resp.contains("Access-Control-Allow-Origin"), "{resp}");
+    // A bad site is refused at start, by name.
+    let o = support::sa(&[
+        "receive",
+        "--allow-origin",
+        "lab.example.org/x",
+        "--port",
+        "0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--allow-origin"));
+}
+
+/// `--completion-code` for a study whose file shows its own code was accepted silently, and
+/// could never be used.
+#[test]
+fn a_completion_code_for_a_study_that_does_not_withhold_one_is_refused_at_start() {
+    let dir = temp("receive-code-unused");
+    let file = dir.join("shown.json");
+    std::fs::write(&file, serde_json::to_vec(&study(0, 1)).unwrap()).unwrap();
+    let o = support::sa(&[
+        "receive",
+        "--study",
+        file.to_str().unwrap(),
+        "--completion-code",
+        "lander-paper=X",
+        "--port",
+        "0",
+        "--dir",
+        dir.join("up").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("does not withhold"), "{err}");
 }

@@ -36,9 +36,10 @@ function readLog(text) {
   return s;
 }
 
-function startReceiver(dir) {
-  // --open: the test serves its own copies of the studies (every field opened to links).
-  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir], { stdio: ['ignore', 'pipe', 'inherit'] });
+function startReceiver(dir, origin) {
+  // --open: the test serves its own copies of the studies (every field opened to links);
+  // --allow-origin: the test's site, the one whose pages may upload.
+  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir, '--allow-origin', origin], { stdio: ['ignore', 'pipe', 'inherit'] });
   return new Promise((ok, fail) => {
     let out = '';
     child.stdout.on('data', (d) => {
@@ -104,7 +105,7 @@ const server = await serve(opened);
 const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
 const work = await mkdtemp(join(tmpdir(), 'sa-study-'));
 const uploads = join(work, 'uploads');
-const receiver = await startReceiver(uploads);
+const receiver = await startReceiver(uploads, `http://127.0.0.1:${server.address().port}`);
 const browser = await chromium.launch({ executablePath: CHROMIUM, args: [...BASE_ARGS, ...WEBGL2_ARGS] });
 // One browser profile for everyone, as on a lab machine: the researcher page must see every
 // session stored there.

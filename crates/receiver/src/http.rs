@@ -70,7 +70,8 @@ pub enum Endpoint {
 impl Endpoint {
     pub fn of(method: &str, path: &str) -> Option<Endpoint> {
         match (method, path) {
-            ("OPTIONS", _) => Some(Endpoint::Preflight),
+            // A preflight only where a request may follow it.
+            ("OPTIONS", "/health" | "/assign" | "/upload" | "/piece") => Some(Endpoint::Preflight),
             ("GET", "/health") => Some(Endpoint::Health),
             ("GET", "/assign") => Some(Endpoint::Assign),
             ("POST", "/upload") => Some(Endpoint::Upload),
@@ -105,6 +106,18 @@ pub struct Job {
 }
 
 pub fn response(status: StatusCode, body: &str) -> String {
+    response_to(status, body, Some("*"))
+}
+
+/// [`response`] with `allow_origin` as the one site whose pages may read it (none: no
+/// page). The front end's own refusals (before a worker sees the request) are readable by
+/// any page, so that a study page learns why; they carry nothing stored.
+pub fn response_to(status: StatusCode, body: &str, allow_origin: Option<&str>) -> String {
+    let cors = allow_origin.map_or(String::new(), |o| {
+        format!(
+            "Access-Control-Allow-Origin: {o}\r\nVary: Origin\r\nAccess-Control-Allow-Methods: POST, OPTIONS, GET\r\nAccess-Control-Allow-Headers: Content-Type\r\nAccess-Control-Max-Age: 600\r\n"
+        )
+    });
     let retry = if matches!(
         status,
         StatusCode::TOO_MANY_REQUESTS | StatusCode::SERVICE_UNAVAILABLE
@@ -114,7 +127,7 @@ pub fn response(status: StatusCode, body: &str) -> String {
         ""
     };
     format!(
-        "HTTP/1.1 {} {}\r\nAccess-Control-Allow-Origin: *\r\nAccess-Control-Allow-Methods: POST, OPTIONS, GET\r\nAccess-Control-Allow-Headers: Content-Type\r\nAccess-Control-Max-Age: 600\r\nContent-Type: application/json\r\nContent-Length: {}\r\n{retry}Connection: close\r\n\r\n{body}",
+        "HTTP/1.1 {} {}\r\n{cors}Content-Type: application/json\r\nContent-Length: {}\r\n{retry}Connection: close\r\n\r\n{body}",
         status.as_u16(),
         status.canonical_reason().unwrap_or(""),
         body.len()
@@ -127,10 +140,15 @@ pub fn json_err(m: &str) -> String {
 
 /// Writes a worker's answer and closes: nothing is read after it (a client that keeps
 /// sending would otherwise hold the worker).
-pub fn answer(stream: &std::net::TcpStream, status: StatusCode, body: &str) {
+pub fn answer(
+    stream: &std::net::TcpStream,
+    status: StatusCode,
+    body: &str,
+    allow_origin: Option<&str>,
+) {
     let mut s = stream;
     let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
-    let _ = s.write_all(response(status, body).as_bytes());
+    let _ = s.write_all(response_to(status, body, allow_origin).as_bytes());
     let _ = s.flush();
     let _ = stream.shutdown(std::net::Shutdown::Write);
 }
@@ -421,12 +439,14 @@ fn advance(
                             "POST a session to /upload (or a piece to /piece)".into(),
                         );
                     }
+                    Route::NoBody if !rest.is_empty() => return pipelined(),
                     Route::NoBody => {
                         return Step::Dispatch(Request {
                             method: head.method,
                             target: head.target,
                             body: Vec::new(),
                             client: conn.peer,
+                            origin: head.origin,
                         });
                     }
                     Route::Body => {}
@@ -452,6 +472,9 @@ fn advance(
                 if head.expect_continue {
                     let _ = conn.stream.write(b"HTTP/1.1 100 Continue\r\n\r\n");
                 }
+                if rest.len() > length {
+                    return pipelined();
+                }
                 let mut body = Vec::with_capacity(length.min(64 << 10));
                 body.extend_from_slice(&rest[..rest.len().min(length)]);
                 let request = Request {
@@ -459,6 +482,7 @@ fn advance(
                     target: head.target,
                     body,
                     client: conn.peer,
+                    origin: head.origin,
                 };
                 if request.body.len() == length {
                     return Step::Dispatch(request);
@@ -516,10 +540,18 @@ struct Head {
     length: Option<usize>,
     expect_continue: bool,
     chunked: bool,
+    /// The `Origin` header: the site whose page sent the request, as the browser says.
+    origin: Option<String>,
 }
 
 fn bad(m: String) -> Step {
     Step::Refuse(StatusCode::BAD_REQUEST, m)
+}
+
+/// A second request sent behind the first on one connection was dropped unanswered: it is
+/// refused, and the connection closed, instead.
+fn pipelined() -> Step {
+    bad("one request per connection: the bytes after this request are refused".into())
 }
 
 /// The head, once it is whole (`None` before); strict about what a body's length is.
@@ -532,13 +564,24 @@ fn parse_head(buf: &[u8], limits: &Limits) -> Result<Option<Head>, Step> {
         Err(httparse::Error::TooManyHeaders) => return Err(too_long()),
         Err(e) => return Err(bad(format!("the request's head does not parse: {e}"))),
     };
+    let target = req.path.unwrap_or("");
+    // The absolute form (`http://host/health`), as a proxy sends it, names the same route.
+    let target = match target
+        .strip_prefix("http://")
+        .or_else(|| target.strip_prefix("https://"))
+    {
+        Some(rest) => rest.find('/').map_or("/", |i| &rest[i..]),
+        None => target,
+    };
+    let mut transfer_encodings = 0;
     let mut h = Head {
         method: req.method.unwrap_or("").to_string(),
-        target: req.path.unwrap_or("").to_string(),
+        target: target.to_string(),
         len,
         length: None,
         expect_continue: false,
         chunked: false,
+        origin: None,
     };
     for header in req.headers.iter() {
         let v = std::str::from_utf8(header.value)
@@ -561,8 +604,18 @@ fn parse_head(buf: &[u8], limits: &Limits) -> Result<Option<Head>, Step> {
         } else if header.name.eq_ignore_ascii_case("expect") {
             h.expect_continue = v.eq_ignore_ascii_case("100-continue");
         } else if header.name.eq_ignore_ascii_case("transfer-encoding") {
+            transfer_encodings += 1;
             h.chunked = !v.eq_ignore_ascii_case("identity");
+        } else if header.name.eq_ignore_ascii_case("origin") {
+            h.origin = Some(v.chars().take(200).collect());
         }
+    }
+    // A second Transfer-Encoding once overrode the first (`chunked`, then `identity` with a
+    // Content-Length was answered 200): behind a proxy that reads the first, a desync.
+    if transfer_encodings > 1 || (transfer_encodings > 0 && h.length.is_some()) {
+        return Err(bad(
+            "Transfer-Encoding more than once, or beside a Content-Length".into(),
+        ));
     }
     Ok(Some(h))
 }

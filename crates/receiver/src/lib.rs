@@ -35,6 +35,7 @@ use std::net::IpAddr;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use sa_sim::hash::Fnv1a;
 use sa_study::definition::StudyDef;
 use sa_study::log::{Arrival, paced};
 use sa_study::record::{is_token, parse_export};
@@ -116,10 +117,14 @@ pub struct Config {
     pub max_sessions_per_upload: usize,
     /// Token buckets per client address: (burst, per second).
     pub assign_rate: (f64, f64),
+    pub upload_rate: (f64, f64),
     pub piece_rate: (f64, f64),
     /// The least share of real time a session's play may have taken to earn its code
     /// ([`sa_study::log::paced`]); 0 turns the check off.
     pub pace: f64,
+    /// The sites (`https://lab.example.org`) whose pages may use the receiver; empty: no
+    /// page of any site (tools that send no `Origin` still may).
+    pub allow_origins: Vec<String>,
 }
 
 /// The receiver's state; [`Receiver::handle`] answers one whole request.
@@ -133,9 +138,11 @@ pub struct Receiver {
     usage: limits::Usage,
     assign_limit: limits::RateLimit,
     piece_limit: limits::RateLimit,
+    upload_limit: limits::RateLimit,
     assignments: assign::Assignments,
     sessions: sessions::Sessions,
     pace: f64,
+    allow_origins: Vec<String>,
 }
 
 /// A whole request, as the front end read it.
@@ -145,6 +152,8 @@ pub struct Request {
     pub target: String,
     pub body: Vec<u8>,
     pub client: IpAddr,
+    /// The `Origin` header, when a browser sent one.
+    pub origin: Option<String>,
 }
 
 impl Request {
@@ -155,6 +164,12 @@ impl Request {
     pub fn query(&self) -> &str {
         self.target.split_once('?').map_or("", |(_, q)| q)
     }
+}
+
+/// A stored file's name, as answered to a client.
+fn file_name(p: &std::path::Path) -> String {
+    p.file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
 /// The number of distinct condition orders a study's counterbalancing cycles through (the
@@ -175,10 +190,18 @@ impl Receiver {
             studies.insert(s.id.clone(), s);
         }
         for (study, _) in &c.codes {
-            if !studies.contains_key(study) {
+            let Some(def) = studies.get(study) else {
                 return Err(ReceiverError::Refused(format!(
                     "a completion code for '{study}' needs its study file (--study), so that \
                      sessions can be checked against the real plan"
+                )));
+            };
+            // Accepted silently before, and never answered: the page shows its own code.
+            if !def.completion_code_from_receiver {
+                return Err(ReceiverError::Refused(format!(
+                    "a completion code for '{study}', whose study file does not withhold its \
+                     code (completion_code_from_receiver is false): its pages show their own \
+                     and never ask the receiver"
                 )));
             }
         }
@@ -201,14 +224,37 @@ impl Receiver {
             max_sessions_per_upload: c.max_sessions_per_upload,
             assign_limit: limits::RateLimit::new(c.assign_rate.0, c.assign_rate.1),
             piece_limit: limits::RateLimit::new(c.piece_rate.0, c.piece_rate.1),
+            upload_limit: limits::RateLimit::new(c.upload_rate.0, c.upload_rate.1),
             assignments,
             sessions: sessions::Sessions::default(),
             pace: c.pace,
+            allow_origins: c.allow_origins,
         })
+    }
+
+    /// The `Access-Control-Allow-Origin` of the answer to `r`: the request's own site if it
+    /// is one the receiver names, else none.
+    pub fn allow_origin(&self, r: &Request) -> Option<String> {
+        r.origin
+            .as_ref()
+            .filter(|o| self.allow_origins.contains(o))
+            .cloned()
     }
 
     /// Answers one request: a status line and a JSON body.
     pub fn handle(&self, r: &Request) -> (StatusCode, String) {
+        // Another site's page (its visitors' browsers, each a new address past the
+        // per-address limits) cannot use a receiver that names its study's site.
+        if let Some(o) = &r.origin
+            && !self.allow_origins.contains(o)
+        {
+            return (
+                StatusCode::FORBIDDEN,
+                json_err(
+                    "this receiver takes requests from its study's own site only (sa receive --allow-origin)",
+                ),
+            );
+        }
         let result = match http::Endpoint::of(&r.method, r.path()) {
             Some(http::Endpoint::Preflight) => return (StatusCode::NO_CONTENT, String::new()),
             Some(http::Endpoint::Health) => {
@@ -373,6 +419,13 @@ impl Receiver {
     }
 
     fn upload(&self, r: &Request) -> Result<serde_json::Value, ReceiverError> {
+        // One address once sent 200 complete uploads in 67 s (480 MB stored), and an honest
+        // participant's pieces waited a median of 4.7 s behind them.
+        if !self.upload_limit.allow(r.client, Instant::now()) {
+            return Err(ReceiverError::TooMany(
+                "too many uploads from this address; try again in a minute".into(),
+            ));
+        }
         let text = std::str::from_utf8(&r.body)
             .map_err(|_| ReceiverError::Refused("the body is not UTF-8 text".into()))?;
         let sessions = parse_export(text).map_err(|e| ReceiverError::Refused(e.to_string()))?;
@@ -399,17 +452,31 @@ impl Receiver {
                 owned = serde_json::to_vec(s).expect("a session serializes");
                 &owned[..]
             };
-            self.usage.reserve(&s.study.id, bytes.len() as u64)?;
             let sub = files::study_dir(&self.dir, &s.study.id)?;
-            let ms = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_millis())
-                .unwrap_or(0);
             let who: String = sa_study::record::file_safe(&s.participant)
                 .chars()
                 .take(64)
                 .collect();
-            let name = match files::write_new(&sub, bytes, |k| format!("{who}-{ms}-{k}.json")) {
+            // Named by content: the same upload again (a retry, or a copy sent many times)
+            // is the file already stored, and costs nothing more.
+            let base = format!("{who}-{:016x}", Fnv1a::of(bytes));
+            let name = |k: u32| match k {
+                0 => format!("{base}.json"),
+                k => format!("{base}-{k}.json"),
+            };
+            if let Some(same) = (0..16)
+                .map(|k| sub.join(name(k)))
+                .find(|p| std::fs::read(p).is_ok_and(|b| b == bytes))
+            {
+                note!("{} uploaded again: already stored", s.session_id);
+                stored.push(file_name(&same));
+                if code.is_none() {
+                    code = self.code_for(s)?;
+                }
+                continue;
+            }
+            self.usage.reserve(&s.study.id, bytes.len() as u64)?;
+            let name = match files::write_new(&sub, bytes, name) {
                 Ok(n) => n,
                 Err(e) => {
                     self.usage.release(&s.study.id, bytes.len() as u64);
@@ -422,7 +489,8 @@ impl Receiver {
                 s.episodes.len(),
                 name.display()
             );
-            stored.push(name.display().to_string());
+            // The file's name only: the client never learns the server's paths.
+            stored.push(file_name(&name));
             if code.is_none() {
                 code = self.code_for(s)?;
             }

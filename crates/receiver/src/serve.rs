@@ -82,8 +82,9 @@ fn work(queue: &Mutex<Queue<Job>>, receiver: &Receiver, in_use: &InUse) {
                         json_err("the receiver failed on this request; try again"),
                     )
                 });
+        let allow = receiver.allow_origin(&job.request);
         drop(job.request);
-        answer(&job.stream, status, &body);
+        answer(&job.stream, status, &body, allow.as_deref());
     }
 }
 

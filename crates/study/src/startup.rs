@@ -17,13 +17,29 @@ use super::record::{NumberSource, Platform, Session};
 pub const MAX_PARTICIPANT_ID: usize = 128;
 
 /// The one rule for a participant id, the page's and the receiver's: 1 to
-/// [`MAX_PARTICIPANT_ID`] bytes, not blank, with no control character.
+/// [`MAX_PARTICIPANT_ID`] bytes, not blank, with no control, zero-width or bidirectional
+/// character (an id that looks like another, or reorders the report's text around it).
 pub fn check_participant_id(id: &str) -> Result<(), StudyError> {
-    if id.trim().is_empty() || id.len() > MAX_PARTICIPANT_ID || id.chars().any(char::is_control) {
+    let hidden = |c: char| {
+        c.is_control()
+            || matches!(
+                c,
+                '\u{00AD}'
+                    | '\u{061C}'
+                    | '\u{180E}'
+                    | '\u{200B}'..='\u{200F}'
+                    | '\u{202A}'..='\u{202E}'
+                    | '\u{2060}'..='\u{2064}'
+                    | '\u{2066}'..='\u{2069}'
+                    | '\u{FEFF}'
+            )
+    };
+    if id.trim().is_empty() || id.len() > MAX_PARTICIPANT_ID || id.chars().any(hidden) {
         return Err(StudyError::Param {
             name: "participant".into(),
             message: format!(
-                "must be 1 to {MAX_PARTICIPANT_ID} bytes, not blank, with no control characters"
+                "must be 1 to {MAX_PARTICIPANT_ID} bytes, not blank, with no control, \
+                 zero-width or bidirectional characters"
             ),
         });
     }
@@ -245,7 +261,15 @@ mod tests {
     /// The page took ids of blanks, and the receiver's rule was written out a second time.
     #[test]
     fn one_participant_id_rule_refuses_blank_long_and_control_ids() {
-        for bad in ["", "   ", "\t", "a\nb", &"x".repeat(MAX_PARTICIPANT_ID + 1)] {
+        for bad in [
+            "",
+            "   ",
+            "\t",
+            "a\nb",
+            "P\u{200B}1",
+            "P\u{202E}1",
+            &"x".repeat(MAX_PARTICIPANT_ID + 1),
+        ] {
             assert!(check_participant_id(bad).is_err(), "{bad:?}");
             let r = StartRequest {
                 participant: Some(bad.to_string()),

@@ -54,6 +54,12 @@ pub struct ReceiveArgs {
     assign_burst: f64,
     #[arg(long, default_value_t = 10.0)]
     assign_per_minute: f64,
+    /// `/upload` requests one address may make in a burst, and per minute after it (a
+    /// participant uploads once at the end; a lab behind one address sends a few dozen).
+    #[arg(long, default_value_t = 30.0)]
+    upload_burst: f64,
+    #[arg(long, default_value_t = 6.0)]
+    uploads_per_minute: f64,
     /// `/piece` requests one address may make in a burst, and per second after it.
     #[arg(long, default_value_t = 300.0)]
     piece_burst: f64,
@@ -72,6 +78,12 @@ pub struct ReceiveArgs {
     /// things).
     #[arg(long, default_value_t = 0.8)]
     pace: f64,
+    /// A site (`https://lab.example.org`, as browsers send it in `Origin`) whose study
+    /// pages may use the receiver; repeatable. Requests from other sites' pages are refused
+    /// (403) and their answers are not readable there. Without it no page may (tools that
+    /// send no `Origin`, such as curl, still can).
+    #[arg(long = "allow-origin", value_name = "ORIGIN")]
+    allow_origins: Vec<String>,
 }
 
 pub fn receive(args: ReceiveArgs) -> Result<()> {
@@ -84,6 +96,24 @@ pub fn receive(args: ReceiveArgs) -> Result<()> {
             bail!("--completion-code '{c}': the study must be a study id and the code non-empty");
         }
         codes.push((study.to_string(), code.to_string()));
+    }
+    for o in &args.allow_origins {
+        let rest = o
+            .strip_prefix("https://")
+            .or_else(|| o.strip_prefix("http://"));
+        if rest.is_none_or(|r| r.is_empty() || r.contains('/')) {
+            bail!(
+                "--allow-origin '{o}': a site as browsers name it, such as https://lab.example.org (no path)"
+            );
+        }
+    }
+    if args.allow_origins.is_empty() {
+        // Not eprintln!: a receiver whose stderr is closed must still start.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "note: no site's pages may use this receiver; name the study's site with --allow-origin"
+        );
     }
     if !(0.0..=1.0).contains(&args.pace) {
         bail!("--pace must be in [0, 1], got {}", args.pace);
@@ -104,8 +134,10 @@ pub fn receive(args: ReceiveArgs) -> Result<()> {
         max_total_bytes: args.max_total_mib << 20,
         max_sessions_per_upload: 16,
         assign_rate: (args.assign_burst, args.assign_per_minute / 60.0),
+        upload_rate: (args.upload_burst, args.uploads_per_minute / 60.0),
         piece_rate: (args.piece_burst, args.pieces_per_second),
         pace: args.pace,
+        allow_origins: args.allow_origins.clone(),
     })?;
     let dir = args.dir.clone();
     run(
