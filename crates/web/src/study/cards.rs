@@ -47,7 +47,14 @@ pub fn click(id: &str, f: impl FnMut() + 'static) {
 /// Draws the card for the current stage (built by `study::cards`) and wires its buttons.
 pub fn render_stage(st: &StudyRun, note: Option<&str>) {
     let bindings = help_text(st.session.study.scene);
-    let c = cards::card(&st.plan, &st.session, st.stage, st.resumed, note, &bindings);
+    let c = cards::card(
+        &st.plan,
+        &st.session,
+        st.stage,
+        st.skip_break,
+        note,
+        &bindings,
+    );
     show_card(&c.html);
     let on = |id: &str, event: fn() -> Event| {
         let q = st.events.clone();

@@ -75,6 +75,10 @@ pub struct StudyRun {
     episode_started_ms: f64,
     /// The page was reopened on a session already under way.
     resumed: bool,
+    /// The block card shown on reopening starts at once (the break was taken before the
+    /// reload); cleared when a block starts, so every later block waits for its break (it
+    /// once stayed set, and every later block card after a reload skipped its break).
+    skip_break: bool,
     upload: Rc<RefCell<String>>,
     events: Rc<RefCell<Vec<Event>>>,
 }
@@ -210,6 +214,7 @@ impl StudyRun {
         ctx.exhaust.clear();
         self.stage = Stage::Block { block, episode };
         self.playing = true;
+        self.skip_break = false;
         self.episode_started_ms = now();
         cards::hide_card();
         if let Ok(c) = by_id("game") {

@@ -391,6 +391,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         cue_shown: false,
         episode_started_ms: 0.0,
         resumed,
+        skip_break: resumed,
         upload: Rc::new(RefCell::new(String::new())),
         events: Rc::default(),
     };
