@@ -98,28 +98,14 @@ struct Affine<'a> {
 impl Blocks for Affine<'_> {
     #[inline(always)]
     fn block<const R: usize, const C: usize>(&mut self, r0: usize, j: usize) {
-        let Affine {
-            x,
-            w,
-            b,
-            n_in,
-            n_out,
-            ..
-        } = *self;
-        affine_block::<R, C>(x, w, b, n_in, n_out, r0, j, self.y);
+        affine_block::<R, C>(self.x, self.w, self.b, self.n_in, self.n_out, r0, j, self.y);
     }
 
     #[inline(always)]
     fn tail<const R: usize>(&mut self, r0: usize, j: usize, cols: usize) {
-        let Affine {
-            x,
-            w,
-            b,
-            n_in,
-            n_out,
-            ..
-        } = *self;
-        affine_tail::<R>(x, w, b, n_in, n_out, r0, j, cols, self.y);
+        affine_tail::<R>(
+            self.x, self.w, self.b, self.n_in, self.n_out, r0, j, cols, self.y,
+        );
     }
 
     /// The last rows of a minibatch, and the single row the policy evaluates every tick:
@@ -244,27 +230,13 @@ struct Outer<'a> {
 impl Blocks for Outer<'_> {
     #[inline(always)]
     fn block<const R: usize, const C: usize>(&mut self, i0: usize, j: usize) {
-        let Outer {
-            x,
-            dy,
-            batch,
-            n_in,
-            n_out,
-            ..
-        } = *self;
+        let (x, dy, batch, n_in, n_out) = (self.x, self.dy, self.batch, self.n_in, self.n_out);
         outer_block::<R, C>(x, dy, batch, n_in, n_out, i0, j, self.gw);
     }
 
     #[inline(always)]
     fn tail<const R: usize>(&mut self, i0: usize, j: usize, cols: usize) {
-        let Outer {
-            x,
-            dy,
-            batch,
-            n_in,
-            n_out,
-            ..
-        } = *self;
+        let (x, dy, batch, n_in, n_out) = (self.x, self.dy, self.batch, self.n_in, self.n_out);
         outer_tail::<R>(x, dy, batch, n_in, n_out, i0, j, cols, self.gw);
     }
 

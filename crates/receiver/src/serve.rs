@@ -13,7 +13,7 @@ use std::sync::mpsc::Receiver as Queue;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use super::http::{self, Endpoint, InUse, Job, Limits, Route, answer, json_err};
+use super::http::{self, Endpoint, InUse, Job, Limits, answer, json_err};
 use super::log::note;
 use super::{Receiver, ReceiverError};
 
@@ -29,10 +29,6 @@ pub struct Listen {
     pub max_body: usize,
     pub grace: Duration,
     pub min_rate: usize,
-}
-
-fn route(method: &str, path: &str) -> Route {
-    Endpoint::route(method, path)
 }
 
 /// The process's soft limit on open descriptors (Linux reports it in /proc; elsewhere the
@@ -157,6 +153,6 @@ pub fn run(
                 }
             }
         })?;
-    http::serve(listener, limits, route, tx, front)?;
+    http::serve(listener, limits, Endpoint::route, tx, front)?;
     Ok(())
 }

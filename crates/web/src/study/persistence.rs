@@ -251,17 +251,14 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     let remembered = storage
         .as_ref()
         .and_then(|s| s.get_item(&remembered_key).ok().flatten());
-    // The fresh id is drawn only when neither the link nor this browser has one.
-    let mut no_random = None;
+    // A fresh id, drawn only when neither the link nor this browser has one.
+    let fresh = match (&req.participant, &remembered) {
+        (None, None) => Some(random_id()?),
+        _ => None,
+    };
     let participant = req
-        .participant_id(remembered, || match random_id() {
-            Ok(id) => id,
-            Err(e) => {
-                no_random = Some(e);
-                String::new()
-            }
-        })
-        .map_err(|e| no_random.take().unwrap_or_else(|| format!("{e}").into()))?;
+        .participant_id(remembered, || fresh.unwrap_or_default())
+        .map_err(|e| format!("{e}"))?;
     if let Some(s) = &storage {
         let _ = s.set_item(&remembered_key, &participant);
     }
