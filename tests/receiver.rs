@@ -1440,6 +1440,23 @@ fn strict_http_and_ids() {
         );
         assert_eq!(code, 400, "{path}: {v}");
     }
+    // A key named twice inside `likert` was accepted (the record kept the last value and
+    // the stored body showed both).
+    let s = participant(&study(0, 1), "D1", 3);
+    let item = s.study.final_questions[0].id.clone();
+    let mut piece = s.header();
+    piece.answers = s.answers.iter().rev().take(1).cloned().collect();
+    piece.answers[0].likert.clear();
+    piece.answers[0].likert.insert(item.clone(), 1);
+    let text = serde_json::to_string(&piece).unwrap();
+    let once = format!("\"{item}\":1");
+    assert!(text.contains(&once), "{text}");
+    let twice = text.replacen(&once, &format!("{once},\"{item}\":7"), 1);
+    for path in ["/upload", "/piece"] {
+        let (code, v) = send(&r.addr, "POST", path, twice.as_bytes());
+        assert_eq!(code, 400, "{path}: {v}");
+        assert!(v.to_string().contains("appears twice"), "{v}");
+    }
     let mut raw = b"GET /assign?study=s&participant=".to_vec();
     raw.extend_from_slice(b"\xff\xfe HTTP/1.1\r\n\r\n");
     let mut s = TcpStream::connect(&r.addr).unwrap();

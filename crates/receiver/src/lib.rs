@@ -40,7 +40,7 @@ use sa_study::definition::StudyDef;
 use sa_study::log::{Arrival, paced};
 use sa_study::record::{is_token, parse_export};
 use sa_study::startup::check_participant_id;
-use sa_study::verify::earned;
+use sa_study::verify::{episodes_check_out, ran_served};
 use sa_study::{Session, query_pairs_strict};
 
 use http::json_err;
@@ -373,26 +373,27 @@ impl Receiver {
             return Ok(None);
         }
         let pace = self.pace;
-        let decide = |whole: &Session, arrivals: &[Arrival]| {
-            let fps = whole.study.scene.spec().fps;
-            let checked = earned(whole, def)
+        let refused = |whole: &Session, e: String| {
+            note!("no completion code for {}: {e}", whole.session_id);
+            false
+        };
+        let cheap = |header: &Session, arrivals: &[Arrival]| {
+            let fps = header.study.scene.spec().fps;
+            let checked = ran_served(header, def)
                 .map_err(|e| e.to_string())
                 .and_then(|()| {
                     if pace > 0.0 {
-                        paced(arrivals, fps, pace)
+                        paced(arrivals, fps, pace).map_err(|e| e.to_string())
                     } else {
                         Ok(())
                     }
                 });
-            match checked {
-                Ok(()) => true,
-                Err(e) => {
-                    note!("no completion code for {}: {e}", whole.session_id);
-                    false
-                }
-            }
+            checked.map_or_else(|e| refused(header, e), |()| true)
         };
-        let ok = self.sessions.verdict(&self.dir, s, decide)?;
+        let costly = |whole: &Session| {
+            episodes_check_out(whole).map_or_else(|e| refused(whole, e.to_string()), |()| true)
+        };
+        let ok = self.sessions.verdict(&self.dir, s, cheap, costly)?;
         Ok(ok.then_some(code.as_str()))
     }
 

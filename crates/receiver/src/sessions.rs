@@ -15,6 +15,7 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::ReceiverError;
@@ -45,8 +46,13 @@ struct Open {
     episodes_per_block: BTreeMap<usize, u32>,
     answered: BTreeSet<Option<usize>>,
     copilots: usize,
-    /// Whether the whole session earned its code, once asked (cleared by any new line).
-    pub verdict: Option<bool>,
+    /// Each line's arrival, as [`read_log`] gives them.
+    arrivals: Vec<Arrival>,
+    /// Whether the session's episodes check out ([`sa_study::verify::episodes_check_out`]),
+    /// once asked: cleared when an item is added or the session is marked complete, and
+    /// kept when a piece changes only the rest of the header (another visit), so a stream
+    /// of such pieces costs a line each and no replay.
+    checked_out: Option<bool>,
 }
 
 /// What storing a piece did.
@@ -64,6 +70,8 @@ pub struct Stored {
 #[derive(Default)]
 pub struct Sessions {
     open: Mutex<HashMap<PathBuf, Arc<Mutex<Open>>>>,
+    /// Whole-log replays run so far (the costly half of a verdict).
+    replays: AtomicUsize,
 }
 
 /// Sessions kept in the index before idle ones are dropped (they reopen from disk).
@@ -112,7 +120,8 @@ impl Open {
             episodes_per_block: BTreeMap::new(),
             answered: BTreeSet::new(),
             copilots: 0,
-            verdict: None,
+            arrivals: Vec::new(),
+            checked_out: None,
         }
     }
 
@@ -169,6 +178,7 @@ impl Open {
         let mut h = s.header();
         h.answers.clear();
         o.header = Some(h);
+        o.arrivals = log.arrivals;
         Ok(o)
     }
 
@@ -287,6 +297,10 @@ impl Sessions {
             return Ok(o.stored(0, already));
         }
         line.received_ms = Some(now_ms());
+        let arrival = Arrival {
+            received_ms: line.received_ms,
+            ticks: line.episodes.iter().map(|e| u64::from(e.length)).sum(),
+        };
         let bytes = line.to_line();
         usage.reserve(&piece.study.id, bytes.len() as u64)?;
         if let Err(e) = append_synced(&o.path, &bytes) {
@@ -303,38 +317,113 @@ impl Sessions {
                 Key::Copilot(_) => o.copilots += 1,
             }
         }
+        let was_complete = o.header.as_ref().is_some_and(|h| h.completed_at.is_some());
         if let Some(h) = line.header {
+            if added > 0 || (h.completed_at.is_some() && !was_complete) {
+                o.checked_out = None;
+            }
             o.header = Some(h);
+        } else {
+            o.checked_out = None;
         }
-        o.verdict = None;
+        o.arrivals.push(arrival);
         Ok(o.stored(added, already))
     }
 
-    /// The whole session a piece belongs to, read from its log, with the cached verdict on
-    /// its code; `decide` is called (and its answer kept) when there is none yet.
+    /// Whether the session a piece belongs to earned its code: every planned item stored
+    /// and the session marked complete (from the index), then `cheap` on its header and its
+    /// lines' arrivals, then `costly` on the whole session read from its log, whose answer
+    /// is kept (see [`Open::checked_out`]). `false` for a session with nothing stored.
     pub fn verdict(
         &self,
         dir: &Path,
         piece: &Session,
-        decide: impl FnOnce(&Session, &[Arrival]) -> bool,
+        cheap: impl FnOnce(&Session, &[Arrival]) -> bool,
+        costly: impl FnOnce(&Session) -> bool,
     ) -> Result<bool, ReceiverError> {
         let entry = self.entry(log_path(dir, piece)?)?;
         let mut o = entry.lock().unwrap_or_else(|p| p.into_inner());
         o.load()?;
-        if let Some(v) = o.verdict {
+        let Some(header) = o.header.as_ref().filter(|_| o.complete()) else {
+            return Ok(false);
+        };
+        if !cheap(header, &o.arrivals) {
+            return Ok(false);
+        }
+        if let Some(v) = o.checked_out {
             return Ok(v);
         }
-        let text = match std::fs::read_to_string(&o.path) {
-            Ok(t) if !t.is_empty() => t,
-            // No pieces of this session came: nothing was timed, so nothing is earned.
-            Ok(_) => return Ok(false),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
-            Err(e) => return Err(e.into()),
-        };
+        let text = std::fs::read_to_string(&o.path)?;
         let log =
             read_log(&text).map_err(|e| ReceiverError::Io(std::io::Error::other(e.to_string())))?;
-        let v = decide(&log.session, &log.arrivals);
-        o.verdict = Some(v);
+        self.replays.fetch_add(1, Ordering::Relaxed);
+        let v = costly(&log.session);
+        o.checked_out = Some(v);
         Ok(v)
+    }
+
+    /// Whole-log replays run so far.
+    pub fn replays(&self) -> usize {
+        self.replays.load(Ordering::Relaxed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    /// A header-only piece with `visits` + 1 once cleared the verdict, so each such piece
+    /// (5 KB) forced a read and replay of the whole log (about 60 ms of CPU).
+    #[test]
+    fn a_header_only_piece_forces_no_replay_and_a_new_item_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let usage = Usage::measure(dir.path(), u64::MAX / 4, u64::MAX / 4);
+        let sessions = Sessions::default();
+        let mut whole = sa_study::fixtures::finished("H1");
+        whole.token = Some("0123456789abcdef0123456789abcdef".into());
+        let last = whole.episodes.pop().unwrap();
+        sessions.store(dir.path(), whole.clone(), &usage).unwrap();
+        let costly = Cell::new(0);
+        let ask = |piece: &Session| {
+            sessions
+                .verdict(
+                    dir.path(),
+                    piece,
+                    |_, _| true,
+                    |s| {
+                        costly.set(costly.get() + 1);
+                        sa_study::verify::episodes_check_out(s).is_ok()
+                    },
+                )
+                .unwrap()
+        };
+        // Incomplete: answered from the index, no replay.
+        assert!(!ask(&whole));
+        assert_eq!(costly.get(), 0);
+        let mut piece = whole.header();
+        piece.answers.clear();
+        piece.episodes.push(last);
+        sessions.store(dir.path(), piece.clone(), &usage).unwrap();
+        assert!(ask(&piece));
+        assert!(ask(&piece));
+        assert_eq!(costly.get(), 1, "asked twice, replayed once");
+        for visits in 2..12 {
+            let mut again = whole.header();
+            again.answers.clear();
+            again.visits = visits;
+            let stored = sessions.store(dir.path(), again.clone(), &usage).unwrap();
+            assert!(stored.complete);
+            assert!(ask(&again));
+        }
+        assert_eq!(costly.get(), 1, "ten more visits, no replay");
+        assert_eq!(sessions.replays(), 1);
+        // After a restart the index is read again, and the first verdict replays once.
+        let fresh = Sessions::default();
+        let v = fresh
+            .verdict(dir.path(), &piece, |_, a| a.len() == 12, |_| true)
+            .unwrap();
+        assert!(v, "the arrivals of every line are read back");
+        assert_eq!(fresh.replays(), 1);
     }
 }

@@ -254,6 +254,7 @@ fn default_final_questions() -> Vec<Item> {
 impl StudyDef {
     /// Reads and validates a study file.
     pub fn parse(json: &str) -> Result<StudyDef, StudyError> {
+        super::json::unique_keys(json).map_err(|e| StudyError::StudyJson(e.to_string()))?;
         let def: StudyDef =
             serde_json::from_str(json).map_err(|e| StudyError::StudyJson(e.to_string()))?;
         def.validate()?;

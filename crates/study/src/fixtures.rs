@@ -3,7 +3,7 @@
 
 use super::StudyDef;
 use super::plan::Plan;
-use super::record::{EpisodeLog, Platform, Session};
+use super::record::{Answers, EpisodeLog, Platform, Session};
 use sa_episode::episode::Trajectory;
 
 /// A small session with `n` episodes per block, for tests here and in the analysis.
@@ -77,4 +77,26 @@ fn flown(
 /// [`session_with`] landing every other episode.
 pub fn session(participant: &str, number: u64, n: u32) -> Session {
     session_with(participant, number, n, |_, ep| ep % 2 == 0)
+}
+
+/// [`session`] of number 1 with 2 episodes per block, taken to its end: consented,
+/// instructed, every questionnaire answered (no items) and marked complete.
+pub fn finished(participant: &str) -> Session {
+    let mut s = session(participant, 1, 2);
+    s.consented_at = Some("t".into());
+    s.instructed_at = Some("t".into());
+    let answers = |after_block| Answers {
+        after_block,
+        condition: None,
+        at: "t".into(),
+        likert: Default::default(),
+        text: Default::default(),
+    };
+    let plan = Plan::new(&s.study, 1);
+    for b in plan.blocks.iter().filter(|b| b.questionnaire) {
+        s.answers.push(answers(Some(b.index)));
+    }
+    s.answers.push(answers(None));
+    s.completed_at = Some("t".into());
+    s
 }

@@ -16,6 +16,7 @@ pub mod figure3;
 /// Test sessions, for this crate's tests and (feature `fixtures`) the crates above it.
 #[cfg(all(not(target_arch = "wasm32"), any(test, feature = "fixtures")))]
 pub mod fixtures;
+pub mod json;
 pub mod log;
 pub mod markdown;
 pub mod merge;

@@ -70,6 +70,16 @@ pub struct Arrival {
     pub ticks: u64,
 }
 
+/// Pieces that came faster than their episodes could be played.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "its pieces came faster than they could be played: {played_s:.1} s of play arrived in {took_s:.1} s"
+)]
+pub struct TooFast {
+    pub played_s: f64,
+    pub took_s: f64,
+}
+
 /// Whether a log's pieces came no faster than they could have been played: by each stamped
 /// line, the play its episodes and every earlier line's hold (at `fps` ticks a second) must
 /// fit, at `fraction` of real time, into the time since the first stamped line. A person's
@@ -77,7 +87,7 @@ pub struct Arrival {
 /// between); a program that flies the simulator and sends a whole study's pieces in seconds
 /// does not. Lines without a stamp (an older receiver's) are counted but not timed. The
 /// error says where the pieces ran ahead of play.
-pub fn paced(arrivals: &[Arrival], fps: u32, fraction: f64) -> Result<(), String> {
+pub fn paced(arrivals: &[Arrival], fps: u32, fraction: f64) -> Result<(), TooFast> {
     let ms_per_tick = 1e3 / f64::from(fps.max(1));
     // (when, ticks so far): the first line's own episodes were played before it came.
     let mut first: Option<(u64, u64)> = None;
@@ -89,12 +99,10 @@ pub fn paced(arrivals: &[Arrival], fps: u32, fraction: f64) -> Result<(), String
         let played_ms = (ticks - base) as f64 * ms_per_tick;
         let took_ms = at.saturating_sub(start) as f64;
         if took_ms < played_ms * fraction {
-            return Err(format!(
-                "its pieces came faster than they could be played: {:.1} s of play arrived \
-                 in {:.1} s",
-                played_ms / 1e3,
-                took_ms / 1e3
-            ));
+            return Err(TooFast {
+                played_s: played_ms / 1e3,
+                took_s: took_ms / 1e3,
+            });
         }
     }
     Ok(())
@@ -170,7 +178,7 @@ mod tests {
         let person = [at(0, 0), at(10_500, 500), at(22_000, 500), at(23_000, 0)];
         assert_eq!(paced(&person, 50, 0.8), Ok(()));
         let bot = [at(0, 0), at(200, 500), at(400, 500), at(500, 0)];
-        let e = paced(&bot, 50, 0.8).unwrap_err();
+        let e = paced(&bot, 50, 0.8).unwrap_err().to_string();
         assert!(e.contains("10.0 s of play arrived in 0.2 s"), "{e}");
         // Pieces a page kept while offline may come late in a burst; what counts is that
         // the play fits into the time since the first piece, so a bot takes a person's time.

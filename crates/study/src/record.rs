@@ -320,6 +320,7 @@ impl Session {
 
     /// Reads one exported session, refusing other schema versions and inconsistent records.
     pub fn parse(json: &str) -> Result<Session, StudyError> {
+        unique(json)?;
         let version: VersionOnly = serde_json::from_str(json).map_err(not_json)?;
         version.check()?;
         let s: Session =
@@ -501,6 +502,7 @@ fn csv_cell(s: &str) -> String {
 pub fn parse_export(json: &str) -> Result<Vec<Session>, StudyError> {
     // Typed all the way: a 100 MiB upload once went through a `serde_json::Value` (1.75 GB).
     if json.trim_start().starts_with('[') {
+        unique(json)?;
         let versions: Vec<VersionOnly> = serde_json::from_str(json).map_err(not_json)?;
         for (i, v) in versions.iter().enumerate() {
             v.check()
@@ -516,6 +518,17 @@ pub fn parse_export(json: &str) -> Result<Vec<Session>, StudyError> {
     } else {
         Ok(vec![Session::parse(json)?])
     }
+}
+
+/// Repeated keys refused ([`super::json`]); text that is not JSON named as such.
+fn unique(json: &str) -> Result<(), StudyError> {
+    super::json::unique_keys(json).map_err(|e| {
+        if e.is_data() {
+            StudyError::Record(e.to_string())
+        } else {
+            not_json(e)
+        }
+    })
 }
 
 fn not_json(e: serde_json::Error) -> StudyError {

@@ -149,11 +149,17 @@ pub fn verify_episodes(s: &Session, blocks: Blocks, keep_paths: bool) -> Verifie
     out
 }
 
-/// Whether a session earned its study's completion code: it ran `served` (the study file the
-/// receiver holds) up to the fields its links may change, reached the end of its plan, and
-/// every planned episode is recorded once and passes [`verify_episodes`]. The error says
-/// what is missing, for the receiver's log (participants are told only that no code came).
+/// Whether a session earned its study's completion code: [`ran_served`] and
+/// [`episodes_check_out`]. The error says what is missing, for the receiver's log
+/// (participants are told only that no code came).
 pub fn earned(s: &Session, served: &StudyDef) -> Result<(), StudyError> {
+    ran_served(s, served)?;
+    episodes_check_out(s)
+}
+
+/// The cheap half of [`earned`], read from the header alone: the session ran `served` (the
+/// study file the receiver holds) up to the fields its links may change.
+pub fn ran_served(s: &Session, served: &StudyDef) -> Result<(), StudyError> {
     let no = |m: String| Err(StudyError::NotEarned(m));
     if s.study.id != served.id {
         return no(format!(
@@ -172,6 +178,16 @@ pub fn earned(s: &Session, served: &StudyDef) -> Result<(), StudyError> {
             changed.join(", ")
         ));
     }
+    Ok(())
+}
+
+/// The costly half of [`earned`]: the session reached the end of its plan, and every
+/// planned episode is recorded once and passes [`verify_episodes`] (a replay of each). What
+/// it reads of the header is the plan (study and participant number, which a session's
+/// pieces cannot change) and `completed_at`, so a caller may keep its answer until an item
+/// is added or the session is marked complete.
+pub fn episodes_check_out(s: &Session) -> Result<(), StudyError> {
+    let no = |m: String| Err(StudyError::NotEarned(m));
     let plan = Plan::new(&s.study, s.participant_number);
     if s.completed_at.is_none()
         || s.stage(&plan, !s.study.final_questions.is_empty()) != Stage::Complete
@@ -198,31 +214,7 @@ pub fn earned(s: &Session, served: &StudyDef) -> Result<(), StudyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::session;
-    use crate::record::Answers;
-
-    fn finished(participant: &str) -> Session {
-        let mut s = session(participant, 1, 2);
-        s.consented_at = Some("t".into());
-        s.instructed_at = Some("t".into());
-        let plan = Plan::new(&s.study, 1);
-        for b in plan.blocks.iter().filter(|b| b.questionnaire) {
-            s.answers.push(answers(Some(b.index)));
-        }
-        s.answers.push(answers(None));
-        s.completed_at = Some("t".into());
-        s
-    }
-
-    fn answers(after_block: Option<usize>) -> Answers {
-        Answers {
-            after_block,
-            condition: None,
-            at: "t".into(),
-            likert: Default::default(),
-            text: Default::default(),
-        }
-    }
+    use crate::fixtures::{finished, session};
 
     #[test]
     fn a_whole_honest_session_earns_its_code() {
