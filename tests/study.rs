@@ -301,3 +301,80 @@ fn rehearse_writes_sessions_the_analysis_reads_and_refuses_bad_input() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("already holds a rehearsal"));
 }
+
+/// The bot of the open-internet issue: one session flown by the simulator, its copies
+/// under other ids, no browser described and the simulator's steady clock. `sa analyze`
+/// counted all five as participants (RM-ANOVA F(1, 5) = 45, p = 0.001).
+#[test]
+fn a_bot_and_its_copies_are_left_out_named_and_marked_for_review() {
+    let def = study(0, 2);
+    let dir = temp("screen");
+    // A person's session: their browser described, their page clock moving in frames.
+    let mut person = participant(&def, "H1", 3);
+    person.platform.prolific_pid = Some("60aa".into());
+    person.environment = Some(sa_study::record::Environment {
+        user_agent: "Mozilla/5.0 (Macintosh) AppleWebKit/605.1.15 Safari/605.1.15".into(),
+        window_width: 1440,
+        window_height: 900,
+        device_pixel_ratio: 2.0,
+        refresh_hz: 60.0,
+        backend: "WebGL2".into(),
+        fullscreen: false,
+    });
+    for (k, e) in person.episodes.iter_mut().enumerate() {
+        let n = e.trajectory.len();
+        e.trajectory.t_ms = (0..n)
+            .map(|i| ((i as f64 + 1.0) * 1.2).ceil() * 16.667 + ((i * 7 + k) % 5) as f64 * 0.1)
+            .collect();
+    }
+    let bot = participant(&def, "X1", 5);
+    let mut all = vec![person, bot.clone()];
+    for id in ["X2", "X3", "X4"] {
+        let mut copy = bot.clone();
+        copy.participant = id.into();
+        copy.session_id = Session::id_for(&copy.study.id, id);
+        copy.token = Some(support::token_for(id));
+        copy.platform.prolific_pid = Some(format!("60{id}"));
+        all.push(copy);
+    }
+    for s in &all {
+        let path = dir.join(format!("{}.json", s.participant));
+        std::fs::write(path, serde_json::to_string(s).unwrap()).unwrap();
+    }
+    let out = temp("screen-out");
+    let o = sa(&[
+        "analyze",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("# lander (1 participants"), "{report}");
+    assert!(
+        report.contains("4 sessions show signs of a program; they are left out"),
+        "{report}"
+    );
+    for needle in [
+        "identical, tick for tick, to session lander-paper/X1",
+        "describes no browser",
+    ] {
+        assert!(report.contains(needle), "'{needle}' not in:\n{report}");
+    }
+    assert!(!report.contains("lander-paper/H1: "), "{report}");
+    let table = std::fs::read_to_string(out.join("approvals.csv")).unwrap();
+    let row = |pid: &str| {
+        table
+            .lines()
+            .find(|l| l.starts_with(pid))
+            .unwrap_or_else(|| panic!("no row for {pid} in\n{table}"))
+            .to_string()
+    };
+    assert!(row("60aa,H1,").contains(",yes,yes,no,approve,"), "{table}");
+    assert!(row(",X1,").contains(",review,"), "{table}");
+    assert!(row("60X3,X3,").contains(",yes,yes,yes,review,"), "{table}");
+    // Counted when asked, and still named.
+    let text = support::analyze(&[&dir], &temp("screen-out2"), &[]);
+    assert!(text.contains("# lander (5 participants"), "{text}");
+    assert!(text.contains("they are analysed with the rest"), "{text}");
+}

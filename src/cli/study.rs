@@ -4,13 +4,15 @@
 //! Contract: `analyze` refuses a file that does not parse and names it (a truncated export is
 //! never half-read). The receiver is `super::receiver`.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use sa_study::analysis;
-use sa_study::log::parse_stored;
+use sa_study::log::{Arrival, parse_stored};
+use sa_study::screen::{Received, screen};
 use sa_study::{Plan, Session, StudyDef};
+use sa_study::{analysis, approvals};
 
 #[derive(clap::Args)]
 pub struct CheckArgs {
@@ -80,6 +82,10 @@ pub struct AnalyzeArgs {
     /// differ from it are named in the report (an edited link, an older version of the file).
     #[arg(long)]
     study: Option<PathBuf>,
+    /// Count the sessions that show signs of a program (listed in the report and the
+    /// approvals table either way); without it they are left out of the statistics.
+    #[arg(long)]
+    include_suspect: bool,
 }
 
 fn collect_files(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -113,6 +119,8 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         bail!("no .json or .jsonl files found in the inputs");
     }
     let mut sessions = Vec::new();
+    // The receiver's stamps of each session's pieces, by session (its longest log).
+    let mut arrivals: HashMap<_, Vec<Arrival>> = HashMap::new();
     for f in &files {
         let text =
             std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
@@ -122,7 +130,13 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
                 f.display()
             )
         })?;
-        sessions.extend(s);
+        for (s, a) in s {
+            let kept = arrivals.entry(s.key()).or_default();
+            if a.len() > kept.len() {
+                *kept = a;
+            }
+            sessions.push(s);
+        }
     }
     let rehearsed = sessions.iter().filter(|s| s.rehearsal.is_some()).count();
     if rehearsed > 0 && rehearsed < sessions.len() {
@@ -147,9 +161,39 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
             s.episodes.len()
         );
     }
+    // Rehearsals are simulated by design: screening them would only say so.
+    let suspects = if rehearsed > 0 {
+        Vec::new()
+    } else {
+        let received: Vec<Received> = sessions
+            .iter()
+            .map(|s| Received {
+                session: s,
+                arrivals: arrivals.get(&s.key()).map_or(&[], Vec::as_slice),
+            })
+            .collect();
+        screen(&received)
+    };
+    for x in &suspects {
+        eprintln!(
+            "note: {} looks flown by a program ({}); {}",
+            x.session_id,
+            x.signs
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; "),
+            if args.include_suspect {
+                "counted (--include-suspect)"
+            } else {
+                "left out"
+            }
+        );
+    }
+    let suspect = |s: &Session| suspects.iter().any(|x| x.session_id == s.session_id);
     let studied: Vec<Session> = sessions
         .iter()
-        .filter(|s| !s.pilot_run && !s.preview)
+        .filter(|s| !s.pilot_run && !s.preview && (args.include_suspect || !suspect(s)))
         .cloned()
         .collect();
     let analyses = analysis::analyze_with(&studied, args.paths, &|def| {
@@ -157,6 +201,9 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
     });
     let mut report = sa_study::report::report(&analyses);
     report.push_str(&analysis::sessions_section(&sessions));
+    if rehearsed == 0 {
+        report.push_str(&sa_study::screen::section(&suspects, args.include_suspect));
+    }
     if let Some(path) = &args.study {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -189,11 +236,13 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         serde_json::to_string_pretty(&analyses)?,
     )?;
     std::fs::write(args.out.join("episodes.csv"), Session::csv(&sessions))?;
+    let table = approvals::approvals(&sessions, &suspects);
+    std::fs::write(args.out.join("approvals.csv"), approvals::csv(&table))?;
     for a in &analyses {
         sa_figures::study::draw(a, &args.out)?;
     }
     eprintln!(
-        "{} sessions from {} files; report, analysis.json, episodes.csv and figures in {}",
+        "{} sessions from {} files; report, analysis.json, episodes.csv, approvals.csv and figures in {}",
         sessions.len(),
         files.len(),
         args.out.display()

@@ -125,10 +125,12 @@ pub fn sa(args: &[&str]) -> std::process::Output {
         .expect("run sa")
 }
 
-/// `sa analyze INPUTS.. --out OUT EXTRA..`, which must succeed: what it printed. The study
-/// and receiver tests analyse through here.
+/// `sa analyze INPUTS.. --out OUT --include-suspect EXTRA..`, which must succeed: what it
+/// printed. The study and receiver tests analyse through here; their participants are
+/// flown by [`participant`], a program, which the screening names (its own test is
+/// `a_bot_and_its_copies_are_left_out_named_and_marked_for_review`).
 pub fn analyze(inputs: &[&std::path::Path], out: &std::path::Path, extra: &[&str]) -> String {
-    let mut args = vec!["analyze"];
+    let mut args = vec!["analyze", "--include-suspect"];
     args.extend(inputs.iter().map(|p| p.to_str().unwrap()));
     args.extend(["--out", out.to_str().unwrap()]);
     args.extend(extra);

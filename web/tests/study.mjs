@@ -278,7 +278,19 @@ try {
   console.log('\n== the analysis');
   const stored = await readdir(join(uploads, 'lander-paper'));
   check(stored.filter((f) => f.endsWith('.json')).length === 3, `the receiver stored 3 uploads (${stored.join(', ')})`);
-  const out = execFileSync(SA, ['analyze', uploads, join(work, 'P1.json'), '--out', join(work, 'analysis')]).toString();
+  // The screening for programs: a person's page in a headless browser shows that sign and
+  // no other (its pieces came at the pace of play, its clock moved in frames, its presses
+  // were a hand's, its inputs its own).
+  const screened = execFileSync(SA, ['analyze', uploads, join(work, 'P1.json'), '--out', join(work, 'analysis-screened')]).toString();
+  const section = screened.split('## Sessions that look flown by a program')[1]?.split('\n## ')[0] ?? '';
+  const listed = section.split('\n').filter((l) => l.startsWith('- '));
+  check(listed.length >= 4 && listed.every((l) => /: its browser names itself headless \(Headless\)$/.test(l)),
+    `every session is suspect only for its headless browser (${listed.join(' | ')})`);
+  check(/# lander/.test(screened) === false, 'without --include-suspect they are left out of the statistics');
+  const approvals = (await readFile(join(work, 'analysis-screened', 'approvals.csv'), 'utf8')).trim().split('\n');
+  check(approvals.length >= 1 + 4 && approvals.slice(1).every((l) => /,yes,yes,yes,review,|,no,yes,yes,incomplete,/.test(l)),
+    `the approvals table has a row per participant, complete, verified, suspect (${approvals.slice(1).join(' | ')})`);
+  const out = execFileSync(SA, ['analyze', '--include-suspect', uploads, join(work, 'P1.json'), '--out', join(work, 'analysis')]).toString();
   console.log(out.split('\n').filter((l) => /ANOVA|success rate:|crash rate:|Replayed/.test(l)).map((l) => `  | ${l}`).join('\n'));
   check(/# lander \(3 participants/.test(out), 'the analysis reads 3 participants (the duplicate export dropped)');
   check(/success rate: F\(1, 2\)|success rate: not computable/.test(out), 'it prints the repeated-measures ANOVA');
@@ -326,7 +338,7 @@ try {
   }
   check(kept && kept.episodes.length === finished && !kept.completed_at,
     `the receiver has every finished episode of the participant who closed the tab (${kept?.episodes.length} of ${finished}), marked unfinished`);
-  const dropout = execFileSync(SA, ['analyze', sessionsDir, '--out', join(work, 'analysis-dropout')]).toString();
+  const dropout = execFileSync(SA, ['analyze', '--include-suspect', sessionsDir, '--out', join(work, 'analysis-dropout')]).toString();
   check(/lander-paper\/D1 dropped out/.test(dropout), 'sa analyze names the dropout');
   await ctx2.close();
 

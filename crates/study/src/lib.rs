@@ -7,6 +7,7 @@
 //! versioned schema is refused the same way, and nothing is ever silently dropped.
 
 pub mod analysis;
+pub mod approvals;
 pub mod base64;
 pub mod cards;
 pub mod condition;
@@ -27,6 +28,7 @@ pub mod problem;
 pub mod progress;
 pub mod record;
 pub mod report;
+pub mod screen;
 pub mod sessions;
 pub mod startup;
 pub mod tables;

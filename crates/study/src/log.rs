@@ -151,13 +151,17 @@ pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
     })
 }
 
-/// The sessions in a stored file: a receiver's session log (`.jsonl`), else an export
-/// (one session or a list).
-pub fn parse_stored(name: &str, text: &str) -> Result<Vec<Session>, StudyError> {
+/// The sessions in a stored file, each with the arrivals of its log's lines: a receiver's
+/// session log (`.jsonl`), else an export (one session or a list; no arrivals).
+pub fn parse_stored(name: &str, text: &str) -> Result<Vec<(Session, Vec<Arrival>)>, StudyError> {
     if name.ends_with(".jsonl") {
-        Ok(vec![read_log(text)?.session])
+        let log = read_log(text)?;
+        Ok(vec![(log.session, log.arrivals)])
     } else {
-        super::record::parse_export(text)
+        Ok(super::record::parse_export(text)?
+            .into_iter()
+            .map(|s| (s, Vec::new()))
+            .collect())
     }
 }
 
