@@ -97,7 +97,10 @@ fn post(addr: &str, path: &str, body: &[u8]) -> u16 {
         "POST {path} HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
         body.len()
     );
-    if s.write_all(head.as_bytes()).and_then(|()| s.write_all(body)).is_err() {
+    if s.write_all(head.as_bytes())
+        .and_then(|()| s.write_all(body))
+        .is_err()
+    {
         return 0;
     }
     let mut resp = Vec::new();
@@ -244,7 +247,8 @@ fn stored_items(dir: &Path) -> std::collections::HashMap<String, usize> {
         };
         if let Ok(v) = parse_stored(&path.to_string_lossy(), &text) {
             for (s, _) in v {
-                *out.entry(s.participant.clone()).or_default() += s.episodes.len() + s.answers.len();
+                *out.entry(s.participant.clone()).or_default() +=
+                    s.episodes.len() + s.answers.len();
             }
         }
     }
@@ -330,10 +334,16 @@ fn main() {
     let took = t.elapsed().as_secs_f64();
     done.store(true, Ordering::Relaxed);
     let _ = sampler.join();
-    let p99 = lat.line(&format!("2. load, {n} participants over {:.0}-{:.0} s", seconds.0, seconds.1));
+    let p99 = lat.line(&format!(
+        "2. load, {n} participants over {:.0}-{:.0} s",
+        seconds.0, seconds.1
+    ));
     let stored = stored_items(&dir);
     let expected: usize = confirmed.iter().map(|(_, k)| items_in(*k, &base)).sum();
-    let got: usize = who.iter().map(|id| stored.get(id).copied().unwrap_or(0)).sum();
+    let got: usize = who
+        .iter()
+        .map(|id| stored.get(id).copied().unwrap_or(0))
+        .sum();
     println!(
         "   {:.0} confirmed pieces/s over {took:.0} s; receiver peak RSS {:.0} MiB; items stored {got} of {expected} confirmed",
         lat.confirmed as f64 / took,
@@ -379,7 +389,9 @@ fn main() {
         honest_p99 / reference_p99
     );
     if honest_p99 > target {
-        failed.push(format!("honest p99 {honest_p99:.0} ms above {target} ms beside uploads"));
+        failed.push(format!(
+            "honest p99 {honest_p99:.0} ms above {target} ms beside uploads"
+        ));
     }
     drop(r);
 

@@ -10,7 +10,9 @@
 //! `train_after_episode` runs the NFQI updates (as many as the episode had steps).
 
 use super::decoder::GoalDecoder;
-use super::dqn::{CheckpointError, Dqn, DqnConfig};
+use super::dqn::{
+    ActingState, CheckpointError, Dqn, DqnConfig, Experience, LearnerSpec, SplitError,
+};
 use super::history::History;
 use super::intervention::{GoalValue, Intervention, Proposal};
 use super::mlp::Mlp;
@@ -79,6 +81,9 @@ pub struct Copilot {
     /// A recurrent copilot's window of this episode's past inputs (`DqnConfig::recurrent`).
     history: Option<History>,
     obs_dim: usize,
+    /// The transitions stored since the last [`Copilot::take_experience`], kept while this
+    /// copilot acts for a [`crate::dqn::Learner`] elsewhere (see `dqn::split`).
+    journal: Option<Vec<Transition>>,
 }
 
 /// How a copilot shares control. Intervention holds its judge, so no copilot intervenes
@@ -132,6 +137,7 @@ impl Copilot {
             decoder: None,
             shape_decoded: false,
             obs_dim,
+            journal: None,
         }
     }
 
@@ -357,13 +363,47 @@ impl Copilot {
         next: Vec<f32>,
         done: bool,
     ) {
-        self.dqn.observe(Transition {
+        let t = Transition {
             input,
             action: action as u32,
             reward,
             next_input: next,
             done,
-        });
+        };
+        if let Some(j) = self.journal.as_mut() {
+            j.push(t.clone());
+        }
+        self.dqn.observe(t);
+    }
+
+    /// From now on, this copilot acts for a learner elsewhere: what it stores is kept for
+    /// [`Copilot::take_experience`], and its training is the learner's
+    /// ([`Copilot::take_acting_state`]); see `dqn::split`.
+    pub fn act_for_learner(&mut self) {
+        self.journal.get_or_insert_with(Vec::new);
+    }
+
+    /// What to build the learner this copilot acts for: its shape and its whole state.
+    pub fn learner_parts(&self) -> (LearnerSpec, Vec<u8>) {
+        (self.dqn.spec(), self.dqn.checkpoint())
+    }
+
+    /// The transitions stored since the last call and the generator as acting left it, for
+    /// the learner ([`crate::dqn::Learner::train`]). Empty unless
+    /// [`Copilot::act_for_learner`] was called.
+    pub fn take_experience(&mut self) -> Experience {
+        let transitions = self
+            .journal
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default();
+        self.dqn.experience(transitions)
+    }
+
+    /// The learner's answer: this copilot acts from now on as the learner would, all or
+    /// nothing.
+    pub fn take_acting_state(&mut self, s: ActingState) -> Result<(), SplitError> {
+        self.dqn.take_acting_state(s)
     }
 
     /// The learner's whole state (networks, optimizer, replay, generator, counters), so a

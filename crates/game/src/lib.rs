@@ -13,6 +13,7 @@ pub mod input;
 pub mod mode;
 pub mod protocol;
 pub mod rehearsal;
+pub mod remote;
 pub mod settings;
 pub mod solo;
 pub mod task;
@@ -113,6 +114,10 @@ pub struct Game {
     ep: Episode,
     acc: f64,
     pending_updates: u32,
+    /// Whether training runs on a learner elsewhere (a worker): see [`remote`].
+    remote: bool,
+    /// Whether the finished episode's [`remote::TrainingJob`] has been handed out.
+    job_out: bool,
     loss_sum: f64,
     loss_n: u32,
     pub last_loss: Option<f32>,
@@ -233,6 +238,8 @@ impl Game {
             ep,
             acc: 0.0,
             pending_updates: 0,
+            remote: false,
+            job_out: false,
             loss_sum: 0.0,
             loss_n: 0,
             last_loss: None,
@@ -266,8 +273,11 @@ impl Game {
     /// Puts `copilot` in place of this game's (free play's import and reset), returning the
     /// old one. The running episode's pending transition holds the old copilot's input and
     /// action, so it is dropped: the new copilot stores only transitions it chose.
-    pub fn replace_copilot(&mut self, copilot: Copilot) -> Copilot {
+    pub fn replace_copilot(&mut self, mut copilot: Copilot) -> Copilot {
         self.ep.drop_pending();
+        if self.remote {
+            copilot.act_for_learner();
+        }
         std::mem::replace(&mut self.copilot, copilot)
     }
 
@@ -350,7 +360,11 @@ impl Game {
         if self.waiting {
             self.paused_between -= dt.max(0.0);
         }
-        // Train first: the next episode waits for the last one's updates.
+        // Train first: the next episode waits for the last one's updates (made elsewhere
+        // when training is remote).
+        if self.pending_updates > 0 && self.remote {
+            return report;
+        }
         if self.pending_updates > 0 {
             let n = self.pending_updates.min(update_budget);
             if let Some(l) = self.copilot.train_after_episode(n as usize) {

@@ -355,9 +355,15 @@ pub struct StoredLearner {
 
 impl StoredLearner {
     pub fn of(s: &Session, copilot: &Copilot) -> StoredLearner {
+        StoredLearner::from_checkpoint(s.episodes.len(), &copilot.checkpoint())
+    }
+
+    /// A learner's [`sa_agent::dqn::Learner::checkpoint`] after `episodes` recorded
+    /// episodes (the page's worker stores it so).
+    pub fn from_checkpoint(episodes: usize, checkpoint: &[u8]) -> StoredLearner {
         StoredLearner {
-            episodes: s.episodes.len(),
-            checkpoint_base64: sa_study::base64::encode(&copilot.checkpoint()),
+            episodes,
+            checkpoint_base64: sa_study::base64::encode(checkpoint),
         }
     }
 

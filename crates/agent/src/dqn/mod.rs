@@ -10,10 +10,12 @@ mod checkpoint;
 mod config;
 mod input;
 mod sampler;
+mod split;
 mod stats;
 
 pub use checkpoint::CheckpointError;
 pub use config::{ConfigError, DqnConfig, TargetPeriod};
+pub use split::{ActingState, Experience, Learner, LearnerSpec, SplitError};
 use stats::StatSums;
 pub use stats::{LearnStats, ReplaySummary};
 

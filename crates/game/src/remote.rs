@@ -1,0 +1,185 @@
+//! Training somewhere else: the game flies with its copilot as the actor of a
+//! [`sa_agent::dqn::Learner`] that runs in another thread (the page's worker), so no frame
+//! waits for an update.
+//!
+//! Contract: with [`Game::train_remotely`], a finished learned episode owes the same
+//! updates as ever (its length), but [`Game::frame`] makes none: the game waits between
+//! episodes, as it waits for local training, until [`Game::finish_training`] brings the
+//! learner's answer to the job [`Game::take_training_job`] handed out. The copilot then
+//! flies as if it had trained itself (bit for bit: `dqn::split`), so the records, the
+//! update counts and every later episode are those of local training; the test below
+//! flies both ways and compares them. An answer that does not fit (no job out, or a message
+//! the copilot refuses) changes nothing and is an error for the page to show.
+
+use sa_agent::dqn::{ActingState, Experience, SplitError};
+
+use super::Game;
+
+/// A finished episode's training, for the learner: what the copilot stored and how many
+/// updates the episode owes.
+pub struct TrainingJob {
+    pub experience: Experience,
+    pub updates: u32,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RemoteError {
+    #[error("the learner answered, but no training was asked of it")]
+    NoJob,
+    #[error(transparent)]
+    Refused(#[from] SplitError),
+}
+
+impl Game {
+    /// From now on the copilot trains elsewhere (see the module contract).
+    pub fn train_remotely(&mut self) {
+        self.remote = true;
+        self.copilot.act_for_learner();
+    }
+
+    pub fn trains_remotely(&self) -> bool {
+        self.remote
+    }
+
+    /// The finished episode's training, once: `None` while an episode runs, when it owes
+    /// none, or once handed out.
+    pub fn take_training_job(&mut self) -> Option<TrainingJob> {
+        if !self.remote || self.pending_updates == 0 || self.job_out {
+            return None;
+        }
+        self.job_out = true;
+        Some(TrainingJob {
+            experience: self.copilot.take_experience(),
+            updates: self.pending_updates,
+        })
+    }
+
+    /// Whether a job is out and its answer not yet in.
+    pub fn awaiting_learner(&self) -> bool {
+        self.job_out
+    }
+
+    /// The learner's answer to the job out: the copilot takes it, and the episode's
+    /// training is done.
+    pub fn finish_training(&mut self, state: ActingState) -> Result<(), RemoteError> {
+        if !self.job_out {
+            return Err(RemoteError::NoJob);
+        }
+        self.copilot.take_acting_state(state)?;
+        self.job_out = false;
+        self.pending_updates = 0;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Keys, Mode, shipped_copilot};
+    use sa_agent::dqn::Learner;
+    use sa_sim::{EnvConfig, SceneKind};
+
+    fn game() -> Game {
+        let env = EnvConfig::new(SceneKind::Lander).build().unwrap();
+        let mut g = Game::with_env(
+            env,
+            Mode::HumanCopilot,
+            0.6,
+            shipped_copilot(SceneKind::Lander),
+            7,
+        )
+        .unwrap();
+        g.record_steps = true;
+        g
+    }
+
+    /// The page's copilot trained on the main thread, in the frames' slices (frames of
+    /// 27.7 ms at p99, 57.2 ms at 4x CPU throttle); in a worker it must make the same
+    /// copilot, or the exported sessions stop replaying.
+    #[test]
+    fn a_copilot_trained_by_a_learner_elsewhere_flies_bit_for_bit_as_one_trained_here() {
+        let mut here = game();
+        let mut there = game();
+        there.train_remotely();
+        let (spec, state) = there.copilot().learner_parts();
+        let mut learner = Learner::new(spec, &state).unwrap();
+        let keys = |frame: u32| Keys {
+            up: frame % 3 != 0,
+            left: frame % 11 < 3,
+            ..Keys::default()
+        };
+        let mut episodes = (Vec::new(), Vec::new());
+        let mut updates = 0;
+        for frame in 0..40_000u32 {
+            let (a, b) = (
+                here.frame(0.02, keys(frame), 64),
+                there.frame(0.02, keys(frame), 64),
+            );
+            // The count when the episode ended, before its own training (`copilot_updates`).
+            updates += a.updates;
+            if let Some(r) = a.finished {
+                episodes.0.push((r, here.copilot().updates()));
+            }
+            if let Some(r) = b.finished {
+                episodes.1.push((r, there.copilot().updates()));
+            }
+            if let Some(job) = there.take_training_job() {
+                // Through bytes, as a worker's messages go.
+                let e = Experience::from_bytes(&job.experience.to_bytes()).unwrap();
+                let s = learner.train(e, job.updates as usize).unwrap();
+                there
+                    .finish_training(ActingState::from_bytes(&s.to_bytes()).unwrap())
+                    .unwrap();
+            }
+            if episodes.0.len() >= 6 && here.training().pending == 0 {
+                break;
+            }
+        }
+        assert!(updates > 0, "the copilot learned in these episodes");
+        assert_eq!(episodes.0.len(), episodes.1.len());
+        assert_eq!(
+            episodes.0, episodes.1,
+            "the episodes and their update counts differ"
+        );
+        assert_eq!(
+            here.steps, there.steps,
+            "the running episode's steps differ"
+        );
+        assert_eq!(here.copilot().q_params(), there.copilot().q_params());
+        assert_eq!(here.copilot().checkpoint(), learner.checkpoint());
+    }
+
+    #[test]
+    fn an_answer_without_a_job_or_out_of_step_changes_nothing() {
+        let mut g = game();
+        g.train_remotely();
+        let (spec, state) = g.copilot().learner_parts();
+        let mut learner = Learner::new(spec, &state).unwrap();
+        let nothing = shipped_copilot(SceneKind::Lander).take_experience();
+        let stale = learner.train(nothing, 0).unwrap();
+        assert_eq!(g.finish_training(stale.clone()), Err(RemoteError::NoJob));
+        let mut frame = 0;
+        let job = loop {
+            g.frame(0.02, Keys::default(), 64);
+            if let Some(j) = g.take_training_job() {
+                break j;
+            }
+            frame += 1;
+            assert!(frame < 10_000, "an episode ends");
+        };
+        assert!(g.take_training_job().is_none(), "a job is handed out once");
+        let before = g.copilot().q_params().to_vec();
+        // An answer from before this episode's steps is refused.
+        assert!(matches!(
+            g.finish_training(stale),
+            Err(RemoteError::Refused(SplitError::OutOfStep { .. }))
+        ));
+        assert!(g.awaiting_learner());
+        assert!(ActingState::from_bytes(b"not a message").is_err());
+        let s = learner.train(job.experience, job.updates as usize).unwrap();
+        g.finish_training(s).unwrap();
+        assert!(!g.awaiting_learner());
+        assert_eq!(g.training().pending, 0);
+        assert_eq!(before.len(), g.copilot().q_params().len());
+    }
+}
