@@ -104,7 +104,7 @@ mod tests {
         let (spec, state) = there.copilot().learner_parts();
         let mut learner = Learner::new(spec, &state).unwrap();
         let keys = |frame: u32| Keys {
-            up: frame % 3 != 0,
+            up: !frame.is_multiple_of(3),
             left: frame % 11 < 3,
             ..Keys::default()
         };
