@@ -418,12 +418,6 @@ impl Copilot {
         self.dqn.restore(bytes)
     }
 
-    /// Runs `k` updates on a throwaway learner of this copilot's shape (`Dqn::stand_in`), to
-    /// be timed by the caller; this copilot is not touched.
-    pub fn time_updates(&self, k: usize) {
-        self.dqn.stand_in().train(k);
-    }
-
     pub fn train_after_episode(&mut self, episode_steps: usize) -> Option<f32> {
         self.dqn.train(episode_steps)
     }

@@ -126,6 +126,10 @@ pub struct Game {
     /// Whether to learn from episodes (on unless the page turns it off).
     pub learning: bool,
     paused_between: f64,
+    /// Seconds the finished episode has waited past its pause for its training, and what
+    /// the running episode waited before it started ([`Game::waited_s`]).
+    wait_acc: f64,
+    waited_before: f64,
     /// A finished episode waits for its pause and its training before the next one starts.
     waiting: bool,
     /// Seconds a finished episode stays on screen before the next one starts.
@@ -246,6 +250,8 @@ impl Game {
             history: Vec::new(),
             learning: true,
             paused_between: 0.0,
+            wait_acc: 0.0,
+            waited_before: 0.0,
             waiting: false,
             between_episodes: BETWEEN_EPISODES,
             record_steps: false,
@@ -301,6 +307,8 @@ impl Game {
     /// Starts episode `episode` now (a resumed study block), dropping the running one.
     pub fn restart_at(&mut self, episode: u32) {
         self.paused_between = 0.0;
+        self.wait_acc = 0.0;
+        self.waited_before = 0.0;
         self.waiting = false;
         self.acc = 0.0;
         self.start_episode(episode);
@@ -315,6 +323,19 @@ impl Game {
     /// still, so training may take more of each frame).
     pub fn waiting(&self) -> bool {
         self.waiting
+    }
+
+    /// Seconds of the pause left while a finished episode waits (0 once the pause is over
+    /// and only its training is left), `None` while an episode runs.
+    pub fn pause_left(&self) -> Option<f64> {
+        self.waiting.then(|| self.paused_between.max(0.0))
+    }
+
+    /// Seconds the running episode's start waited, after the pause, for the training of
+    /// the episode before it (frame time, as the pause is counted): the record's
+    /// `learner_wait_ms`. 0 when the training ended inside the pause.
+    pub fn waited_s(&self) -> f64 {
+        self.waited_before
     }
 
     /// Sets the pause after the episode that just finished to `seconds` (counted from its
@@ -358,7 +379,12 @@ impl Game {
         // The pause between episodes runs while the last one's updates are made, so training
         // shows as a longer pause only when it outlasts the pause (see `set_pause`).
         if self.waiting {
-            self.paused_between -= dt.max(0.0);
+            let dt = dt.max(0.0);
+            if self.pending_updates > 0 {
+                // The part of this frame past the pause's end is spent waiting for training.
+                self.wait_acc += (dt - self.paused_between.max(0.0)).max(0.0);
+            }
+            self.paused_between -= dt;
         }
         // Train first: the next episode waits for the last one's updates (made elsewhere
         // when training is remote).
@@ -384,6 +410,7 @@ impl Game {
         if self.waiting {
             self.waiting = false;
             self.paused_between = 0.0;
+            self.waited_before = std::mem::take(&mut self.wait_acc);
             self.start_episode(self.ep.index + 1);
             self.acc = 0.0;
             return report;

@@ -83,6 +83,9 @@ pub fn episode_log(
         started_ms,
         ended_ms,
     );
+    if def.conditions.iter().any(|c| def.learns_in(*c)) {
+        log.learner_wait_ms = Some(game.waited_s() * 1e3);
+    }
     if block.condition.assisted() {
         log.sharing = Some(game.copilot.sharing());
         log.learned = game.learning;
@@ -102,33 +105,14 @@ pub fn block_snapshot(def: &StudyDef, block: usize, copilot: &Copilot) -> Copilo
     }
 }
 
-/// The pause after every episode, in seconds, by one rule for every condition and every
-/// episode: the study's pause, or longer if the copilot's training after an episode as long
-/// as the time limit (`limit` ticks) would take longer (`ms_per_update`, the wall time an
-/// update takes on this device). An assisted episode's training runs inside it, and the
-/// pause does not depend on how long the episode was, so it tells no participant whether
-/// the copilot is on, nor how much it trained.
-pub fn pause_s(def: &StudyDef, limit: u32, ms_per_update: Option<f64>) -> f64 {
-    let base = f64::from(def.pause_between_episodes_s);
-    match ms_per_update {
-        Some(ms) if ms.is_finite() && ms > 0.0 => {
-            base.max(PAUSE_MARGIN * f64::from(limit) * ms / 1e3)
-        }
-        _ => base,
-    }
+/// The pause after every episode, in seconds: the study's, in every condition and on every
+/// device. The copilot's training on an assisted episode runs in the page's worker during
+/// it; an episode whose training outlasts the pause waits for it, and the record says how
+/// long (`learner_wait_ms`, see docs/study-schema.md), so the copilot each episode flies is
+/// the one the record implies.
+pub fn pause_s(def: &StudyDef) -> f64 {
+    f64::from(def.pause_between_episodes_s)
 }
-
-/// The running scene's time limit in ticks.
-pub fn episode_limit(game: &Game) -> u32 {
-    match game.env().view() {
-        sa_sim::SceneView::Lander(v) => v.max_steps,
-        sa_sim::SceneView::Quadrotor(q) => q.max_steps,
-    }
-}
-
-/// Headroom over the measured training time, so that a slightly slower update still ends
-/// inside the pause.
-const PAUSE_MARGIN: f64 = 1.25;
 
 /// Plays episode `episode` of `game` natively: one tick per call of `keys` (given the game
 /// and the tick's index), page clock times from `t0_ms` at the scene's rate. Returns the
@@ -253,6 +237,8 @@ pub fn replay_session(s: &Session, copilot: Copilot, from: usize) -> Result<Repl
         log.trajectory.t_ms.clone_from(&t.t_ms);
         log.realtime = e.realtime;
         log.devices.clone_from(&e.devices);
+        // A wait is the device's time, like the clock: the copilot it waited for is checked.
+        log.learner_wait_ms = e.learner_wait_ms;
         if let Some(step) = first_difference(&log.trajectory, t) {
             return Err(diverged(step, "the replayed step differs".into()));
         }
@@ -637,23 +623,6 @@ mod tests {
                 recorded: 0
             })
         ));
-    }
-
-    #[test]
-    fn every_condition_pauses_by_one_rule() {
-        let def = short_study();
-        let base = f64::from(def.pause_between_episodes_s);
-        assert_eq!(pause_s(&def, 1000, None), base);
-        assert_eq!(
-            pause_s(&def, 1000, Some(0.0001)),
-            base,
-            "fast training fits the pause"
-        );
-        assert!(
-            (pause_s(&def, 1000, Some(2.0)) - 2.5).abs() < 1e-9,
-            "slow training lengthens every pause"
-        );
-        assert_eq!(pause_s(&def, 1000, Some(f64::NAN)), base);
     }
 
     /// The study comparing the two rules: each assisted block shares control by its own rule,

@@ -177,7 +177,7 @@ pub fn rehearse(
                 &game,
             );
             super::protocol::train_after_episode(&mut game);
-            clock_ms += 1e3 * pause_s(def, super::protocol::episode_limit(&game), None);
+            clock_ms += 1e3 * pause_s(def);
             s.episodes.push(log);
         }
         if learns(def, b) {

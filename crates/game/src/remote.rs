@@ -182,4 +182,42 @@ mod tests {
         assert_eq!(g.training().pending, 0);
         assert_eq!(before.len(), g.copilot().q_params().len());
     }
+
+    /// The page's pause was padded to the training time it measured (25 s at 4x CPU
+    /// throttle): with the training elsewhere, the pause is the study's, and what an episode
+    /// waits past it for its training is counted in frame time, for the record.
+    #[test]
+    fn an_episode_that_waits_past_its_pause_for_training_counts_the_wait() {
+        let mut g = game();
+        g.train_remotely();
+        g.between_episodes = 0.5;
+        let (spec, state) = g.copilot().learner_parts();
+        let mut learner = Learner::new(spec, &state).unwrap();
+        let mut frames = 0;
+        while g.pause_left().is_none() {
+            g.frame(0.02, Keys::default(), 64);
+            frames += 1;
+            assert!(frames < 10_000, "an episode ends");
+        }
+        let job = g
+            .take_training_job()
+            .expect("a learned episode owes training");
+        // 1.2 s of frames with the learner's answer not in: 0.5 s of pause, 0.7 s waited.
+        for i in 0..12 {
+            g.frame(0.1, Keys::default(), 64);
+            let left = g.pause_left().expect("still between episodes");
+            assert!(
+                (left - (0.4 - 0.1 * f64::from(i)).max(0.0)).abs() < 1e-9,
+                "{left}"
+            );
+        }
+        let s = learner.train(job.experience, job.updates as usize).unwrap();
+        g.finish_training(s).unwrap();
+        g.frame(0.1, Keys::default(), 64);
+        assert!(g.pause_left().is_none(), "the next episode started");
+        // The frame that starts it counts too: it ran past the pause with training owed.
+        assert!((g.waited_s() - 0.7).abs() < 1e-9, "{}", g.waited_s());
+        g.restart_at(3);
+        assert_eq!(g.waited_s(), 0.0);
+    }
 }

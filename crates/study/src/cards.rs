@@ -180,6 +180,16 @@ pub fn override_cue_text(def: &super::StudyDef) -> String {
     format!("The {} changed your input", def.copilot_name)
 }
 
+/// The line over the game between episodes: the seconds to the next one while the study's
+/// pause runs, then a neutral line while the copilot's training on the last episode ends
+/// (in either condition alike, so it tells no one whether the copilot was on).
+pub fn countdown_text(seconds_left: f64) -> String {
+    match seconds_left.ceil() {
+        s if s >= 1.0 => format!("Next flight in {s:.0} s"),
+        _ => "Getting the next flight ready…".to_string(),
+    }
+}
+
 /// What the completion screen says of the data when the study sends it nowhere: it stays in
 /// this browser, and the participant downloads it for the researcher.
 pub fn kept_here_only() -> &'static str {
@@ -235,6 +245,13 @@ fn questionnaire(session: &Session, after_block: Option<usize>, note: &str) -> S
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_countdown_counts_whole_seconds_then_waits_in_words_that_name_no_copilot() {
+        assert_eq!(super::countdown_text(0.9), "Next flight in 1 s");
+        assert_eq!(super::countdown_text(1.2), "Next flight in 2 s");
+        assert_eq!(super::countdown_text(0.0), "Getting the next flight ready…");
+    }
+
     use super::*;
     use crate::StudyDef;
     use crate::record::Platform;

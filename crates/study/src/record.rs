@@ -18,7 +18,7 @@ use sa_sim::Outcome;
 
 /// The version this build writes. Bump on any change to the fields below, and describe the
 /// change in the schema document's changelog (`docs/study-schema.md`).
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest version this build reads: version 2 only added fields, each read as its
 /// default where a version 1 record lacks it.
@@ -110,6 +110,13 @@ pub struct EpisodeLog {
     /// `touch`); empty when nothing was held, and in records made before it existed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub devices: Vec<super::definition::Device>,
+    /// How long this episode's start waited, after the study's pause, for the copilot's
+    /// training on the episode before it (the page trains in a worker and the next episode
+    /// never starts before that training is done, so the copilot it flies is a function of
+    /// the record, not of the device). 0 when the training ended inside the pause; `None`
+    /// in a study whose copilot never learns and in records made before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner_wait_ms: Option<f64>,
     pub trajectory: Trajectory,
 }
 
@@ -149,6 +156,7 @@ impl EpisodeLog {
             copilot_updates: None,
             sharing: None,
             devices: Vec::new(),
+            learner_wait_ms: None,
             trajectory,
         }
     }

@@ -15,6 +15,7 @@ use wasm_bindgen::prelude::*;
 
 use super::error::PageError;
 use super::gpu::{self, Gpu};
+use super::learner::{Reply, Saved, Trainer};
 use super::{now, window};
 use sa_episode::episode::EpisodeRecord;
 use sa_game::{Game, Keys};
@@ -54,6 +55,17 @@ pub trait Driver {
     /// play; a participant in a study never sees what the copilot inferred).
     fn shows_belief(&self) -> bool {
         true
+    }
+    /// The recorded episodes the learner's state follows, when the driver stores it (a
+    /// study): the worker then answers with the stored learner.
+    fn learner_episodes(&self) -> Option<usize> {
+        None
+    }
+    /// The worker trained on the last episode and the copilot took its answer.
+    fn learner_answered(&mut self, _ctx: &mut Ctx, _saved: Option<Saved>) {}
+    /// The worker failed: no copilot other than its learner's may fly on.
+    fn learner_failed(&mut self, _ctx: &mut Ctx, why: &str) {
+        super::dom::error(&format!("The copilot stopped learning: {why}"));
     }
 }
 
@@ -189,6 +201,8 @@ pub struct Ctx {
     /// Frames presented, and the last reason a frame was skipped (for the tests).
     presented: u64,
     skipped: &'static str,
+    /// The copilot's learner in a worker, when its training runs there (a study's).
+    pub trainer: Option<Trainer>,
 }
 
 pub struct App {
@@ -244,6 +258,7 @@ impl App {
                 alpha_now,
                 presented: 0,
                 skipped: "",
+                trainer: None,
             },
             driver,
         }
@@ -318,6 +333,8 @@ impl App {
             c.exhaust.clear();
             self.driver.episode_finished(c, r);
         }
+        self.exchange_with_learner();
+        let c = &mut self.ctx;
         let budget = match c.game.waiting() {
             true => PAUSE_TRAIN_BUDGET_MS,
             false => TRAIN_BUDGET_MS,
@@ -355,6 +372,26 @@ impl App {
         c.stats.push(now() - start, dt * 1000.0, trained, phases);
     }
 
+    /// Hands a finished episode's training to the worker, and its answers to the game and
+    /// the driver.
+    fn exchange_with_learner(&mut self) {
+        let c = &mut self.ctx;
+        let Some(t) = c.trainer.as_ref() else { return };
+        if let Some(job) = c.game.take_training_job() {
+            t.send(job, self.driver.learner_episodes());
+        }
+        let replies: Vec<Reply> = std::iter::from_fn(|| t.poll()).collect();
+        for r in replies {
+            match r {
+                Reply::Trained { state, saved } => match c.game.finish_training(state) {
+                    Ok(()) => self.driver.learner_answered(c, saved),
+                    Err(e) => self.driver.learner_failed(c, &e.to_string()),
+                },
+                Reply::Failed(why) => self.driver.learner_failed(c, &why),
+            }
+        }
+    }
+
     fn state_json(&self) -> String {
         let c = &self.ctx;
         let g = &c.game;
@@ -366,6 +403,9 @@ impl App {
             "outcomes": g.history,
             "updates": t.total_updates,
             "pending": t.pending,
+            // Training in the page's worker (a study's), and whether its answer is awaited.
+            "trains_in_worker": c.trainer.is_some() && g.trains_remotely(),
+            "awaiting_learner": g.awaiting_learner(),
             "mode": g.mode.name(),
             "backend": c.gpu.backend,
             "presented": c.presented,

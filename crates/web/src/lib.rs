@@ -16,6 +16,7 @@ mod gpu;
 mod hud;
 mod idb;
 mod input;
+mod learner;
 mod storage;
 mod study;
 
@@ -36,6 +37,11 @@ use error::PageError;
 
 /// Called by the binary's `main` on wasm32.
 pub fn start() {
+    // The same module runs the copilot's learner in a worker (see `learner`).
+    if learner::in_worker() {
+        learner::serve();
+        return;
+    }
     std::panic::set_hook(Box::new(|info| {
         show_fatal(&format!("The game stopped with an internal error: {info}"));
     }));
@@ -124,6 +130,11 @@ async fn run() -> Result<(), StartError> {
     let outcome_colors = prepared
         .as_ref()
         .is_some_and(|p| p.run.session.study.outcome_colors);
+    // A study's copilot trains in a worker (see `learner`), when any of its blocks learns.
+    let learns = prepared.as_ref().is_some_and(|p| {
+        let def = &p.run.session.study;
+        def.conditions.iter().any(|c| def.learns_in(*c))
+    });
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note))),
         None => {
@@ -133,8 +144,19 @@ async fn run() -> Result<(), StartError> {
         }
     };
     let copilot = sa_episode::pilots::decoding::share_by(copilot, s.scene, s.preset, s.assist);
-    let game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)
+    let mut game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)
         .map_err(PageError::from)?;
+    let trainer = if learns {
+        let t = learner::Trainer::start(game.copilot()).map_err(|why| {
+            PageError::cannot(format!(
+                "start the assistant's learner ({why}); try a recent Chrome, Edge, Firefox or Safari"
+            ))
+        })?;
+        game.train_remotely();
+        Some(t)
+    } else {
+        None
+    };
     dom::init_controls(s.scene, s.preset, &s.mode.name(), s.alpha, s.seed, s.assist)?;
     set_text("hud-copilot", source);
     let app = Rc::new(RefCell::new(App::new(
@@ -146,6 +168,7 @@ async fn run() -> Result<(), StartError> {
         a.ctx.keyboard_allowed = devices.contains(&Device::Keyboard);
         a.ctx.gamepad_allowed = devices.contains(&Device::Gamepad);
         a.ctx.outcome_colors = outcome_colors;
+        a.ctx.trainer = trainer;
     }
     if devices.contains(&Device::Touch) {
         input::install_touch(&app, s.scene)?;

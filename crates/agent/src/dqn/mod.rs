@@ -213,29 +213,6 @@ impl Dqn {
         }
     }
 
-    /// A throwaway learner of this one's shape and configuration, its replay filled with
-    /// made-up transitions so that it trains at once: what a page times to learn how long an
-    /// update takes on its device, without touching this learner.
-    pub fn stand_in(&self) -> Dqn {
-        let cfg = DqnConfig {
-            learning_starts: 1,
-            ..self.cfg.clone()
-        };
-        let (dim, n) = (self.input_dim(), self.n_actions());
-        let mut d = Dqn::new(dim, n, cfg, 0);
-        for i in 0..(2 * d.cfg.batch_size).max(1) {
-            let x = (i % 7) as f32 / 7.0;
-            d.observe(Transition {
-                input: vec![x; dim],
-                action: (i % n) as u32,
-                reward: x - 0.5,
-                next_input: vec![1.0 - x; dim],
-                done: i % 5 == 4,
-            });
-        }
-        d
-    }
-
     /// Runs up to `k` minibatch updates; returns the mean loss, or `None` if learning has not
     /// started yet (too few transitions).
     pub fn train(&mut self, k: usize) -> Option<f32> {

@@ -35,7 +35,6 @@ pub use persistence::{PrepareError, prepare};
 use persistence::{Store, iso_now};
 
 /// Updates timed on a throwaway learner when the first block starts.
-const CALIBRATION_UPDATES: usize = 32;
 
 /// What a card's button asks for.
 pub enum Event {
@@ -62,16 +61,16 @@ pub struct StudyRun {
     block_ending: Option<usize>,
     /// An assisted episode's training is running; save the copilot when it ends.
     copilot_dirty: bool,
-    /// Milliseconds an update takes on this device (wall time, as training runs between
-    /// frames): measured on a throwaway learner when the first block starts, then on the
-    /// copilot's own training.
-    ms_per_update: Option<f64>,
-    /// An episode's training under way: when it started and the update count before it.
-    training_since: Option<(f64, u64)>,
     /// The fingerprint of the learner last stored.
     learner_hash: Option<String>,
+    /// The worker's stored learner after the last episode's training, to store.
+    saved_learner: Option<crate::learner::Saved>,
+    /// The learner failed: nothing goes on (the record holds what was flown).
+    stopped: bool,
     /// Whether the override cue is on screen.
     pub cue_shown: bool,
+    /// The countdown's text on screen, if any.
+    countdown: Option<String>,
     episode_started_ms: f64,
     /// The page was reopened on a session already under way.
     resumed: bool,
@@ -191,22 +190,10 @@ impl StudyRun {
                 return;
             }
         };
-        if self.ms_per_update.is_none() {
-            // How long an update takes here, on a throwaway learner: every pause is padded
-            // to the training it would hold (protocol::pause_s), in every condition.
-            let t0 = now();
-            game.copilot().time_updates(CALIBRATION_UPDATES);
-            let cpu = (now() - t0) / CALIBRATION_UPDATES as f64;
-            // Training between episodes takes at most PAUSE_TRAIN_BUDGET_MS of each frame,
-            // so its wall time is its CPU time stretched by the frame's period over that.
-            let hz = ctx.stats.refresh_hz();
-            let frame_ms = if hz.is_finite() && hz > 1.0 {
-                1e3 / hz
-            } else {
-                1e3 / 60.0
-            };
-            self.ms_per_update =
-                Some(cpu * (frame_ms / super::app::PAUSE_TRAIN_BUDGET_MS).max(1.0));
+        if ctx.trainer.is_some() {
+            // Training runs in the worker, beside the frames: the pause is the study's own,
+            // and an episode whose training outlasts it waits (see `protocol::pause_s`).
+            game.train_remotely();
         }
         set_text("hud-hint", &sa_study::cards::block_hint(&def, b.condition));
         game.restart_at(episode);
@@ -241,6 +228,22 @@ impl StudyRun {
         }
     }
 
+    /// The countdown over the game between episodes (see `cards::countdown_text`).
+    fn show_countdown(&mut self, left: Option<f64>) {
+        let text = left.map(sa_study::cards::countdown_text);
+        if text == self.countdown {
+            return;
+        }
+        if let Ok(e) = by_id("countdown") {
+            e.set_text_content(text.as_deref());
+            let _ = match text {
+                Some(_) => e.class_list().remove_1("hidden"),
+                None => e.class_list().add_1("hidden"),
+            };
+        }
+        self.countdown = text;
+    }
+
     fn stage_json(&self) -> serde_json::Value {
         match self.stage {
             Stage::Consent => serde_json::json!({"stage": "consent"}),
@@ -259,6 +262,26 @@ impl StudyRun {
 impl Driver for StudyRun {
     fn shows_belief(&self) -> bool {
         false
+    }
+
+    fn learner_episodes(&self) -> Option<usize> {
+        Some(self.session.episodes.len())
+    }
+
+    fn learner_answered(&mut self, _ctx: &mut Ctx, saved: Option<crate::learner::Saved>) {
+        self.saved_learner = saved;
+    }
+
+    fn learner_failed(&mut self, _ctx: &mut Ctx, why: &str) {
+        // The next episode would fly another copilot than the record's: the study stops,
+        // with every finished episode already stored.
+        self.stopped = true;
+        self.playing = false;
+        dom::show_fatal(&format!(
+            "The study cannot go on in this browser: the assistant's learning stopped ({why}). \
+             Every flight you finished is saved here: please download your data with the \
+             button \"Download my data so far\" and send it to the researcher."
+        ));
     }
 
     fn playing(&self) -> bool {
@@ -320,16 +343,8 @@ impl Driver for StudyRun {
         // machine): the pause is lengthened by that, so it runs its whole length from the
         // recorded end.
         let stamped_late_s = ctx.last_time.map_or(0.0, |t| (clock - t).max(0.0) / 1000.0);
-        ctx.game.set_pause(
-            protocol::pause_s(
-                &self.session.study,
-                protocol::episode_limit(&ctx.game),
-                self.ms_per_update,
-            ) + stamped_late_s,
-        );
-        if ctx.game.training().pending > 0 {
-            self.training_since = Some((clock, ctx.game.copilot().updates()));
-        }
+        ctx.game
+            .set_pause(protocol::pause_s(&self.session.study) + stamped_late_s);
         self.store.write(
             episode_key(&self.sid(), &log),
             serde_json::to_string(&log).expect("an episode serializes"),
@@ -354,26 +369,23 @@ impl Driver for StudyRun {
 
     /// Saves the copilot once training ends, closes a finished block, refreshes the bar.
     fn after_frame(&mut self, ctx: &mut Ctx) {
-        let pending = ctx.game.training().pending;
-        if pending == 0
-            && let Some((since, before)) = self.training_since.take()
-        {
-            // What training took here, in wall time: the pauses pad to the slower of it and
-            // the calibration.
-            let made = ctx.game.copilot().updates() - before;
-            if made > 0 {
-                let ms = (now() - since) / made as f64;
-                self.ms_per_update = Some(self.ms_per_update.map_or(ms, |m| m.max(0.5 * (m + ms))));
-            }
+        if self.stopped {
+            return;
         }
+        let pending = ctx.game.training().pending;
         if pending == 0 && self.copilot_dirty {
             self.copilot_dirty = false;
-            let learner = StoredLearner::of(&self.session, ctx.game.copilot());
-            self.learner_hash = Some(learner.fingerprint());
-            self.store.write(
-                learner_key(&self.sid()),
-                serde_json::to_string(&learner).expect("a learner serializes"),
-            );
+            // The worker's learner is the copilot's state; trained here, the copilot's own.
+            let (json, fingerprint) = match self.saved_learner.take() {
+                Some(s) => (s.json, s.fingerprint),
+                None => {
+                    let learner = StoredLearner::of(&self.session, ctx.game.copilot());
+                    let json = serde_json::to_string(&learner).expect("a learner serializes");
+                    (json, learner.fingerprint())
+                }
+            };
+            self.learner_hash = Some(fingerprint);
+            self.store.write(learner_key(&self.sid()), json);
             if let Some(block) = self.block_ending {
                 let snap = protocol::block_snapshot(&self.session.study, block, ctx.game.copilot());
                 self.store.write(
@@ -390,6 +402,7 @@ impl Driver for StudyRun {
         }
         let text = progress_text(&self.plan, self.stage, &self.store.save.borrow());
         set_text("study-bar", &text);
+        self.show_countdown(ctx.game.pause_left().filter(|_| self.playing));
         let def = &self.session.study;
         let cue = def.override_cue && self.playing && ctx.overrode && ctx.keys.bits() != 0;
         if cue != self.cue_shown {
@@ -432,7 +445,6 @@ impl Driver for StudyRun {
             "pilot_run": self.session.pilot_run,
             "preview": self.session.preview,
             "completed": self.session.completed_at.is_some(),
-            "ms_per_update": self.ms_per_update,
             "learner_hash": self.learner_hash,
         })
         .to_string()
