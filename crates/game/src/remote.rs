@@ -11,7 +11,7 @@
 //! flies both ways and compares them. An answer that does not fit (no job out, or a message
 //! the copilot refuses) changes nothing and is an error for the page to show.
 
-use sa_agent::dqn::{ActingState, Experience, SplitError};
+use sa_agent::dqn::{ActingState, CheckpointError, Experience, SplitError};
 
 use super::Game;
 
@@ -22,12 +22,16 @@ pub struct TrainingJob {
     pub updates: u32,
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum RemoteError {
     #[error("the learner answered, but no training was asked of it")]
     NoJob,
     #[error(transparent)]
     Refused(#[from] SplitError),
+    #[error("the learner's whole state came while an episode's training was still owed")]
+    Busy,
+    #[error("the learner's whole state did not load: {0}")]
+    State(#[from] CheckpointError),
 }
 
 impl Game {
@@ -69,6 +73,18 @@ impl Game {
         self.job_out = false;
         self.pending_updates = 0;
         Ok(())
+    }
+}
+
+impl Game {
+    /// The learner's whole state ([`sa_agent::dqn::Learner::checkpoint`]), between episodes:
+    /// the actor keeps only what it flies with, so what is kept of the copilot at a block's
+    /// end (its target network, optimizer and replay too) is taken from the learner first.
+    pub fn take_learner_state(&mut self, checkpoint: &[u8]) -> Result<(), RemoteError> {
+        if self.job_out || self.pending_updates > 0 {
+            return Err(RemoteError::Busy);
+        }
+        Ok(self.copilot.restore(checkpoint)?)
     }
 }
 
@@ -147,6 +163,10 @@ mod tests {
         );
         assert_eq!(here.copilot().q_params(), there.copilot().q_params());
         assert_eq!(here.copilot().checkpoint(), learner.checkpoint());
+        // The actor holds only what it flies with: a block's snapshot is made after it takes
+        // the learner's whole state, and is then the local copilot's.
+        there.take_learner_state(&learner.checkpoint()).unwrap();
+        assert_eq!(here.copilot().checkpoint(), there.copilot().checkpoint());
     }
 
     #[test]
@@ -157,7 +177,10 @@ mod tests {
         let mut learner = Learner::new(spec, &state).unwrap();
         let nothing = shipped_copilot(SceneKind::Lander).take_experience();
         let stale = learner.train(nothing, 0).unwrap();
-        assert_eq!(g.finish_training(stale.clone()), Err(RemoteError::NoJob));
+        assert!(matches!(
+            g.finish_training(stale.clone()),
+            Err(RemoteError::NoJob)
+        ));
         let mut frame = 0;
         let job = loop {
             g.frame(0.02, Keys::default(), 64);

@@ -61,6 +61,11 @@ pub trait Driver {
     fn learner_episodes(&self) -> Option<usize> {
         None
     }
+    /// Whether the episode that just ended closes what the driver keeps of the copilot (a
+    /// study block's last): the worker then sends its whole state, for the snapshot.
+    fn learner_whole_state(&self) -> bool {
+        false
+    }
     /// The worker trained on the last episode and the copilot took its answer.
     fn learner_answered(&mut self, _ctx: &mut Ctx, _saved: Option<Saved>) {}
     /// The worker failed: no copilot other than its learner's may fly on.
@@ -76,8 +81,10 @@ pub struct FrameStats {
     work: Vec<f64>,
     /// Milliseconds between frame callbacks.
     pub interval: Vec<f64>,
-    /// Work time of frames that trained.
+    /// Work time of frames that trained (here, or with the worker's answer awaited), and of
+    /// the others.
     training_work: Vec<f64>,
+    other_work: Vec<f64>,
     first_frame_ms: Option<f64>,
     /// Frames counted so far, and the slowest one's number and its time in each phase (see
     /// [`Phases`]): what to read when a frame goes over budget.
@@ -113,12 +120,14 @@ impl FrameStats {
         }
         self.work.push(work);
         self.interval.push(interval);
-        if trained {
-            if self.training_work.len() >= 20_000 {
-                self.training_work.drain(..10_000);
-            }
-            self.training_work.push(work);
+        let kept = match trained {
+            true => &mut self.training_work,
+            false => &mut self.other_work,
+        };
+        if kept.len() >= 20_000 {
+            kept.drain(..10_000);
         }
+        kept.push(work);
     }
 
     /// Median display refresh rate over the last frames.
@@ -159,6 +168,7 @@ impl FrameStats {
             "training_work_p50_ms": pct(&self.training_work, 0.5),
             "training_work_p99_ms": pct(&self.training_work, 0.99),
             "training_work_max_ms": max(&self.training_work),
+            "other_work_p99_ms": pct(&self.other_work, 0.99),
             "first_frame_ms": self.first_frame_ms,
             "slowest_frame": self.slowest.map(|(n, w, p)| serde_json::json!({
                 "index": n,
@@ -203,6 +213,8 @@ pub struct Ctx {
     skipped: &'static str,
     /// The copilot's learner in a worker, when its training runs there (a study's).
     pub trainer: Option<Trainer>,
+    /// The worker's wall time for each episode's training, in milliseconds (for the tests).
+    learner_ms: Vec<f64>,
 }
 
 pub struct App {
@@ -259,6 +271,7 @@ impl App {
                 presented: 0,
                 skipped: "",
                 trainer: None,
+                learner_ms: Vec::new(),
             },
             driver,
         }
@@ -329,6 +342,7 @@ impl App {
             c.overrode = report.overrode;
             c.alpha_now = report.alpha;
         }
+        let ended = report.finished.is_some();
         if let Some(r) = report.finished.take() {
             c.exhaust.clear();
             self.driver.episode_finished(c, r);
@@ -369,6 +383,9 @@ impl App {
             c.stats.first_frame_ms = Some(now());
         }
         lap(&mut phases.hud);
+        // Frames while the copilot trains, here or in the worker (the frame that ended the
+        // episode and handed its training out does the record's work, as one flown alone).
+        let trained = trained || (c.game.awaiting_learner() && !ended);
         c.stats.push(now() - start, dt * 1000.0, trained, phases);
     }
 
@@ -378,16 +395,37 @@ impl App {
         let c = &mut self.ctx;
         let Some(t) = c.trainer.as_ref() else { return };
         if let Some(job) = c.game.take_training_job() {
-            t.send(job, self.driver.learner_episodes());
+            t.send(
+                job,
+                self.driver.learner_episodes(),
+                self.driver.learner_whole_state(),
+            );
         }
         let replies: Vec<Reply> = std::iter::from_fn(|| t.poll()).collect();
         for r in replies {
-            match r {
-                Reply::Trained { state, saved } => match c.game.finish_training(state) {
-                    Ok(()) => self.driver.learner_answered(c, saved),
-                    Err(e) => self.driver.learner_failed(c, &e.to_string()),
-                },
-                Reply::Failed(why) => self.driver.learner_failed(c, &why),
+            let taken = match r {
+                Reply::Trained {
+                    state,
+                    saved,
+                    ms,
+                    checkpoint,
+                } => c
+                    .game
+                    .finish_training(state)
+                    .and_then(|()| match checkpoint {
+                        Some(b) => c.game.take_learner_state(&b),
+                        None => Ok(()),
+                    })
+                    .map(|()| (saved, ms))
+                    .map_err(|e| e.to_string()),
+                Reply::Failed(why) => Err(why),
+            };
+            match taken {
+                Ok((saved, ms)) => {
+                    c.learner_ms.push(ms);
+                    self.driver.learner_answered(c, saved);
+                }
+                Err(why) => self.driver.learner_failed(c, &why),
             }
         }
     }
@@ -406,6 +444,7 @@ impl App {
             // Training in the page's worker (a study's), and whether its answer is awaited.
             "trains_in_worker": c.trainer.is_some() && g.trains_remotely(),
             "awaiting_learner": g.awaiting_learner(),
+            "learner_ms": c.learner_ms,
             "mode": g.mode.name(),
             "backend": c.gpu.backend,
             "presented": c.presented,

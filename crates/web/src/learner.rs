@@ -4,13 +4,14 @@
 //! learner).
 //!
 //! Contract: [`Trainer::start`] starts `learner-worker.js`, a module worker that imports the
-//! page's own module (its URL passed in the query); the module's start function sees a
+//! page's own module and instantiates its WebAssembly (both URLs passed in the query); the module's start function sees a
 //! worker scope and calls [`serve`] instead of starting the page. Messages are plain
 //! objects with a `kind`: the page sends `start` (the learner's shape and the copilot's
 //! whole state) and then one `train` per finished learned episode (its experience, the
 //! updates it owes, and, in a study, the number of recorded episodes, for the stored
-//! learner); the worker answers `loaded` once it listens, `ready`, `trained` (the acting
-//! state, and in a study the stored learner's JSON and fingerprint, made in the worker so
+//! learner, and at a block's end a request for its whole state); the worker answers
+//! `loaded` once it listens, `ready`, `trained` (the acting state, the whole state when
+//! asked, and in a study the stored learner's JSON and fingerprint, made in the worker so
 //! the page never encodes megabytes) or `failed` with a reason. Bytes travel as
 //! `Uint8Array`s whose buffers are transferred. Anything else, a message that does not
 //! decode, a worker that does not load, errors or answers out of turn is a [`Reply::Failed`]
@@ -34,6 +35,10 @@ pub enum Reply {
     Trained {
         state: ActingState,
         saved: Option<Saved>,
+        /// The worker's wall time for the training, in milliseconds.
+        ms: f64,
+        /// The learner's whole state, when it was asked for (a block's last episode).
+        checkpoint: Option<Vec<u8>>,
     },
     Failed(String),
 }
@@ -95,23 +100,31 @@ fn message(kind: &str) -> Object {
     o
 }
 
-/// The page's own JavaScript module (Trunk preloads it), as an absolute URL.
-fn module_url() -> Result<String, LearnerError> {
-    super::window()
-        .document()
-        .and_then(|d| d.query_selector("link[rel=modulepreload]").ok().flatten())
-        .and_then(|link| get(&link, "href").as_string())
-        .filter(|h| !h.is_empty())
-        .ok_or(LearnerError::NoModule)
+/// The page's own JavaScript module and its WebAssembly (Trunk preloads both, under hashed
+/// names), as absolute URLs.
+fn module_urls() -> Result<(String, String), LearnerError> {
+    let href = |selector: &str| {
+        super::window()
+            .document()
+            .and_then(|d| d.query_selector(selector).ok().flatten())
+            .and_then(|link| get(&link, "href").as_string())
+            .filter(|h| !h.is_empty())
+            .ok_or(LearnerError::NoModule)
+    };
+    Ok((
+        href("link[rel=modulepreload]")?,
+        href("link[rel=preload][type='application/wasm']")?,
+    ))
 }
 
 impl Trainer {
     /// Starts the worker with `copilot`'s learner; the answers come through [`Trainer::poll`].
     pub fn start(copilot: &Copilot) -> Result<Trainer, LearnerError> {
-        let module = module_url()?;
+        let (module, wasm) = module_urls()?;
         let url = format!(
-            "learner-worker.js?module={}",
-            String::from(js_sys::encode_uri_component(&module))
+            "learner-worker.js?module={}&wasm={}",
+            String::from(js_sys::encode_uri_component(&module)),
+            String::from(js_sys::encode_uri_component(&wasm))
         );
         let opts = web_sys::WorkerOptions::new();
         opts.set_type(web_sys::WorkerType::Module);
@@ -137,6 +150,8 @@ impl Trainer {
                     {
                         Ok(state) => Reply::Trained {
                             state,
+                            ms: get(&data, "ms").as_f64().unwrap_or(f64::NAN),
+                            checkpoint: bytes_of(&get(&data, "checkpoint")),
                             saved: get(&data, "learner").as_string().map(|json| Saved {
                                 json,
                                 fingerprint: get(&data, "fingerprint")
@@ -191,9 +206,11 @@ impl Trainer {
     }
 
     /// Hands a finished episode's training to the worker; `episodes` (a study's recorded
-    /// episodes) asks for the stored learner with the answer.
-    pub fn send(&self, job: TrainingJob, episodes: Option<usize>) {
+    /// episodes) asks for the stored learner with the answer, and `whole` for the learner's
+    /// whole state.
+    pub fn send(&self, job: TrainingJob, episodes: Option<usize>, whole: bool) {
         let m = message("train");
+        set(&m, "whole", &JsValue::from_bool(whole));
         set(
             &m,
             "experience",
@@ -298,8 +315,13 @@ fn handle(learner: &Rc<RefCell<Option<Learner>>>, data: &JsValue) -> Result<JsVa
                 .as_f64()
                 .filter(|u| u.fract() == 0.0 && (0.0..=1e7).contains(u))
                 .ok_or(LearnerError::NotACount)?;
+            let t0 = js_sys::Date::now();
             let state = l.train(e, updates as usize)?;
             let m = message("trained");
+            set(&m, "ms", &JsValue::from(js_sys::Date::now() - t0));
+            if get(data, "whole").as_bool() == Some(true) {
+                set(&m, "checkpoint", &Uint8Array::from(&l.checkpoint()[..]));
+            }
             set(&m, "state", &Uint8Array::from(&state.to_bytes()[..]));
             if let Some(n) = get(data, "episodes").as_f64() {
                 let stored = StoredLearner::from_checkpoint(n as usize, &l.checkpoint());

@@ -268,6 +268,10 @@ impl Driver for StudyRun {
         Some(self.session.episodes.len())
     }
 
+    fn learner_whole_state(&self) -> bool {
+        self.block_ending.is_some()
+    }
+
     fn learner_answered(&mut self, _ctx: &mut Ctx, saved: Option<crate::learner::Saved>) {
         self.saved_learner = saved;
     }
@@ -296,7 +300,11 @@ impl Driver for StudyRun {
             // shorter than they were).
             self.episode_started_ms = now();
         }
-        let events = std::mem::take(&mut *self.events.borrow_mut());
+        let mut events = std::mem::take(&mut *self.events.borrow_mut());
+        if self.stopped {
+            // The learner failed: only the downloads still work (see `learner_failed`).
+            events.retain(|e| matches!(e, Event::DownloadJson | Event::DownloadCsv));
+        }
         for e in events {
             match e {
                 Event::Consented => {
