@@ -46,10 +46,12 @@ export async function waitFor(page, fn, what, timeout = 60000, arg = undefined) 
   }
 }
 
-export async function open(browser, url, errors, viewport = { width: 1000, height: 600 }) {
+// `before(page)` runs before the page loads (a CPU throttle set from its first frame).
+export async function open(browser, url, errors, viewport = { width: 1000, height: 600 }, before = null) {
   const page = await browser.newPage({ viewport, acceptDownloads: true });
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  if (before) await before(page);
   await page.goto(url);
   await waitFor(page, () => document.querySelector('#app.ready') || document.querySelector('#loading.fatal'), 'the game to start');
   const fatal = await page.evaluate(() => document.querySelector('#loading.fatal')?.textContent);

@@ -52,12 +52,8 @@ const errors = [];
 let failed = false;
 try {
   const url = `${base}?study=lander-paper&practice=2&episodes=4&pause_blocks=3&participant=S1`;
-  let page = await open(ctx, url, errors);
-  // The page is opened before it can be throttled: it reloads throttled, so the learner's
-  // worker starts under the throttle too.
-  let throttled = await throttle(page);
-  await page.reload();
-  await waitFor(page, () => document.querySelector('#app.ready') && window.saStudy, 'the throttled page');
+  let throttled = () => 0;
+  let page = await open(ctx, url, errors, undefined, async (p) => { throttled = await throttle(p); });
   let reloaded = false;
   let breakKept = null;
   const stats = [];

@@ -1,6 +1,8 @@
 // The study, end to end: three simulated participants walk through a short version of the
-// paper's protocol (1 practice episode, 2 per condition) with scripted key presses; one
-// reloads the page in the middle of a block and must lose nothing; each completes, exports
+// paper's protocol (1 practice episode, 2 per condition) with scripted key presses; one, on
+// a CPU throttled 4x (page and worker), reloads the page in the middle of a block and must
+// lose nothing; another flies episodes long enough for the copilot to learn in the page's
+// worker; each completes, exports
 // and uploads to the reference receiver (`sa receive`); a fourth upload fails and the page
 // offers the download; a short quadrotor study runs too, and the study comparing equation 3
 // with intervention (each block recording its rule); bad study links are refused; the
@@ -21,6 +23,20 @@ import { join } from 'node:path';
 import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
 
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
+
+/// Throttles the page's main thread, and every worker it starts, `rate` times
+/// (Chromium's Emulation.setCPUThrottlingRate); it holds across reloads.
+async function throttle(page, rate) {
+  const cdp = await page.context().newCDPSession(page);
+  await cdp.send('Emulation.setCPUThrottlingRate', { rate });
+  let id = 1;
+  cdp.on('Target.attachedToTarget', ({ sessionId, targetInfo }) => {
+    if (targetInfo.type !== 'worker') return;
+    cdp.send('Target.sendMessageToTarget', { sessionId,
+      message: JSON.stringify({ id: id++, method: 'Emulation.setCPUThrottlingRate', params: { rate } }) }).catch(() => {});
+  });
+  await cdp.send('Target.setAutoAttach', { autoAttach: true, waitForDebuggerOnStart: false, flatten: false });
+}
 
 /// A receiver's session log (one JSON line per accepted piece, the header first) as one
 /// session; a torn last line is left out, as the receiver leaves it out.
@@ -78,10 +94,16 @@ async function walk(page, who, onState) {
     } else if (stage === 'block' && !s.playing) {
       await page.waitForSelector('#study-start:not([disabled])', { timeout: 30000 });
       await page.click('#study-start');
+    } else if (stage === 'block' && who === 3 && s.stage.block > 0 && s.order[s.stage.block - 1] === 'pilot-copilot') {
+      // P3 leaves the assisted block to the copilot: its episodes run long (it hovers to
+      // the time limit), so its replay passes the 1,000 steps learning waits for and it
+      // trains in the page's worker.
+      await page.waitForTimeout(250);
+      continue;
     } else if (stage === 'block') {
       // Scripted flying: bursts of main engine and steering, different per participant.
       await page.keyboard.down('ArrowUp');
-      if (who % 2) await page.keyboard.down('ArrowLeft');
+      if (who === 1) await page.keyboard.down('ArrowLeft');
       await page.waitForTimeout(150 + 40 * who);
       await page.keyboard.up('ArrowLeft');
       await page.keyboard.up('ArrowUp');
@@ -113,14 +135,16 @@ const ctx = await browser.newContext({ viewport: { width: 1000, height: 600 }, a
 const errors = [];
 let failed = false;
 try {
-  const short = `study=lander-paper&practice=1&episodes=2&max_steps=60&pause_blocks=0.3&pause_episodes=0.2&completion_code=TEST-CODE`;
+  const short = `study=lander-paper&practice=1&episodes=2&pause_blocks=0.3&pause_episodes=0.2&completion_code=TEST-CODE`;
   const orders = [];
   const learners = {};
-  const rates = {};
   for (const who of [1, 2, 3]) {
     console.log(`\n== participant P${who}`);
-    const url = `${base}?${short}&participant=P${who}&upload_url=${encodeURIComponent(receiver.url)}`;
-    let page = await open(ctx, url, errors);
+    // P3's episodes are long enough for the copilot to learn (see `walk`).
+    const steps = `&max_steps=${who === 3 ? 520 : 60}`;
+    const url = `${base}?${short}${steps}&participant=P${who}&upload_url=${encodeURIComponent(receiver.url)}`;
+    // P2's laptop is slow: its CPU throttled 4x (the learner's worker too), and it reloads.
+    let page = await open(ctx, url, errors, undefined, who === 2 ? (p) => throttle(p, 4) : null);
     let reloaded = false;
     page = await walk(page, who, async (p, s) => {
       // P2 reloads in the middle of its second test block, after its second episode there.
@@ -141,7 +165,6 @@ try {
     const s = await study(page);
     orders.push(s.order.join(' > '));
     learners[who] = s.learner_hash;
-    rates[who] = s.ms_per_update;
     check(s.episodes === 5, `all episodes recorded (${s.episodes})`);
     check(s.answers === 2, `block and final questionnaires answered (${s.answers})`);
     check(s.copilots === 1, `copilot weights kept after the one block it learns in, the assisted one (${s.copilots})`);
@@ -170,24 +193,32 @@ try {
     check(/replay bit for bit/.test(out) && hash === learners[who],
       `P${who}: ${out} (the page stored learner ${learners[who]})`);
   }
-  // The pause after an episode: one rule for every condition and episode (the study's pause,
-  // or the training an episode as long as the time limit would take here, if longer).
+  // The pause after an episode: the study's, in every condition and episode; the copilot's
+  // training runs in the worker meanwhile, and what an episode waited past the pause for it
+  // is recorded.
   const gaps = {};
   for (const who of [1, 2, 3]) {
     const exported = JSON.parse(await readFile(join(work, `P${who}.json`), 'utf8'));
     const eps = exported.episodes;
-    const limit = exported.study.max_episode_steps;
+    check(eps.every((e) => Number.isFinite(e.learner_wait_ms) && e.learner_wait_ms >= 0),
+      `P${who}: every episode records its wait for the learner (${eps.map((e) => e.learner_wait_ms.toFixed(0)).join(', ')} ms)`);
     for (let i = 1; i < eps.length; i++) {
       const [a, b] = [eps[i - 1], eps[i]];
       if (a.block !== b.block || (who === 2 && a.block === 2)) continue; // P2's reload gap is no pause
-      const rule = Math.max(200, 1.25 * limit * rates[who]);
-      (gaps[a.condition] ??= []).push(b.started_at_ms - a.ended_at_ms);
-      check(b.started_at_ms - a.ended_at_ms >= rule - 20, `P${who} ${a.condition} pause ${(b.started_at_ms - a.ended_at_ms).toFixed(0)} ms, rule ${rule.toFixed(0)} ms`);
+      const gap = b.started_at_ms - a.ended_at_ms;
+      (gaps[a.condition] ??= []).push(gap - b.learner_wait_ms);
+      check(gap >= 200 - 20 && gap - b.learner_wait_ms <= 200 + 150,
+        `P${who} ${a.condition} pause ${gap.toFixed(0)} ms, of which ${b.learner_wait_ms.toFixed(0)} ms waiting for the learner (the study's pause: 200 ms)`);
+    }
+    if (who === 3) {
+      const learned = eps.filter((e) => e.learned);
+      check(learned.length === 2 && learned.reduce((n, e) => n + e.length, 0) > 1000,
+        `P3's assisted episodes passed the 1,000 steps learning waits for (${learned.map((e) => e.length).join(' + ')} steps)`);
     }
   }
   const mean = (xs) => xs.reduce((x, y) => x + y, 0) / xs.length;
   const means = Object.fromEntries(Object.entries(gaps).map(([c, xs]) => [c, mean(xs)]));
-  console.log(`  | pause between episodes, mean ms: ${JSON.stringify(means)} (update ${rates[1]?.toFixed(3)} ms here)`);
+  console.log(`  | pause between episodes less the learner's wait, mean ms: ${JSON.stringify(means)}`);
   check(Math.abs(means['pilot'] - means['pilot-copilot']) < 60, 'the pauses alone and with the assistant are the same length');
 
   console.log('\n== the quadrotor study');
