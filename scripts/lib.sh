@@ -165,12 +165,12 @@ lint_in_builds() {
   export RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 }
 
-# Node packages: playwright-core (browser tests) and binaryen (wasm-opt for release builds,
-# newer than Debian's). Trunk finds wasm-opt on PATH instead of downloading one.
+# Node packages: playwright-core (browser tests), axe-core (their accessibility checks) and
+# binaryen (wasm-opt for release builds, newer than Debian's). Trunk finds wasm-opt on PATH instead of downloading one.
 ensure_node_packages() {
   ensure_node
-  if [ ! -x node_modules/.bin/wasm-opt ] || [ ! -d node_modules/playwright-core ]; then
-    step "installing Node packages (playwright-core, binaryen)"
+  if [ ! -x node_modules/.bin/wasm-opt ] || [ ! -d node_modules/playwright-core ] || [ ! -d node_modules/axe-core ]; then
+    step "installing Node packages (playwright-core, axe-core, binaryen)"
     npm ci --no-audit --no-fund
   fi
   export PATH="$PWD/node_modules/.bin:$PATH"

@@ -1,7 +1,7 @@
 // A participant's slow laptop, measured (not part of scripts/test.sh: about five minutes).
 // Chromium's CPU is throttled (Emulation.setCPUThrottlingRate, SA_THROTTLE, default 4) on
-// the page and, where the browser lets a session attach to it, on the learner's worker
-// too; a copy of `lander-paper` at 2 practice and 4 episodes per block is flown with
+// the page's main thread; the same command is sent to the learner's worker, which Chromium
+// 156 accepts without slowing it (the learner's times printed tell); a copy of `lander-paper` at 2 practice and 4 episodes per block is flown with
 // scripted key presses at full episode length (the copilot learns once its replay holds
 // 1,000 steps), with one reload in the middle of the first test block. Printed: every
 // episode's pause, its wait for the learner and its real-time factor, the learner's time
@@ -108,7 +108,7 @@ try {
   const session = JSON.parse(await readFile(file, 'utf8'));
   const eps = session.episodes;
 
-  console.log(`\n== ${RATE}x CPU throttle on the page; the learner's worker throttled: ${throttled() > 0 ? 'yes' : 'no'}`);
+  console.log(`\n== ${RATE}x CPU throttle on the page's main thread (the command also sent to ${throttled()} worker(s))`);
   const gaps = {};
   for (let i = 0; i < eps.length; i++) {
     const e = eps[i];

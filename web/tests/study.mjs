@@ -1,6 +1,6 @@
 // The study, end to end: three simulated participants walk through a short version of the
 // paper's protocol (1 practice episode, 2 per condition) with scripted key presses; one, on
-// a CPU throttled 4x (page and worker), reloads the page in the middle of a block and must
+// a CPU throttled 4x (the page's main thread), reloads the page in the middle of a block and must
 // lose nothing; another flies episodes long enough for the copilot to learn in the page's
 // worker; each completes, exports
 // and uploads to the reference receiver (`sa receive`); a fourth upload fails and the page
@@ -24,8 +24,62 @@ import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open
 
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
 
-/// Throttles the page's main thread, and every worker it starts, `rate` times
-/// (Chromium's Emulation.setCPUThrottlingRate); it holds across reloads.
+/// The serious and critical accessibility violations axe-core (from npm) finds on the page
+/// as it is now.
+async function axeViolations(page) {
+  if (!(await page.evaluate(() => typeof window.axe === 'object'))) {
+    await page.addScriptTag({ path: 'node_modules/axe-core/axe.min.js' });
+  }
+  const { found, passed } = await page.evaluate(async () => {
+    const r = await window.axe.run(document, { resultTypes: ['violations'] });
+    return { passed: r.passes.length, found: r.violations
+      .map((v) => ({ id: v.id, impact: v.impact, nodes: v.nodes.map((n) => n.target.join(' ')).slice(0, 3) })) };
+  });
+  if (passed < 10) throw new Error(`axe-core checked almost nothing (${passed} rules passed)`);
+  return found.filter((v) => v.impact === 'serious' || v.impact === 'critical');
+}
+
+/// P1's checks on each screen it meets: axe-core's serious and critical violations, where
+/// the keyboard's focus is, and the questionnaire's scale on a 390-px phone.
+const screensSeen = new Set();
+const a11y = [];
+async function screenChecks(page, s) {
+  const st = s.stage.stage;
+  const key = st === 'block' ? `block ${s.playing ? 'flying' : s.closing ? 'closing' : 'card'}` : st;
+  if (screensSeen.has(key) || key === 'block closing') return null;
+  if (key === 'block card') await page.waitForSelector('#study-start:not([disabled])', { timeout: 30000 });
+  screensSeen.add(key);
+  for (const v of await axeViolations(page)) a11y.push(`${key}: ${v.id} (${v.impact}) at ${v.nodes.join(', ')}`);
+  const focused = await page.evaluate(() => {
+    const e = document.activeElement;
+    return e ? (e.id || `${e.tagName.toLowerCase()}[${e.getAttribute('name') ?? e.className}]`) : null;
+  });
+  const expected = { consent: 'study-consent', instructions: 'study-instructed', 'block card': 'study-start',
+    'block flying': 'game', complete: 'study-json' }[key];
+  if (key === 'questionnaire') {
+    check(/^(fieldset|textarea)\[/.test(focused), `the questionnaire focuses its first question (${focused})`);
+    // An arrow key still held from the last flight once chose an answer: none is chosen.
+    await page.keyboard.press('ArrowUp');
+    await page.keyboard.press('ArrowLeft');
+    check(await page.$$eval('#study-form input[type=radio]:checked', (els) => els.length) === 0,
+      'arrow keys pressed on the questionnaire choose no answer');
+    // On a 390-px phone the seven points stay on one row, each a 44-px target.
+    const size = page.viewportSize();
+    await page.setViewportSize({ width: 390, height: 800 });
+    const boxes = await page.$$eval('#study-form fieldset.likert', (sets) => sets.map((f) =>
+      [...f.querySelectorAll('.scale label')].map((l) => { const r = l.getBoundingClientRect(); return [r.top, r.width, r.height]; })));
+    await page.setViewportSize(size);
+    const ok = boxes.every((row) => row.length === 7 && row.every(([t, w, h]) => t === row[0][0] && w >= 40 && h >= 44));
+    check(ok, `on a 390-px phone each 7-point scale is one row of targets at least 40 x 44 px (${JSON.stringify(boxes[0]?.map(([, w, h]) => [Math.round(w), Math.round(h)]))})`);
+  } else if (expected) {
+    check(focused === expected, `the ${key} screen has the focus on #${expected} (${focused})`);
+  }
+  return null;
+}
+
+/// Throttles the page's main thread `rate` times (Chromium's Emulation.setCPUThrottlingRate;
+/// it holds across reloads). The command is sent to its workers too, which Chromium 156
+/// accepts without slowing them (web/tests/slow-device.mjs measures it).
 async function throttle(page, rate) {
   const cdp = await page.context().newCDPSession(page);
   await cdp.send('Emulation.setCPUThrottlingRate', { rate });
@@ -143,10 +197,11 @@ try {
     // P3's episodes are long enough for the copilot to learn (see `walk`).
     const steps = `&max_steps=${who === 3 ? 520 : 60}`;
     const url = `${base}?${short}${steps}&participant=P${who}&upload_url=${encodeURIComponent(receiver.url)}`;
-    // P2's laptop is slow: its CPU throttled 4x (the learner's worker too), and it reloads.
+    // P2's laptop is slow: its CPU throttled 4x (the page's main thread), and it reloads.
     let page = await open(ctx, url, errors, undefined, who === 2 ? (p) => throttle(p, 4) : null);
     let reloaded = false;
     page = await walk(page, who, async (p, s) => {
+      if (who === 1) return screenChecks(p, s);
       // P2 reloads in the middle of its second test block, after its second episode there.
       if (who !== 2 || reloaded || s.stage.stage !== 'block' || s.stage.block !== 2 || s.stage.episode !== 1 || !s.playing) return null;
       await waitFor(p, () => JSON.parse(window.saStudy()).pending_writes === 0, 'the writes to commit');
@@ -162,6 +217,11 @@ try {
       return p;
     });
     if (who === 2) check(reloaded, 'the reload happened');
+    if (who === 1) {
+      await screenChecks(page, await study(page));
+      check(screensSeen.size === 6, `P1 met every screen: ${[...screensSeen].join(', ')}`);
+      check(a11y.length === 0, `axe-core finds no serious or critical violation on them (${a11y.join(' | ')})`);
+    }
     const s = await study(page);
     orders.push(s.order.join(' > '));
     learners[who] = s.learner_hash;

@@ -167,9 +167,23 @@ pub fn key_for(scene: SceneKind, code: &str) -> Option<Key> {
 
 /// "← steer left · → steer right · ...": the help text of the page and the study cards.
 pub fn help_text(scene: SceneKind) -> String {
+    help_text_with(scene, Some("copilot"))
+}
+
+/// The controls line where the copilot is called `copilot` (a study's name for it), or
+/// where there is none (a block flown alone): there the explicit no-op key, which only
+/// speaks to a copilot, is left out.
+pub fn help_text_with(scene: SceneKind, copilot: Option<&str>) -> String {
     controls(scene)
         .iter()
-        .map(|c| format!("{} {}", c.label, c.does))
+        .filter_map(|c| match (c.key, copilot) {
+            (Key::Noop, None) => None,
+            (Key::Noop, Some(name)) => Some(format!(
+                "{} “keep doing what you do” (the {name} goes on without your steering)",
+                c.label
+            )),
+            _ => Some(format!("{} {}", c.label, c.does)),
+        })
         .collect::<Vec<_>>()
         .join(" · ")
 }

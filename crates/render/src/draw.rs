@@ -313,6 +313,21 @@ pub fn draw_outcome_color(frame: &mut Frame, view: &SceneView, width: u32, heigh
         })
         .collect();
     p.convex(&hull, color);
+    // The legs take the hull's colour: green legs beside a red hull read as a landing.
+    for leg in &v.legs {
+        let (s, c) = (libm::sinf(leg.angle), libm::cosf(leg.angle));
+        let (hx, hy) = (LEG_HALF[0], LEG_HALF[1]);
+        let corner = |dx: f32, dy: f32| [leg.x + c * dx - s * dy, leg.y + s * dx + c * dy];
+        p.convex(
+            &[
+                corner(-hx, -hy),
+                corner(hx, -hy),
+                corner(hx, hy),
+                corner(-hx, hy),
+            ],
+            color,
+        );
+    }
     frame.vertices = p.out;
 }
 
@@ -556,7 +571,9 @@ mod tests {
             match color {
                 None => assert!(added.is_empty()),
                 Some(c) => {
-                    assert!(!added.is_empty(), "{outcome:?}");
+                    // The hull and both legs (a crash once showed green legs by a red hull).
+                    let triangles = HULL_POLY.len() - 2 + 2 * 2;
+                    assert_eq!(added.len(), triangles * 3 * VERTEX_FLOATS, "{outcome:?}");
                     for vtx in added.chunks_exact(VERTEX_FLOATS) {
                         assert_eq!(vtx[VERTEX_FLOATS - 4..], c, "{outcome:?}");
                     }

@@ -91,11 +91,16 @@ pub fn card(
             };
             Card {
                 html: format!(
-                    "<h2>{}</h2>{note}<p>{}: {} episodes.</p>{keys}\
+                    "<h2>{}</h2>{note}<p>{}: {} {}.</p>{keys}\
                      <p id=\"study-countdown\"></p><button id=\"{START_BUTTON}\" disabled>Start</button>",
                     esc(&heading),
                     esc(&b.condition.label(&def.copilot_name)),
                     b.episodes,
+                    if b.episodes == 1 {
+                        "episode"
+                    } else {
+                        "episodes"
+                    },
                 ),
                 pause_s: if episode == 0 && block > 0 && !resumed {
                     def.pause_between_blocks_s
@@ -104,7 +109,11 @@ pub fn card(
                 },
             }
         }
-        Stage::Questionnaire { after_block } => html(questionnaire(session, after_block, &note)),
+        Stage::Questionnaire { after_block } => html(questionnaire(
+            session,
+            after_block.map(|b| (b, plan.blocks[b].condition)),
+            &note,
+        )),
         Stage::Complete => {
             let code = match (&def.completion_code, def.completion_code_from_receiver) {
                 (Some(c), _) => format!(
@@ -199,25 +208,38 @@ pub fn kept_here_only() -> &'static str {
 
 /// The form of the questionnaire after `after_block` (`None`: the final one). Each item's
 /// inputs are named `q-ID`, which the page reads back.
-fn questionnaire(session: &Session, after_block: Option<usize>, note: &str) -> String {
+fn questionnaire(
+    session: &Session,
+    after_block: Option<(usize, super::Condition)>,
+    note: &str,
+) -> String {
     let def = &session.study;
     let items = match after_block {
         Some(_) => &def.block_questions,
         None => &def.final_questions,
     };
-    let mut html = String::from(match after_block {
-        Some(_) => "<h2>About the block you just flew with the assistant</h2>",
-        None => "<h2>A last few questions</h2>",
-    });
+    let name = esc(&def.copilot_name);
+    let mut html = match after_block.map(|(_, c)| c) {
+        Some(super::Condition::Pilot) => "<h2>About the block you just flew alone</h2>".into(),
+        Some(super::Condition::Copilot) => {
+            format!("<h2>About the block where the {name} flew alone</h2>")
+        }
+        Some(_) => format!("<h2>About the block you just flew with the {name}</h2>"),
+        None => "<h2>A last few questions</h2>".to_string(),
+    };
     html.push_str(note);
     html.push_str("<form id=\"study-form\" onsubmit=\"return false\">");
     for item in items {
         match item.kind {
             ItemKind::Likert7 => {
+                // The ends' labels on a line of their own and the seven points in one row
+                // of equal cells, so the scale fits a 390-px phone with 44-px targets.
                 html.push_str(&format!(
-                    "<fieldset class=\"likert\"><legend>{}</legend><span class=\"small\">{}</span>",
+                    "<fieldset class=\"likert\" tabindex=\"-1\"><legend>{}</legend>\
+                     <div class=\"ends small\"><span>1: {}</span><span>7: {}</span></div><div class=\"scale\">",
                     esc(&item.text),
-                    esc(&item.low)
+                    esc(&item.low),
+                    esc(&item.high)
                 ));
                 for v in 1..=7 {
                     html.push_str(&format!(
@@ -225,10 +247,7 @@ fn questionnaire(session: &Session, after_block: Option<usize>, note: &str) -> S
                         id = esc(&item.id)
                     ));
                 }
-                html.push_str(&format!(
-                    "<span class=\"small\">{}</span></fieldset>",
-                    esc(&item.high)
-                ));
+                html.push_str("</div></fieldset>");
             }
             ItemKind::Text => html.push_str(&format!(
                 "<label class=\"text\">{}<textarea name=\"q-{}\" rows=\"3\"></textarea></label>",
@@ -305,8 +324,45 @@ mod tests {
                     &Default::default(),
                 ));
                 all.push(block_hint(&def, b.condition));
+                // After each block, its questionnaire speaks of how it was flown.
+                let q = card(
+                    &plan,
+                    &s,
+                    Stage::Questionnaire {
+                        after_block: Some(b.index),
+                    },
+                    false,
+                    None,
+                    "",
+                )
+                .html;
+                assert_eq!(
+                    q.contains("with the assistant"),
+                    b.condition.assisted() && b.condition != crate::Condition::Copilot,
+                    "{}: the questionnaire after block {} ({:?})",
+                    def.id,
+                    b.index,
+                    b.condition
+                );
+                all.push(q);
             }
+            for stage in [Stage::Consent, Stage::Instructions, Stage::Complete] {
+                all.push(card(&plan, &s, stage, false, None, "").html);
+            }
+            let assisted = plan
+                .blocks
+                .iter()
+                .filter(|b| b.condition.assisted())
+                .count();
             let joined = all.join("\n").to_lowercase();
+            // Counted words agree with their counts, and a study with one assisted block
+            // does not speak of several.
+            assert!(!joined.contains(" 1 episodes"), "{}: '1 episodes'", def.id);
+            assert!(
+                assisted > 1 || !joined.contains("blocks with the assistant"),
+                "{}: 'blocks with the assistant' with {assisted} such block",
+                def.id
+            );
             assert!(
                 !joined.contains("copilot"),
                 "{}: 'copilot' in participant text",

@@ -14,7 +14,7 @@ use super::persistence::iso_now;
 use super::{Event, StudyRun};
 use crate::dom::{self, by_id, set_text};
 use crate::window;
-use sa_game::input::help_text;
+use sa_game::input::help_text_with;
 use sa_study::definition::ItemKind;
 use sa_study::record::Answers;
 use sa_study::{Stage, cards};
@@ -46,7 +46,27 @@ pub fn click(id: &str, f: impl FnMut() + 'static) {
 
 /// Draws the card for the current stage (built by `study::cards`) and wires its buttons.
 pub fn render_stage(st: &StudyRun, note: Option<&str>) {
-    let bindings = help_text(st.session.study.scene);
+    let def = &st.session.study;
+    // The panel beside the game speaks of the block at hand: its condition's hint and keys
+    // (no copilot's key in a block flown alone); before and after the blocks, the keys in the
+    // study's words and no hint.
+    let condition = match st.stage {
+        Stage::Block { block, .. } => Some(st.plan.blocks[block].condition),
+        _ => None,
+    };
+    let name = def.copilot_name.as_str();
+    let bindings = help_text_with(
+        def.scene,
+        match condition {
+            Some(c) if !c.assisted() => None,
+            _ => Some(name),
+        },
+    );
+    set_text("bindings", &bindings);
+    set_text(
+        "hud-hint",
+        &condition.map_or(String::new(), |c| cards::block_hint(def, c)),
+    );
     let c = cards::card(
         &st.plan,
         &st.session,
@@ -68,8 +88,12 @@ pub fn render_stage(st: &StudyRun, note: Option<&str>) {
                 }
             });
             on(cards::CONSENT_BUTTON, || Event::Consented);
+            focus(&format!("#{}", cards::CONSENT_BUTTON));
         }
-        Stage::Instructions => on(cards::INSTRUCTED_BUTTON, || Event::Instructed),
+        Stage::Instructions => {
+            on(cards::INSTRUCTED_BUTTON, || Event::Instructed);
+            focus(&format!("#{}", cards::INSTRUCTED_BUTTON));
+        }
         Stage::Block { block, episode } => {
             let q = st.events.clone();
             click(cards::START_BUTTON, move || {
@@ -82,16 +106,48 @@ pub fn render_stage(st: &StudyRun, note: Option<&str>) {
             click(cards::SUBMIT_BUTTON, move || {
                 q.borrow_mut().push(Event::Submit { after_block })
             });
+            // The first question itself, not its first radio: an arrow key still held from
+            // the last flight would choose an answer there.
+            focus("#study-card fieldset, #study-card textarea");
         }
         Stage::Complete => {
             on(cards::JSON_BUTTON, || Event::DownloadJson);
+            focus(&format!("#{}", cards::JSON_BUTTON));
             on(cards::CSV_BUTTON, || Event::DownloadCsv);
             super::upload::finish(st);
         }
     }
 }
 
-/// Enables the start button after `seconds`, counting down.
+/// Moves the keyboard's focus to the card's first element matching `selector` (its primary
+/// button, a questionnaire's first question), so a participant with a hand on the arrow keys
+/// goes on with Enter or Space, and a screen reader starts there.
+fn focus(selector: &str) {
+    focus_within(selector.to_string(), 20);
+}
+
+/// Tries again every 100 ms, `tries` times: the first card is drawn before the page is shown,
+/// and nothing hidden takes the focus.
+fn focus_within(selector: String, tries: u32) {
+    let Some(e) = card()
+        .and_then(|c| c.query_selector(&selector).ok().flatten())
+        .and_then(|e| e.dyn_into::<web_sys::HtmlElement>().ok())
+    else {
+        return;
+    };
+    let _ = e.focus();
+    let doc = window().document();
+    let taken = doc
+        .and_then(|d| d.active_element())
+        .is_some_and(|a| a == *e.as_ref());
+    if !taken && tries > 1 {
+        let again = Closure::once_into_js(move || focus_within(selector, tries - 1));
+        let _ = window()
+            .set_timeout_with_callback_and_timeout_and_arguments_0(again.unchecked_ref(), 100);
+    }
+}
+
+/// Enables the start button after `seconds`, counting down, then focuses it.
 fn countdown(seconds: f32) {
     let end = crate::now() + f64::from(seconds) * 1000.0;
     type Tick = Rc<RefCell<Option<Closure<dyn FnMut()>>>>;
@@ -115,6 +171,7 @@ fn countdown(seconds: f32) {
             if let Ok(b) = by_id("study-start") {
                 let _ = b.remove_attribute("disabled");
             }
+            focus("#study-start");
             // Break the cycle: this closure is done.
             tick2.borrow_mut().take();
         }

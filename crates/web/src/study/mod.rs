@@ -154,6 +154,8 @@ impl StudyRun {
         if let Some(b) = window().document().and_then(|d| d.body()) {
             let _ = b.class_list().add_1("study-mode");
         }
+        let title = &self.session.study.title;
+        set_text("page-title", if title.is_empty() { "Study" } else { title });
         render_stage(&self, note.as_deref());
         let q = self.events.clone();
         cards::click("study-save-now", move || {
