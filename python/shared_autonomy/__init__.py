@@ -42,7 +42,9 @@ __all__ = [
 ]
 
 # id -> (scene, default keyword arguments, time limit); the limit is the core's
-# (SceneSpec::max_steps), read through _core.scene_timing.
+# (SceneSpec::max_steps), read through _core.scene_timing. It is the scene's own, not
+# registered with Gymnasium: a registered limit puts a TimeLimit wrapper around every env
+# `gymnasium.make` builds, which silently cut a longer `time_limit=` at it.
 IDS = {
     env_id: (scene, kwargs, _core.scene_timing(scene)[1])
     for env_id, scene, kwargs in [
@@ -64,7 +66,6 @@ def _register():
             entry_point="shared_autonomy.envs:SharedAutonomyEnv",
             vector_entry_point="shared_autonomy.vector:SharedAutonomyVectorEnv",
             kwargs={"scene": scene, **kwargs},
-            max_episode_steps=limit,
         )
 
 

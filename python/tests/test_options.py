@@ -237,3 +237,67 @@ def test_a_time_limit_given_to_the_scene_ends_with_outcome_timeout():
     assert trunc.all() and list(infos["outcome"]) == ["timeout", "timeout"]
     with pytest.raises(ValueError):
         shared_autonomy.SharedAutonomyEnv("gym-lander", time_limit=30, max_episode_steps=40)
+
+
+def hover(s):
+    """Gymnasium's LunarLander heuristic with its target raised off the ground: it holds the
+    craft in the air, so only a time limit ends the episode."""
+    angle_targ = np.clip(s[0] * 0.5 + s[2] * 1.0, -0.4, 0.4)
+    hover_targ = 0.55 * abs(s[0]) + 0.5
+    angle_todo = (angle_targ - s[4]) * 0.5 - s[5] * 1.0
+    hover_todo = (hover_targ - s[1]) * 0.5 - s[3] * 0.5
+    if hover_todo > abs(angle_todo) and hover_todo > 0.05:
+        return 2
+    if angle_todo < -0.05:
+        return 3
+    if angle_todo > 0.05:
+        return 1
+    return 0
+
+
+def _fly(env, steps):
+    obs, _ = env.reset(seed=0)
+    for t in range(1, steps + 1):
+        obs, _, term, trunc, info = env.step(hover(obs))
+        if term or trunc:
+            return t, term, trunc, info.get("outcome")
+    return steps, False, False, None
+
+
+def test_a_time_limit_longer_than_the_scenes_given_either_way_reaches_the_scene():
+    # time_limit=1500 was cut at 1000 by the registered TimeLimit with no outcome, and
+    # max_episode_steps=1500 ended at the scene's own 1000: Gymnasium's lander flies to the
+    # step it is given, and so do ours now, ending with outcome "timeout".
+    reference = _fly(gym.make("LunarLander-v3", max_episode_steps=1500), 2000)
+    assert reference[:3] == (1500, False, True)
+    for env in (gym.make("shared_autonomy/LunarLander-v0", time_limit=1500),
+                gym.make("shared_autonomy/LunarLander-v0", max_episode_steps=1500)):
+        assert _fly(env, 2000) == (1500, False, True, "timeout")
+    # Sync and async vector envs build theirs through gymnasium.make.
+    for mode in ("sync", "vector_entry_point"):
+        vec = gym.make_vec("shared_autonomy/LunarLander-v0", 1, vectorization_mode=mode,
+                           max_episode_steps=1500)
+        obs, _ = vec.reset(seed=0)
+        for t in range(1, 1501):
+            obs, _, term, trunc, infos = vec.step(np.array([hover(obs[0])]))
+            if term[0] or trunc[0]:
+                break
+        assert (t, bool(trunc[0]), infos["outcome"][0]) == (1500, True, "timeout"), mode
+    # Without one, the scene's own limit ends the episode, with its outcome.
+    assert _fly(gym.make("shared_autonomy/LunarLander-v0"), 2000) == (1000, False, True, "timeout")
+
+
+def test_a_subclass_step_runs():
+    # The base class bound the core's step on every instance, over a subclass's own.
+    class Doubled(shared_autonomy.SharedAutonomyEnv):
+        def step(self, action):
+            obs, reward, term, trunc, info = super().step(action)
+            return obs, 2 * reward, term, trunc, {**info, "doubled": True}
+
+    plain = shared_autonomy.SharedAutonomyEnv("gym-lander")
+    env = Doubled("gym-lander")
+    plain.reset(seed=3)
+    env.reset(seed=3)
+    _, r0, *_ = plain.step(2)
+    _, r1, _, _, info = env.step(2)
+    assert info["doubled"] and r1 == 2 * r0

@@ -167,7 +167,11 @@ pub fn key_for(scene: SceneKind, code: &str) -> Option<Key> {
 
 /// "← steer left · → steer right · ...": the help text of the page and the study cards.
 pub fn help_text(scene: SceneKind) -> String {
-    help_text_with(scene, Some("copilot"))
+    controls(scene)
+        .iter()
+        .map(|c| format!("{} {}", c.label, c.does))
+        .collect::<Vec<_>>()
+        .join(" · ")
 }
 
 /// The controls line where the copilot is called `copilot` (a study's name for it), or
@@ -443,6 +447,11 @@ mod tests {
             assert_eq!(key_for(scene, "KeyZ"), None);
         }
         assert_eq!(key_for(SceneKind::Lander, "KeyQ"), None);
+        // A study's block flown alone was told its ↓ "shares control without steering".
+        let alone = help_text_with(SceneKind::Lander, None);
+        assert!(!alone.contains('↓') && alone.contains("main engine"), "{alone}");
+        let named = help_text_with(SceneKind::Lander, Some("assistant"));
+        assert!(named.contains("↓") && named.contains("the assistant goes on"), "{named}");
     }
 
     #[test]

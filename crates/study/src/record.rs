@@ -599,11 +599,11 @@ mod tests {
         let e = Session::parse(cut).unwrap_err().to_string();
         assert!(e.contains("cut short"), "{e}");
         let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
-        v["schema_version"] = 3.into();
+        v["schema_version"] = (SCHEMA_VERSION + 1).into();
         assert_eq!(
             Session::from_value(v.clone()).unwrap_err(),
             StudyError::SchemaVersion {
-                found: 3,
+                found: SCHEMA_VERSION + 1,
                 expected: SCHEMA_VERSION
             }
         );
