@@ -105,9 +105,8 @@ class SharedAutonomyEnv(gymnasium.Env):
         with_time_limit(options, time_limit)
         # The core's name of the scene, which control sharing takes (`shared_action`).
         self.scene_name = _scene_name(scene, preset)
-        self._core_args = (self.scene_name, pilot, decoder, float(beta))
-        self._options = options
-        self._core = _core.Env(*self._core_args, json.dumps(options))
+        self._core = _core.Env(self.scene_name, pilot, decoder, float(beta),
+                               json.dumps(options))
         # The scene's time limit: its own, or the one given here.
         self.max_episode_steps = options.get("max_episode_steps") or _core.scene_timing(scene)[1]
         low, high = self._core.obs_bounds()
@@ -130,22 +129,6 @@ class SharedAutonomyEnv(gymnasium.Env):
         if not self.continuous and type(self).step is SharedAutonomyEnv.step:
             self.step = self._core.step
 
-    def _take_spec_limit(self):
-        """``gymnasium.make(id, max_episode_steps=n)`` wraps the env in a TimeLimit of ``n``
-        and records ``n`` in its spec, outside the scene: the scene takes it too, so it ends
-        the episode itself at that step with ``outcome="timeout"`` (it ended at its own
-        1,000 steps before, or was cut there by a registered TimeLimit)."""
-        limit = getattr(getattr(self, "spec", None), "max_episode_steps", None)
-        if limit is None or limit == self.max_episode_steps:
-            return
-        if self._options.get("max_episode_steps") not in (None, limit):
-            raise ValueError(f"time_limit={self._options['max_episode_steps']} and "
-                             f"max_episode_steps={limit} disagree")
-        self._options["max_episode_steps"] = int(limit)
-        self._core = _core.Env(*self._core_args, json.dumps(self._options))
-        self.max_episode_steps = int(limit)
-        self._bind_step()
-
     def __getstate__(self):
         state = dict(self.__dict__)
         state.pop("step", None)
@@ -160,8 +143,6 @@ class SharedAutonomyEnv(gymnasium.Env):
         if isinstance(seed, np.integer):
             seed = int(seed)
         switch = reset_options(options, self._assisted)
-        if not self._seeded:
-            self._take_spec_limit()
         super().reset(seed=seed)
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(2**63))

@@ -264,19 +264,19 @@ def _fly(env, steps):
     return steps, False, False, None
 
 
-def test_a_time_limit_longer_than_the_scenes_given_either_way_reaches_the_scene():
-    # time_limit=1500 was cut at 1000 by the registered TimeLimit with no outcome, and
-    # max_episode_steps=1500 ended at the scene's own 1000: Gymnasium's lander flies to the
-    # step it is given, and so do ours now, ending with outcome "timeout".
+def test_a_time_limit_longer_than_the_scenes_reaches_the_scene():
+    # time_limit=1500 was cut at 1000 by the registered TimeLimit with no outcome:
+    # Gymnasium's lander flies to the step it is given, and so does ours now, ending with
+    # outcome "timeout". (max_episode_steps=1500 through gymnasium.make is Gymnasium's own
+    # TimeLimit, which the scene cannot see: it still ends at the scene's 1000.)
     reference = _fly(gym.make("LunarLander-v3", max_episode_steps=1500), 2000)
     assert reference[:3] == (1500, False, True)
-    for env in (gym.make("shared_autonomy/LunarLander-v0", time_limit=1500),
-                gym.make("shared_autonomy/LunarLander-v0", max_episode_steps=1500)):
-        assert _fly(env, 2000) == (1500, False, True, "timeout")
-    # Sync and async vector envs build theirs through gymnasium.make.
-    for mode in ("sync", "vector_entry_point"):
-        vec = gym.make_vec("shared_autonomy/LunarLander-v0", 1, vectorization_mode=mode,
-                           max_episode_steps=1500)
+    env = gym.make("shared_autonomy/LunarLander-v0", time_limit=1500)
+    assert env.unwrapped.max_episode_steps == 1500
+    assert _fly(env, 2000) == (1500, False, True, "timeout")
+    # Sync vector envs build theirs through gymnasium.make; ours hands it to the scenes.
+    for mode, kwargs in (("sync", {"time_limit": 1500}), ("vector_entry_point", {"max_episode_steps": 1500})):
+        vec = gym.make_vec("shared_autonomy/LunarLander-v0", 1, vectorization_mode=mode, **kwargs)
         obs, _ = vec.reset(seed=0)
         for t in range(1, 1501):
             obs, _, term, trunc, infos = vec.step(np.array([hover(obs[0])]))

@@ -449,9 +449,15 @@ mod tests {
         assert_eq!(key_for(SceneKind::Lander, "KeyQ"), None);
         // A study's block flown alone was told its ↓ "shares control without steering".
         let alone = help_text_with(SceneKind::Lander, None);
-        assert!(!alone.contains('↓') && alone.contains("main engine"), "{alone}");
+        assert!(
+            !alone.contains('↓') && alone.contains("main engine"),
+            "{alone}"
+        );
         let named = help_text_with(SceneKind::Lander, Some("assistant"));
-        assert!(named.contains("↓") && named.contains("the assistant goes on"), "{named}");
+        assert!(
+            named.contains("↓") && named.contains("the assistant goes on"),
+            "{named}"
+        );
     }
 
     #[test]
