@@ -34,8 +34,6 @@ use cards::render_stage;
 pub use persistence::{PrepareError, prepare};
 use persistence::{Store, iso_now};
 
-/// Updates timed on a throwaway learner when the first block starts.
-
 /// What a card's button asks for.
 pub enum Event {
     Consented,
