@@ -91,14 +91,12 @@ step "wasm32 tests (Node): golden trajectory and learner hashes"
 cargo test --profile web --target wasm32-unknown-unknown --test golden --locked
 
 # The native `sa` is the test build above: one native build for the whole script. The two
-# backends run at once, since each mostly waits on the page's real-time frames (one after
-# the other they took 201 s on a fresh 2-core machine); the study test runs alone after
-# them, as its pauses are timed against the page's clock.
-step "browser tests (Playwright, headless Chromium: WebGPU and WebGL2 at once)"
+# backends and the study test run at once, since each mostly waits on the page's real-time
+# frames (the backends one after the other took 201 s on a fresh 2-core machine, and the
+# study test after them another 190 s); the study test's pause checks allow a few frames.
+step "browser tests and the study test (Playwright, headless Chromium: WebGPU, WebGL2 and the study at once)"
 export SA_BIN=target/debug/sa
-run_together "webgpu=node web/tests/browser.mjs webgpu" "webgl2=node web/tests/browser.mjs webgl2"
-
-step "study test (Playwright: three participants, a reload, upload to sa receive, sa analyze)"
-node web/tests/study.mjs
+run_together "webgpu=node web/tests/browser.mjs webgpu" "webgl2=node web/tests/browser.mjs webgl2" \
+  "study=node web/tests/study.mjs"
 
 step "all checks passed"

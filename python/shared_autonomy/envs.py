@@ -3,11 +3,13 @@
 
 import json
 import os
+from collections.abc import Mapping
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import InvalidAction
+from gymnasium.utils import seeding
 
 from . import _core
 
@@ -62,12 +64,27 @@ def with_time_limit(options, time_limit):
         options["max_episode_steps"] = time_limit
 
 
+def core_seed(seed):
+    """A seed as the core takes it (64 bits), after Gymnasium's own check: any
+    non-negative integer Gymnasium accepts is accepted (128-bit ``SeedSequence().entropy``
+    seeds are common), and one past 2**64 plays the episode of its low 64 bits, so it
+    reproduces; a negative or non-integer seed gets Gymnasium's error."""
+    if seed is None:
+        return None
+    if isinstance(seed, np.integer):
+        seed = int(seed)
+    seeding.np_random(seed)
+    return seed & (2**64 - 1)
+
+
 RESET_OPTIONS = ("pilot", "decoder")
 
 
 def reset_options(options, assisted):
     """Gymnasium's ``reset(options=...)``: the assisted environments take ``pilot`` and
     ``decoder`` (from that episode on); Gymnasium's lander has none, nor have ours bare."""
+    if options is not None and not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict, not {type(options).__name__}")
     options = dict(options or {})
     unknown = sorted(set(options) - set(RESET_OPTIONS))
     if unknown or (options and not assisted):
@@ -143,10 +160,11 @@ class SharedAutonomyEnv(gymnasium.Env):
         if isinstance(seed, np.integer):
             seed = int(seed)
         switch = reset_options(options, self._assisted)
+        core = core_seed(seed)
         super().reset(seed=seed)
         if seed is None and not self._seeded:
-            seed = int(self.np_random.integers(2**63))
-        out = self._core.reset(seed, **switch)
+            core = int(self.np_random.integers(2**63))
+        out = self._core.reset(core, **switch)
         self._seeded = True
         return out
 

@@ -10,7 +10,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .envs import _fps, _quiet_headless_vulkan, _scene_name, reset_options, with_time_limit
+from .envs import (_fps, _quiet_headless_vulkan, _scene_name, core_seed, reset_options,
+                   with_time_limit)
 
 
 class SharedAutonomyVectorEnv(VectorEnv):
@@ -56,7 +57,7 @@ class SharedAutonomyVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         switch = reset_options(options, self._assisted)
         if isinstance(seed, (list, tuple, np.ndarray)):
-            seeds = [None if s is None else int(s) for s in seed]
+            seeds = [core_seed(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
             if not self._seeded:
@@ -66,10 +67,11 @@ class SharedAutonomyVectorEnv(VectorEnv):
             out = self._core.reset(None, seeds, **switch)
             self._seeded = True
             return out
+        core = core_seed(seed)
         super().reset(seed=seed)
         if seed is None and not self._seeded:
-            seed = int(self.np_random.integers(2**62))
-        out = self._core.reset(seed, **switch)
+            core = int(self.np_random.integers(2**62))
+        out = self._core.reset(core, **switch)
         self._seeded = True
         return out
 
@@ -91,4 +93,8 @@ class SharedAutonomyVectorEnv(VectorEnv):
         a = np.asarray(actions)
         if a.dtype.kind not in "iu":
             raise InvalidAction(f"actions must be integers, got dtype {a.dtype}")
-        return self._core.step(a.astype(np.int64, copy=False).reshape(-1))
+        # A transposed or wrongly batched policy output was reshaped and drove the wrong
+        # environments: only one action per environment is taken.
+        if a.shape != (self.num_envs,):
+            raise InvalidAction(f"actions of shape {a.shape}: expected ({self.num_envs},)")
+        return self._core.step(a.astype(np.int64, copy=False))

@@ -301,3 +301,42 @@ def test_a_subclass_step_runs():
     _, r0, *_ = plain.step(2)
     _, r1, _, _, info = env.step(2)
     assert info["doubled"] and r1 == 2 * r0
+
+
+def test_a_misshaped_action_batch_is_refused_with_the_shape_it_expected():
+    # (2, 2) and (2, 1) arrays were reshaped to (4,) and (2,), driving the wrong scenes.
+    vec = gym.make_vec("shared_autonomy/LunarLander-v0", 2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    for bad in (np.zeros((2, 2), np.int64), np.zeros((2, 1), np.int64), np.zeros(3, np.int64)):
+        with pytest.raises(InvalidAction, match=r"expected \(2,\)"):
+            vec.step(bad)
+    vec.step(np.zeros(2, np.int64))
+
+
+def test_any_seed_gymnasium_accepts_is_accepted_and_reproduces():
+    # 2**64 raised a bare OverflowError where LunarLander-v3 takes 2**64 and 2**70.
+    reference = gym.make("LunarLander-v3")
+    env = gym.make("shared_autonomy/LunarLander-v0")
+    for seed in (2**64, 2**70, 2**127 + 5):
+        reference.reset(seed=seed)
+        a, _ = env.reset(seed=seed)
+        b, _ = env.reset(seed=seed)
+        assert (a == b).all()
+    # A negative seed in a list got OverflowError; it gets Gymnasium's own error, as its
+    # environments give it.
+    vec = gym.make_vec("shared_autonomy/LunarLander-v0", 2, vectorization_mode="vector_entry_point")
+    with pytest.raises(gym.error.Error, match="Seed must be"):
+        gym.make("LunarLander-v3").reset(seed=-1)
+    with pytest.raises(gym.error.Error, match="Seed must be"):
+        vec.reset(seed=[0, -1])
+    with pytest.raises(gym.error.Error, match="Seed must be"):
+        env.reset(seed=-1)
+    big, _ = vec.reset(seed=[2**70, 3])
+    again, _ = vec.reset(seed=[2**70, 3])
+    assert (big == again).all()
+
+
+def test_reset_options_that_are_not_a_dict_are_named():
+    env = gym.make("shared_autonomy/AssistedLunarLander-v0")
+    with pytest.raises(ValueError, match="must be a dict, not list"):
+        env.reset(options=[("pilot", "noisy")])
