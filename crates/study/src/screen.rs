@@ -257,7 +257,10 @@ fn environment(s: &Session) -> Option<Sign> {
             env.device_pixel_ratio
         ));
     }
-    if !(20.0..=1000.0).contains(&env.refresh_hz) {
+    // The page measures its frame rate, not the display's: a busy laptop draws 8 or 15
+    // frames a second (seen beside other browser tests), so only a rate no page can have
+    // is a sign.
+    if !(env.refresh_hz > 0.0 && env.refresh_hz <= 1000.0) {
         return impossible(format!("a display refreshing at {} Hz", env.refresh_hz));
     }
     if !["WebGPU", "WebGL2", "BrowserWebGpu", "Gl"].contains(&env.backend.as_str()) {
@@ -428,6 +431,10 @@ mod tests {
             e.devices = vec![Device::Gamepad];
         }
         assert!(signs(&[pad], &[])[0].is_empty());
+        // A busy laptop's page drew 8.6 and 15 frames a second and was called impossible.
+        let mut busy = person("C4", 4);
+        busy.environment.as_mut().unwrap().refresh_hz = 8.576;
+        assert!(signs(&[busy], &[])[0].is_empty(), "a slow page is no sign");
         for (change, word) in [
             (
                 (|e: &mut Environment| e.window_width = 0) as fn(&mut Environment),
