@@ -59,5 +59,24 @@ export async function open(browser, url, errors, viewport = { width: 1000, heigh
   return page;
 }
 
+// Throttles the page's main thread `rate` times (Chromium's Emulation.setCPUThrottlingRate;
+// it holds across reloads). The command is sent to the page's workers too, which Chromium
+// 156 accepts without slowing them (web/tests/slow-device.mjs measures it). Returns a
+// function saying how many workers it was sent to.
+export async function throttle(page, rate) {
+  const cdp = await page.context().newCDPSession(page);
+  await cdp.send('Emulation.setCPUThrottlingRate', { rate });
+  let workers = 0;
+  let id = 1;
+  cdp.on('Target.attachedToTarget', ({ sessionId, targetInfo }) => {
+    if (targetInfo.type !== 'worker') return;
+    cdp.send('Target.sendMessageToTarget', { sessionId,
+      message: JSON.stringify({ id: id++, method: 'Emulation.setCPUThrottlingRate', params: { rate } }) }).catch(() => {});
+    workers += 1;
+  });
+  await cdp.send('Target.setAutoAttach', { autoAttach: true, waitForDebuggerOnStart: false, flatten: false });
+  return () => workers;
+}
+
 // WebGL2 on SwiftShader: the flags of the browser tests' WebGL2 run.
 export const WEBGL2_ARGS = ['--enable-unsafe-swiftshader'];

@@ -18,29 +18,11 @@ import { mkdtemp, readFile } from 'node:fs/promises';
 import { execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
+import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open, throttle } from './common.mjs';
 
 const RATE = Number(process.env.SA_THROTTLE ?? 4);
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
 const state = (page) => page.evaluate(() => JSON.parse(window.saState()));
-
-/// Throttles the page's main thread, and any worker it starts, by `RATE`. Returns a
-/// function saying how many workers were throttled.
-async function throttle(page) {
-  const cdp = await page.context().newCDPSession(page);
-  await cdp.send('Emulation.setCPUThrottlingRate', { rate: RATE });
-  let workers = 0;
-  let id = 1;
-  cdp.on('Target.attachedToTarget', async ({ sessionId, targetInfo }) => {
-    if (targetInfo.type !== 'worker') return;
-    const send = (method, params = {}) => cdp.send('Target.sendMessageToTarget',
-      { sessionId, message: JSON.stringify({ id: id++, method, params }) }).catch(() => {});
-    await send('Emulation.setCPUThrottlingRate', { rate: RATE });
-    workers += 1;
-  });
-  await cdp.send('Target.setAutoAttach', { autoAttach: true, waitForDebuggerOnStart: false, flatten: false });
-  return () => workers;
-}
 
 const def = JSON.parse(await readFile(join(DIST, 'studies', 'lander-paper.json'), 'utf8'));
 const server = await serve({ '/studies/lander-paper.json': JSON.stringify({ ...def, url_overrides: ['*'] }) });
@@ -53,7 +35,7 @@ let failed = false;
 try {
   const url = `${base}?study=lander-paper&practice=2&episodes=4&pause_blocks=3&participant=S1`;
   let throttled = () => 0;
-  let page = await open(ctx, url, errors, undefined, async (p) => { throttled = await throttle(p); });
+  let page = await open(ctx, url, errors, undefined, async (p) => { throttled = await throttle(p, RATE); });
   let reloaded = false;
   let breakKept = null;
   const stats = [];

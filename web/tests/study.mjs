@@ -20,7 +20,7 @@ import { mkdtemp, readFile, readdir } from 'node:fs/promises';
 import { spawn, execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open } from './common.mjs';
+import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open, throttle } from './common.mjs';
 
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
 
@@ -75,21 +75,6 @@ async function screenChecks(page, s) {
     check(focused === expected, `the ${key} screen has the focus on #${expected} (${focused})`);
   }
   return null;
-}
-
-/// Throttles the page's main thread `rate` times (Chromium's Emulation.setCPUThrottlingRate;
-/// it holds across reloads). The command is sent to its workers too, which Chromium 156
-/// accepts without slowing them (web/tests/slow-device.mjs measures it).
-async function throttle(page, rate) {
-  const cdp = await page.context().newCDPSession(page);
-  await cdp.send('Emulation.setCPUThrottlingRate', { rate });
-  let id = 1;
-  cdp.on('Target.attachedToTarget', ({ sessionId, targetInfo }) => {
-    if (targetInfo.type !== 'worker') return;
-    cdp.send('Target.sendMessageToTarget', { sessionId,
-      message: JSON.stringify({ id: id++, method: 'Emulation.setCPUThrottlingRate', params: { rate } }) }).catch(() => {});
-  });
-  await cdp.send('Target.setAutoAttach', { autoAttach: true, waitForDebuggerOnStart: false, flatten: false });
 }
 
 /// A receiver's session log (one JSON line per accepted piece, the header first) as one

@@ -315,20 +315,22 @@ pub fn draw_outcome_color(frame: &mut Frame, view: &SceneView, width: u32, heigh
     p.convex(&hull, color);
     // The legs take the hull's colour: green legs beside a red hull read as a landing.
     for leg in &v.legs {
-        let (s, c) = (libm::sinf(leg.angle), libm::cosf(leg.angle));
-        let (hx, hy) = (LEG_HALF[0], LEG_HALF[1]);
-        let corner = |dx: f32, dy: f32| [leg.x + c * dx - s * dy, leg.y + s * dx + c * dy];
-        p.convex(
-            &[
-                corner(-hx, -hy),
-                corner(hx, -hy),
-                corner(hx, hy),
-                corner(-hx, hy),
-            ],
-            color,
-        );
+        p.convex(&leg_corners(leg), color);
     }
     frame.vertices = p.out;
+}
+
+/// A leg's rectangle at its simulated pose.
+fn leg_corners(leg: &sa_sim::lander::Pose2) -> [[f32; 2]; 4] {
+    let (s, c) = (libm::sinf(leg.angle), libm::cosf(leg.angle));
+    let (hx, hy) = (LEG_HALF[0], LEG_HALF[1]);
+    let corner = |dx: f32, dy: f32| [leg.x + c * dx - s * dy, leg.y + s * dx + c * dy];
+    [
+        corner(-hx, -hy),
+        corner(hx, -hy),
+        corner(hx, hy),
+        corner(-hx, hy),
+    ]
 }
 
 /// The terrain's height at `x`, between its surface points.
@@ -413,18 +415,7 @@ fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) ->
     }
     // Legs at their simulated poses.
     for (leg, touch) in v.legs.iter().zip(v.leg_contact) {
-        let (s, c) = (libm::sinf(leg.angle), libm::cosf(leg.angle));
-        let (hx, hy) = (LEG_HALF[0], LEG_HALF[1]);
-        let corner = |dx: f32, dy: f32| [leg.x + c * dx - s * dy, leg.y + s * dx + c * dy];
-        p.convex(
-            &[
-                corner(-hx, -hy),
-                corner(hx, -hy),
-                corner(hx, hy),
-                corner(-hx, hy),
-            ],
-            if touch { LEG_TOUCH } else { LEG },
-        );
+        p.convex(&leg_corners(leg), if touch { LEG_TOUCH } else { LEG });
     }
     // Main flame (cosmetic): a triangle under the hull while the engine fires.
     let (s, c) = (libm::sinf(v.hull.angle), libm::cosf(v.hull.angle));
