@@ -15,6 +15,16 @@
 //! degenerate data (no variance left for the error term) gives `None` rather than an
 //! infinite F.
 
+pub mod glmm;
+pub mod pairs;
+pub mod ranks;
+pub mod within;
+
+pub use glmm::{GlmmError, GlmmFit, Term, fit_logistic_glmm, wald_terms};
+pub use pairs::{PairedT, holm, paired_t};
+pub use ranks::{Friedman, Wilcoxon, WilcoxonMethod, friedman, wilcoxon};
+pub use within::{RmAnovaK, Sphericity, rm_anova_k};
+
 /// Arithmetic mean; NaN for an empty slice.
 pub fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64
