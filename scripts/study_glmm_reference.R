@@ -31,5 +31,8 @@ for (q in c(1, 9)) {
   cat(sprintf("nAGQ %d: se = c(%s)\n", q, paste(sprintf("%.10f", cf[, 2]), collapse = ", ")))
   cat(sprintf("nAGQ %d: sigma = %.10f, logLik = %.10f\n", q,
               attr(VarCorr(m)$participant, "stddev"), as.numeric(logLik(m))))
+  b <- fixef(m)[2:3]
+  v <- as.matrix(vcov(m))[2:3, 2:3]
+  cat(sprintf("nAGQ %d: Wald chi2 (condition) = %.10f\n", q, as.numeric(t(b) %*% solve(v) %*% b)))
 }
 cat("mean y =", mean(d$y), "\n")

@@ -236,13 +236,25 @@ pub fn analyze(args: AnalyzeArgs) -> Result<()> {
         serde_json::to_string_pretty(&analyses)?,
     )?;
     std::fs::write(args.out.join("episodes.csv"), Session::csv(&sessions))?;
+    std::fs::write(
+        args.out.join("model.csv"),
+        sa_study::scripts::model_csv(&analyses),
+    )?;
+    std::fs::write(
+        args.out.join("analysis.R"),
+        sa_study::scripts::analysis_r(&analyses),
+    )?;
+    std::fs::write(
+        args.out.join("analysis.py"),
+        sa_study::scripts::analysis_py(&analyses),
+    )?;
     let table = approvals::approvals(&sessions, &suspects);
     std::fs::write(args.out.join("approvals.csv"), approvals::csv(&table))?;
     for a in &analyses {
         sa_figures::study::draw(a, &args.out)?;
     }
     eprintln!(
-        "{} sessions from {} files; report, analysis.json, episodes.csv, approvals.csv and figures in {}",
+        "{} sessions from {} files; report, analysis.json, episodes.csv, approvals.csv, the model's data and scripts (model.csv, analysis.R, analysis.py) and figures in {}",
         sessions.len(),
         files.len(),
         args.out.display()

@@ -6,7 +6,7 @@
 //! integral over its intercept b ~ N(0, sigma^2); each integral is centred on the
 //! conditional mode of b (Newton's method on a concave function) and scaled by the
 //! conditional standard deviation, then summed over q Gauss-Hermite nodes (q = 1 is the
-//! Laplace approximation). The fixed effects and log sigma are found by damped Newton steps
+//! Laplace approximation). The fixed effects and sigma are found by damped Newton steps
 //! on the log-likelihood with finite-difference derivatives, and the standard errors come
 //! from the inverse of its Hessian at the optimum (what lme4's `vcov` reports, since the
 //! fixed effects' block of the inverse does not depend on how sigma is parametrised). A
@@ -42,6 +42,8 @@ pub struct GlmmFit {
     /// Fixed effects, in the design's column order (log odds).
     pub beta: Vec<f64>,
     pub se: Vec<f64>,
+    /// The fixed effects' covariance (the inverse of the negative Hessian's block).
+    pub cov: Vec<Vec<f64>>,
     /// The random intercepts' standard deviation (0 at a singular fit).
     pub sigma: f64,
     pub log_likelihood: f64,
@@ -91,9 +93,13 @@ pub fn gauss_hermite(q: usize) -> (Vec<f64>, Vec<f64>) {
     (x, w)
 }
 
-struct Problem<'a> {
-    x: &'a [Vec<f64>],
-    y: &'a [bool],
+/// The episodes as binomial cells: episodes of one group with the same design row are one
+/// cell of `trials` with `successes` (the same likelihood as the episodes one by one, far
+/// fewer terms: a participant's block is one cell).
+struct Problem {
+    x: Vec<Vec<f64>>,
+    successes: Vec<f64>,
+    trials: Vec<f64>,
     groups: Vec<Vec<usize>>,
     nodes: (Vec<f64>, Vec<f64>),
 }
@@ -106,31 +112,69 @@ fn log1p_exp(v: f64) -> f64 {
     }
 }
 
-impl Problem<'_> {
+impl Problem {
+    fn new(x: &[Vec<f64>], y: &[bool], group: &[usize], n_agq: usize) -> Problem {
+        let mut cells: std::collections::BTreeMap<(usize, Vec<u64>), usize> = Default::default();
+        let mut p = Problem {
+            x: Vec::new(),
+            successes: Vec::new(),
+            trials: Vec::new(),
+            groups: Vec::new(),
+            nodes: gauss_hermite(n_agq),
+        };
+        let mut group_of: std::collections::BTreeMap<usize, usize> = Default::default();
+        for ((row, &yi), &g) in x.iter().zip(y).zip(group) {
+            let key = (g, row.iter().map(|v| v.to_bits()).collect());
+            let cell = *cells.entry(key).or_insert_with(|| {
+                p.x.push(row.clone());
+                p.successes.push(0.0);
+                p.trials.push(0.0);
+                let gi = *group_of.entry(g).or_insert_with(|| {
+                    p.groups.push(Vec::new());
+                    p.groups.len() - 1
+                });
+                p.groups[gi].push(p.x.len() - 1);
+                p.x.len() - 1
+            });
+            p.trials[cell] += 1.0;
+            p.successes[cell] += f64::from(u8::from(yi));
+        }
+        p
+    }
+
     fn eta(&self, beta: &[f64], i: usize) -> f64 {
         self.x[i].iter().zip(beta).map(|(a, b)| a * b).sum()
     }
 
     /// log p(y | eta + b) summed over a group, with its first two derivatives in b.
-    fn group_terms(&self, eta: &[(f64, bool)], b: f64) -> (f64, f64, f64) {
+    fn group_terms(&self, eta: &[(f64, f64, f64)], b: f64) -> (f64, f64, f64) {
         let (mut l, mut d1, mut d2) = (0.0, 0.0, 0.0);
-        for &(e, y) in eta {
+        for &(e, s, n) in eta {
             let v = e + b;
             let mu = 1.0 / (1.0 + (-v).exp());
-            l += if y { v } else { 0.0 } - log1p_exp(v);
-            d1 += f64::from(u8::from(y)) - mu;
-            d2 -= mu * (1.0 - mu);
+            l += s * v - n * log1p_exp(v);
+            d1 += s - n * mu;
+            d2 -= n * mu * (1.0 - mu);
         }
         (l, d1, d2)
     }
 
-    /// The marginal log-likelihood at fixed effects `beta` and sigma = e^tau.
-    fn log_likelihood(&self, beta: &[f64], tau: f64) -> f64 {
-        let s2 = (2.0 * tau).exp();
+    /// The marginal log-likelihood at fixed effects `beta` and intercepts' standard
+    /// deviation |sigma| (a function of sigma², so smooth through 0, where it is the plain
+    /// logistic regression's: the optimiser can leave a boundary it would stick to on
+    /// log sigma).
+    fn log_likelihood(&self, beta: &[f64], sigma: f64) -> f64 {
+        if sigma.abs() < SIGMA_ZERO {
+            return self.glm_log_likelihood(beta);
+        }
+        let s2 = sigma * sigma;
         let (xs, ws) = &self.nodes;
         let mut total = 0.0;
         for g in &self.groups {
-            let eta: Vec<(f64, bool)> = g.iter().map(|&i| (self.eta(beta, i), self.y[i])).collect();
+            let eta: Vec<(f64, f64, f64)> = g
+                .iter()
+                .map(|&i| (self.eta(beta, i), self.successes[i], self.trials[i]))
+                .collect();
             let obj = |b: f64| {
                 let (l, d1, d2) = self.group_terms(&eta, b);
                 (l - b * b / (2.0 * s2), d1 - b / s2, d2 - 1.0 / s2)
@@ -169,10 +213,10 @@ impl Problem<'_> {
 
     /// The plain logistic regression's log-likelihood (sigma = 0).
     fn glm_log_likelihood(&self, beta: &[f64]) -> f64 {
-        (0..self.y.len())
+        (0..self.x.len())
             .map(|i| {
                 let v = self.eta(beta, i);
-                (if self.y[i] { v } else { 0.0 }) - log1p_exp(v)
+                self.successes[i] * v - self.trials[i] * log1p_exp(v)
             })
             .sum()
     }
@@ -309,8 +353,10 @@ fn maximise(
     Err(GlmmError::NotConverged(max_iter))
 }
 
-/// Below this log sigma the intercepts have vanished (lme4's singular fit).
-const TAU_FLOOR: f64 = -9.0;
+/// Below this sigma the likelihood is the plain logistic regression's.
+const SIGMA_ZERO: f64 = 1e-8;
+/// An optimum with sigma below this is lme4's singular fit (reported as 0).
+const SIGMA_SINGULAR: f64 = 1e-4;
 /// Past this size a log-odds estimate means the data are separated.
 const DIVERGED: f64 = 15.0;
 
@@ -334,12 +380,6 @@ pub fn fit_logistic_glmm(
     if y.iter().all(|&v| v == y[0]) {
         return Err(GlmmError::Constant);
     }
-    let n_groups = group.iter().max().map_or(0, |g| g + 1);
-    let mut groups = vec![Vec::new(); n_groups];
-    for (i, &g) in group.iter().enumerate() {
-        groups[g].push(i);
-    }
-    groups.retain(|g| !g.is_empty());
     // X'X must be invertible, else a term is not identified.
     let xtx: Vec<Vec<f64>> = (0..p)
         .map(|a| {
@@ -351,22 +391,18 @@ pub fn fit_logistic_glmm(
     if inverse(&xtx).is_none() {
         return Err(GlmmError::Singular);
     }
-    let prob = Problem {
-        x,
-        y,
-        groups,
-        nodes: gauss_hermite(n_agq),
-    };
+    let prob = Problem::new(x, y, group, n_agq);
     let rate = y.iter().filter(|&&v| v).count() as f64 / y.len() as f64;
     let mut start = vec![0.0; p + 1];
     start[0] = (rate / (1.0 - rate)).ln();
-    let mixed = |q: &[f64]| prob.log_likelihood(&q[..p], q[p].max(TAU_FLOOR - 1.0));
+    start[p] = 1.0;
+    let mixed = |q: &[f64]| prob.log_likelihood(&q[..p], q[p]);
     let (mut opt, mut hess, mut iterations) = maximise(&mixed, start.clone(), 200)?;
-    let singular = opt[p] < TAU_FLOOR;
+    let singular = opt[p].abs() < SIGMA_SINGULAR;
     if singular {
         let glm = |q: &[f64]| prob.glm_log_likelihood(q);
-        let (b, h, it) = maximise(&glm, start[..p].to_vec(), 200)?;
-        opt = [b, vec![f64::NEG_INFINITY]].concat();
+        let (b, h, it) = maximise(&glm, opt[..p].to_vec(), 200)?;
+        opt = [b, vec![0.0]].concat();
         hess = h;
         iterations += it;
     }
@@ -378,19 +414,17 @@ pub fn fit_logistic_glmm(
         .map(|r| r.iter().map(|v| -v).collect())
         .collect();
     let cov = inverse(&neg).ok_or(GlmmError::Singular)?;
+    let cov: Vec<Vec<f64>> = cov[..p].iter().map(|r| r[..p].to_vec()).collect();
     let se: Vec<f64> = (0..p).map(|i| cov[i][i].sqrt()).collect();
     if se.iter().any(|s| !s.is_finite()) {
         return Err(GlmmError::Separation);
     }
-    let log_likelihood = if singular {
-        prob.glm_log_likelihood(&opt[..p])
-    } else {
-        prob.log_likelihood(&opt[..p], opt[p])
-    };
+    let log_likelihood = prob.log_likelihood(&opt[..p], opt[p]);
     Ok(GlmmFit {
         beta: opt[..p].to_vec(),
         se,
-        sigma: if singular { 0.0 } else { opt[p].exp() },
+        cov,
+        sigma: opt[p].abs(),
         log_likelihood,
         n_agq,
         groups: prob.groups.len(),
@@ -431,4 +465,19 @@ pub fn wald_terms(fit: &GlmmFit, names: &[String]) -> Vec<Term> {
             ci_high: (b + crit * s).exp(),
         })
         .collect()
+}
+
+/// The joint Wald test that the fixed effects `terms` (indices) are all zero: chi-square
+/// with as many degrees of freedom as terms (car's `Anova(type = 2)` for a factor entered
+/// once). `(chi2, df, p)`; `None` if their covariance is singular.
+pub fn wald_joint(fit: &GlmmFit, terms: &[usize]) -> Option<(f64, f64, f64)> {
+    let v: Vec<Vec<f64>> = terms
+        .iter()
+        .map(|&i| terms.iter().map(|&j| fit.cov[i][j]).collect())
+        .collect();
+    let b: Vec<f64> = terms.iter().map(|&i| fit.beta[i]).collect();
+    let z = solve(&v, &b)?;
+    let chi2: f64 = z.iter().zip(&b).map(|(a, b)| a * b).sum();
+    let df = terms.len() as f64;
+    Some((chi2, df, super::within::chi2_sf(chi2, df)))
 }

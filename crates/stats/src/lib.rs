@@ -20,7 +20,7 @@ pub mod pairs;
 pub mod ranks;
 pub mod within;
 
-pub use glmm::{GlmmError, GlmmFit, Term, fit_logistic_glmm, wald_terms};
+pub use glmm::{GlmmError, GlmmFit, Term, fit_logistic_glmm, wald_joint, wald_terms};
 pub use pairs::{PairedT, holm, paired_t};
 pub use ranks::{Friedman, Wilcoxon, WilcoxonMethod, friedman, wilcoxon};
 pub use within::{RmAnovaK, Sphericity, rm_anova_k};

@@ -133,12 +133,14 @@ pub fn wilcoxon(a: &[f64], b: &[f64]) -> Option<Wilcoxon> {
     }
     let abs: Vec<f64> = d.iter().map(|v| v.abs()).collect();
     let (r, groups) = ranks(&abs);
+    // `+ 0.0`: an empty sum is -0.0, which would print as "-0".
     let r_plus: f64 = d
         .iter()
         .zip(&r)
         .filter(|(v, _)| **v > 0.0)
         .map(|(_, r)| r)
-        .sum();
+        .sum::<f64>()
+        + 0.0;
     let total = (n * (n + 1)) as f64 / 2.0;
     let w = r_plus.min(total - r_plus);
     let ties = groups.iter().any(|&g| g > 1);

@@ -319,13 +319,14 @@ fn glmm_data() -> (Vec<Vec<f64>>, Vec<bool>, Vec<usize>) {
 #[test]
 fn the_mixed_logistic_model_matches_lme4() {
     let (x, y, g) = glmm_data();
-    for (q, beta, se, sigma, loglik) in [
+    for (q, beta, se, sigma, loglik, wald) in [
         (
             1,
             [-1.3688521001, 0.7483457866, 1.3822779566, 0.2217729938],
             [0.3662755250, 0.2780176821, 0.2818406814, 0.1363114385],
             0.3834050391,
             -232.5500543136,
+            24.0551489133,
         ),
         (
             9,
@@ -333,6 +334,7 @@ fn the_mixed_logistic_model_matches_lme4() {
             [0.3666165474, 0.2781054209, 0.2818926926, 0.1363184277],
             0.3863552102,
             -232.5291085536,
+            24.0469696033,
         ),
     ] {
         let fit = fit_logistic_glmm(&x, &y, &g, q).unwrap();
@@ -347,6 +349,11 @@ fn the_mixed_logistic_model_matches_lme4() {
             (fit.log_likelihood - loglik).abs() < 1e-4,
             "{}",
             fit.log_likelihood
+        );
+        let (chi2, df, _) = sa_stats::wald_joint(&fit, &[1, 2]).unwrap();
+        assert!(
+            (chi2 - wald).abs() < 1e-3 * wald && df == 2.0,
+            "{chi2} vs lme4 {wald}"
         );
         let names: Vec<String> = ["(Intercept)", "c1", "c2", "position"]
             .map(String::from)

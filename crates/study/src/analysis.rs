@@ -72,7 +72,33 @@ pub struct BinomialRow {
     pub n: u32,
     /// The solo copilot's pooled rate tested against.
     pub p0: f64,
-    pub p_value: f64,
+    /// `None` where the test would say nothing (see `no_test`).
+    pub p_value: Option<f64>,
+    /// Why there is no p-value: a solo rate of 0 or 1 (every other count is "impossible"),
+    /// or too few episodes on either side.
+    pub no_test: Option<String>,
+}
+
+/// Fewer episodes than this, on the copilot's side or the participant's, give no binomial
+/// test: a rate from a handful of episodes is no null hypothesis.
+pub const MIN_BINOMIAL_EPISODES: u32 = 10;
+
+/// Why a binomial test of `k` of `n` against the copilot alone's `p0` (from `solo_n`
+/// episodes) would mean nothing, if it would.
+fn binomial_no_test(n: u32, p0: f64, solo_n: u32) -> Option<String> {
+    if solo_n < MIN_BINOMIAL_EPISODES {
+        Some(format!(
+            "the copilot alone flew {solo_n} episodes, fewer than {MIN_BINOMIAL_EPISODES}: its rate is no null hypothesis"
+        ))
+    } else if n < MIN_BINOMIAL_EPISODES {
+        Some(format!("{n} episodes, fewer than {MIN_BINOMIAL_EPISODES}"))
+    } else if p0 <= 0.0 || p0 >= 1.0 {
+        Some(format!(
+            "the copilot alone's rate is {p0:.0}: under it any other count is impossible, so the test is degenerate"
+        ))
+    } else {
+        None
+    }
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -175,6 +201,10 @@ pub struct SceneAnalysis {
     pub problems: Vec<Problem>,
     /// The paper's Figure 3 beyond the rates (see `study::figure3`).
     pub figure3: super::figure3::Figure3,
+    /// Every compared condition together and in pairs, the mixed model, the order and the
+    /// questionnaires' comparisons (see `study::design`).
+    #[serde(flatten)]
+    pub design: super::design::Design,
 }
 
 pub use super::sessions::{SLOW, dedupe, sessions_section};
@@ -424,13 +454,17 @@ fn analyze_study(
                     k,
                     n: r.episodes,
                     p0,
-                    p_value: binom_test_two_sided(u64::from(k), u64::from(r.episodes), p0),
+                    p_value: binomial_no_test(r.episodes, p0, solo.counts.episodes)
+                        .is_none()
+                        .then(|| binom_test_two_sided(u64::from(k), u64::from(r.episodes), p0)),
+                    no_test: binomial_no_test(r.episodes, p0, solo.counts.episodes),
                 });
             }
         }
     }
     let mut problems = checked.problems;
-    let questionnaire = summarize_answers(group, &mut problems);
+    let (questionnaire, likert) = summarize_answers(group, &mut problems);
+    let design = super::design::analyze(&all[0].study, group, &checked.episodes, &rates, &likert);
     SceneAnalysis {
         scene,
         studies,
@@ -448,13 +482,18 @@ fn analyze_study(
         replayed: checked.replayed,
         problems,
         figure3: super::figure3::figure3(group),
+        design,
     }
 }
 
-/// Likert answers per questionnaire and item; an answer outside 1..=7 is named in
-/// `problems` and not counted.
-fn summarize_answers(group: &[&Session], problems: &mut Vec<Problem>) -> Vec<ItemSummary> {
+/// Likert answers per questionnaire and item, and each block answer with its participant
+/// for the comparisons; an answer outside 1..=7 is named in `problems` and not counted.
+fn summarize_answers(
+    group: &[&Session],
+    problems: &mut Vec<Problem>,
+) -> (Vec<ItemSummary>, Vec<super::design::Likert>) {
     let mut values: BTreeMap<(String, String), Vec<u8>> = BTreeMap::new();
+    let mut likert = Vec::new();
     for s in group {
         let plan = Plan::new(&s.study, s.participant_number);
         let mut answered = std::collections::BTreeSet::new();
@@ -503,11 +542,14 @@ fn summarize_answers(group: &[&Session], problems: &mut Vec<Problem>) -> Vec<Ite
                         .entry((after.clone(), item.id.clone()))
                         .or_default()
                         .push(*v);
+                    if let (Some(_), Some(c)) = (a.after_block, a.condition) {
+                        likert.push((s.session_id.clone(), c, item.id.clone(), *v));
+                    }
                 }
             }
         }
     }
-    values
+    let summaries = values
         .into_iter()
         .map(|((after, item), vs)| {
             let xs: Vec<f64> = vs.iter().map(|&v| f64::from(v)).collect();
@@ -534,7 +576,8 @@ fn summarize_answers(group: &[&Session], problems: &mut Vec<Problem>) -> Vec<Ite
                 counts,
             }
         })
-        .collect()
+        .collect();
+    (summaries, likert)
 }
 
 /// What the analysis may count: every test episode of a session that survived the checks,
@@ -674,7 +717,13 @@ mod tests {
         let s = a.solo_copilot.as_ref().unwrap();
         assert_eq!((s.source, s.counts), (SoloSource::Simulated, solo));
         assert_eq!(a.binomial[0].p0, 0.1);
-        assert!(report(std::slice::from_ref(a)).contains("Solo copilot (simulated)"));
+        // Four episodes a block: no test, and the report says why.
+        assert_eq!(a.binomial[0].p_value, None);
+        let why = a.binomial[0].no_test.as_deref().unwrap();
+        assert!(why.contains("4 episodes, fewer than 10"), "{why}");
+        let text = report(std::slice::from_ref(a));
+        assert!(text.contains("The copilot alone (simulated)"));
+        assert!(text.contains(&format!("no test: {why}")));
     }
 
     /// With a watch block, the solo copilot is the participants' watched one, pooled.

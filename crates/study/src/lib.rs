@@ -12,6 +12,8 @@ pub mod base64;
 pub mod cards;
 pub mod condition;
 pub mod definition;
+pub mod design;
+pub mod design_report;
 pub mod fields;
 pub mod figure3;
 /// Test sessions, for this crate's tests and (feature `fixtures`) the crates above it.
@@ -29,6 +31,7 @@ pub mod progress;
 pub mod record;
 pub mod report;
 pub mod screen;
+pub mod scripts;
 pub mod sessions;
 pub mod startup;
 pub mod tables;

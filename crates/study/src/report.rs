@@ -1,5 +1,8 @@
 //! The analysis as a Markdown report: per scene, the rates per condition and participant, the
-//! repeated-measures ANOVA, the binomial tests, the questionnaires and the replay check.
+//! paper's repeated-measures ANOVA and its power, the binomial tests against the copilot
+//! alone, every compared condition (`design_report`), the questionnaires and the replay
+//! check. One name for each thing: the pilot alone, the copilot alone, and each assisted
+//! condition by its study name.
 
 use super::analysis::SceneAnalysis;
 use sa_stats::Anova;
@@ -28,6 +31,15 @@ fn fmt_anova(a: &Option<Anova>) -> String {
     }
 }
 
+/// "1 participant", "12 participants".
+fn participants(n: usize) -> String {
+    if n == 1 {
+        "1 participant".into()
+    } else {
+        format!("{n} participants")
+    }
+}
+
 /// The report the analysis command prints, as Markdown.
 pub fn report(analyses: &[SceneAnalysis]) -> String {
     use std::fmt::Write;
@@ -35,9 +47,9 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
     for a in analyses {
         let _ = writeln!(
             out,
-            "# {} ({} participants; studies: {})\n",
+            "# {} ({}; studies: {})\n",
             a.scene.name(),
-            a.participants.len(),
+            participants(a.participants.len()),
             a.studies
                 .iter()
                 .map(|s| md(s))
@@ -71,8 +83,8 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
         out.push_str(&conditions_table(a));
         let _ = writeln!(
             out,
-            "\n## Repeated-measures ANOVA, factor: copilot present (pilot vs pilot-copilot, {} participants)\n",
-            a.anova_participants
+            "\n## The paper's test: the pilot alone against pilot-copilot (repeated-measures ANOVA, {})\n",
+            participants(a.anova_participants)
         );
         let _ = writeln!(out, "- success rate: {}", fmt_anova(&a.anova_success));
         let _ = writeln!(out, "- crash rate: {}", fmt_anova(&a.anova_crash));
@@ -83,11 +95,18 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
         );
         let _ = writeln!(
             out,
-            "\n## Power\n\nFor the effect these sessions show, by the noncentral F (noncentrality N x F / {} for N participants; p < {}):\n",
+            "\n## Power of the paper's test\n\nFor the effect these sessions show, by the noncentral F (noncentrality N x F / {} for N participants; p < {}):\n",
             a.anova_participants,
             super::power::ALPHA
         );
-        for p in super::power::noncentral(a) {
+        let power = super::power::noncentral(a);
+        if power.is_empty() {
+            let _ = writeln!(
+                out,
+                "None: the ANOVA above needs two participants who flew both conditions and some variance; `sa rehearse --power` simulates it for any design."
+            );
+        }
+        for p in power {
             let _ = writeln!(
                 out,
                 "- {}: power {:.2} at {} participants; {} for {:.0}% power",
@@ -103,14 +122,14 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
         }
         let _ = writeln!(
             out,
-            "\n## Binomial tests of pilot-copilot against the solo copilot (two-sided, exact)\n"
+            "\n## Binomial tests of pilot-copilot against the copilot alone (two-sided, exact)\n"
         );
         if let Some(solo) = &a.solo_copilot {
             let c = solo.counts;
             let n = f64::from(c.episodes.max(1));
             let _ = writeln!(
                 out,
-                "Solo copilot ({}): success {:.3}, crash {:.3} over {} episodes{}.{}\n",
+                "The copilot alone ({}): success {:.3}, crash {:.3} over {} episodes{}.{}\n",
                 solo.source,
                 f64::from(c.successes) / n,
                 f64::from(c.crashes) / n,
@@ -127,11 +146,11 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
             );
         }
         if a.binomial.is_empty() {
-            let _ = writeln!(out, "No solo copilot to test against.");
+            let _ = writeln!(out, "No copilot alone to test against.");
         } else {
             let _ = writeln!(
                 out,
-                "| participant | measure | k / n | solo copilot rate | p |"
+                "| participant | measure | k / n | the copilot alone's rate | p |"
             );
             let _ = writeln!(out, "|---|---|---|---|---|");
             for b in &a.binomial {
@@ -143,10 +162,15 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
                     b.k,
                     b.n,
                     b.p0,
-                    fmt_p(b.p_value)
+                    match (b.p_value, &b.no_test) {
+                        (Some(p), _) => fmt_p(p),
+                        (None, Some(why)) => format!("no test: {why}"),
+                        (None, None) => "-".into(),
+                    }
                 );
             }
         }
+        out.push_str(&super::design_report::section(a));
         let _ = writeln!(
             out,
             "\n## Questionnaires (7-point, 1 = strongly disagree)\n"
