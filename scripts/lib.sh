@@ -133,10 +133,48 @@ start_tool_installs() {
 }
 # On exit (scripts/test.sh's trap), an install still running is stopped with the script.
 stop_tool_installs() {
-  if [ -n "$TOOLS_PID" ]; then
-    pkill -TERM -P "$TOOLS_PID" 2>/dev/null || true
-    kill -TERM "$TOOLS_PID" 2>/dev/null || true
+  local pid
+  for pid in "$TOOLS_PID" "$STATS_PID"; do
+    if [ -n "$pid" ]; then
+      pkill -TERM -P "$pid" 2>/dev/null || true
+      kill -TERM "$pid" 2>/dev/null || true
+    fi
+  done
+}
+
+# R with lme4 (Debian's r-cran-lme4) and SciPy, statsmodels and pandas in .venv
+# (python/requirements-stats.txt): what tests/study_design.rs refits the analysis's mixed
+# model and recomputes its statistics with. Installed in the background while the native
+# build compiles (mostly downloads and unpacking); `wait_for_stats_tools` joins them before
+# the native tests, which then require them (SA_REQUIRE_STATS_TOOLS=1) rather than skip.
+STATS_PID=""
+STATS_LOG=target/stats-installs.log
+r_lme4_present() { Rscript -e 'suppressMessages(library(lme4))' >/dev/null 2>&1; }
+python_stats_present() { .venv/bin/python -c 'import scipy, statsmodels, pandas' 2>/dev/null; }
+start_stats_installs() {
+  if r_lme4_present && python_stats_present; then return 0; fi
+  mkdir -p target
+  printf '\n==> installing R with lme4 and SciPy/statsmodels in the background (log: %s)\n' "$STATS_LOG"
+  (
+    set -e
+    r_lme4_present || apt_install --no-install-recommends r-cran-lme4
+    python_stats_present || .venv/bin/pip install --quiet -r python/requirements-stats.txt
+  ) >"$STATS_LOG" 2>&1 < /dev/null &
+  STATS_PID=$!
+}
+wait_for_stats_tools() {
+  if [ -n "$STATS_PID" ]; then
+    step "waiting for the background installs of R (lme4) and SciPy/statsmodels"
+    if ! wait "$STATS_PID"; then
+      cat "$STATS_LOG" >&2
+      echo "installing R's lme4 or SciPy/statsmodels failed (log above)" >&2
+      return 1
+    fi
+    STATS_PID=""
   fi
+  r_lme4_present || { echo "Rscript cannot load lme4" >&2; return 1; }
+  python_stats_present || { echo ".venv cannot import scipy, statsmodels and pandas" >&2; return 1; }
+  export SA_REQUIRE_STATS_TOOLS=1
 }
 wait_for_tools() {
   if [ -n "$TOOLS_PID" ]; then

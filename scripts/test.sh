@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs every check CI runs, installing what is missing first (wasm target, wasm-bindgen-cli,
-# Trunk, Node packages, Chromium, lavapipe): fmt, clippy (native and wasm32, warnings denied,
-# run inside the builds: see `lint_in_builds` in scripts/lib.sh), native tests (reference
-# images included), the Python package's tests (pytest), the wasm32 golden-hash tests in
+# Trunk, Node packages, Chromium, lavapipe, R with lme4, SciPy and statsmodels): fmt, clippy
+# (native and wasm32, warnings denied, run inside the builds: see `lint_in_builds` in
+# scripts/lib.sh), native tests (reference images included, the study analysis refit by R
+# and SciPy), the Python package's tests (pytest), the wasm32 golden-hash tests in
 # Node, the experiments at their quick size, the release Trunk build, the browser tests on
 # WebGPU and WebGL2, and the whole-study test. `.ci/run` calls this script; it prints each
 # step's wall time at the end.
@@ -16,6 +17,7 @@ start_tool_installs
 ensure_node_packages
 ensure_apt_packages
 ensure_python_venv
+start_stats_installs
 lint_in_builds
 # Every build below is made once: incremental compilation's caches cost CPU and are not
 # reused by a clean clone.
@@ -37,6 +39,7 @@ python3 scripts/check-files.py
 step "native build with clippy (every target, the Python bindings included)"
 cargo test --workspace --all-targets --locked --no-run
 
+wait_for_stats_tools
 step "native tests (with the experiments at --quick size and the reference images)"
 cargo test --workspace --locked
 

@@ -34,8 +34,9 @@ pub struct RehearseArgs {
     /// `sa analyze DIR` makes the report. Must not hold a rehearsal of this study already.
     #[arg(long, default_value = "rehearsal")]
     out: PathBuf,
-    /// Also print the power at 4, 8, 12 and 24 participants, from a pool of fresh
-    /// participants (seeds after --seed) resampled within each counterbalanced order.
+    /// Also print the power at 4, 8, 12 and 24 participants of the paper's ANOVA, the ANOVA
+    /// over every compared condition and the mixed model, from a pool of fresh participants
+    /// (seeds after --seed) resampled within each counterbalanced order.
     #[arg(long)]
     power: bool,
     /// Participants in the power pool.
@@ -44,6 +45,10 @@ pub struct RehearseArgs {
     /// Resamplings per group size.
     #[arg(long, default_value_t = 2000)]
     power_draws: u32,
+    /// Of those, how many also fit the mixed model (each group's two models take
+    /// milliseconds where its ANOVAs take microseconds).
+    #[arg(long, default_value_t = 200)]
+    power_glmm_draws: u32,
     /// Instead of rehearsing: play a recorded session (a page's JSON export) again from its
     /// recorded keys and say whether every record and the copilot come out bit for bit.
     #[arg(long, conflicts_with_all = ["power"])]
@@ -147,7 +152,13 @@ pub fn rehearse(args: RehearseArgs) -> Result<()> {
             args.power_pool,
             "the power pool",
         )?;
-        let rows = power::resampled(&pool, &[4, 8, 12, 24], args.power_draws, args.seed)?;
+        let rows = power::resampled(
+            &pool,
+            &[4, 8, 12, 24],
+            args.power_draws,
+            args.power_glmm_draws,
+            args.seed,
+        )?;
         print!(
             "{}",
             power::resampled_table(&rows, args.power_pool, args.power_draws)

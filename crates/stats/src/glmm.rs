@@ -308,8 +308,10 @@ fn derivatives(f: &dyn Fn(&[f64]) -> f64, p: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>
 /// An optimum, the Hessian there and the iterations it took.
 type Optimum = (Vec<f64>, Vec<Vec<f64>>, usize);
 
-/// Maximises `f` from `start` by damped Newton steps (gradient steps where the Hessian is
-/// not negative definite). Returns the optimum, its Hessian and the iterations used.
+/// Maximises `f` from `start` by Newton steps damped as Levenberg and Marquardt damp them
+/// (the Hessian shifted by lambda until the step goes uphill), stopping when the Newton
+/// decrement g'(-H)^-1 g is below 1e-10 (the gain a further step could bring). Returns the
+/// optimum, its Hessian and the iterations used.
 fn maximise(
     f: &dyn Fn(&[f64]) -> f64,
     start: Vec<f64>,
@@ -317,40 +319,68 @@ fn maximise(
 ) -> Result<Optimum, GlmmError> {
     let mut p = start;
     let mut value = f(&p);
+    let mut lambda = 0.0f64;
     for it in 1..=max_iter {
         let (g, h) = derivatives(f, &p);
         let neg: Vec<Vec<f64>> = h.iter().map(|r| r.iter().map(|v| -v).collect()).collect();
-        let mut dir = match solve(&neg, &g) {
-            Some(d) if d.iter().zip(&g).map(|(a, b)| a * b).sum::<f64>() > 0.0 => d,
-            _ => g.clone(),
-        };
-        let mut improved = false;
-        for _ in 0..40 {
-            let q: Vec<f64> = p.iter().zip(&dir).map(|(a, d)| a + d).collect();
-            let v = f(&q);
-            if v.is_finite() && v >= value - 1e-12 {
-                let gain = v - value;
-                p = q;
-                value = v;
-                improved = true;
-                let size = dir.iter().fold(0.0f64, |s, d| s.max(d.abs()));
-                if size < 1e-7 || (gain.abs() < 1e-11 && size < 1e-5) {
-                    let (_, h) = derivatives(f, &p);
-                    return Ok((p, h, it));
+        if let Some(d) = solve(&neg, &g) {
+            let decrement: f64 = d.iter().zip(&g).map(|(a, b)| a * b).sum();
+            if (0.0..1e-10).contains(&decrement) {
+                return Ok((p, h, it));
+            }
+        }
+        let scale = neg
+            .iter()
+            .enumerate()
+            .fold(1e-8f64, |s, (i, r)| s.max(r[i].abs()));
+        let mut moved = false;
+        for _ in 0..60 {
+            let shifted: Vec<Vec<f64>> = neg
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let mut r = r.clone();
+                    r[i] += lambda * scale;
+                    r
+                })
+                .collect();
+            let step = solve(&shifted, &g)
+                .filter(|d| d.iter().zip(&g).map(|(a, b)| a * b).sum::<f64>() > 0.0);
+            if let Some(d) = step {
+                let q: Vec<f64> = p.iter().zip(&d).map(|(a, d)| a + d).collect();
+                let v = f(&q);
+                if v.is_finite() && v >= value {
+                    let size = d.iter().fold(0.0f64, |s, x| s.max(x.abs()));
+                    p = q;
+                    value = v;
+                    lambda /= 10.0;
+                    if lambda < 1e-12 {
+                        lambda = 0.0;
+                    }
+                    moved = size > 0.0;
+                    break;
                 }
+            }
+            lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
+            if lambda > 1e12 {
                 break;
             }
-            dir.iter_mut().for_each(|d| *d /= 2.0);
         }
-        if !improved {
+        if !moved {
+            // Nowhere uphill within rounding: this is the optimum.
             let (_, h) = derivatives(f, &p);
             return Ok((p, h, it));
         }
-        if p.iter().any(|v| v.abs() > 40.0) {
+        if p.iter().any(|v| v.abs() > 2.0 * DIVERGED) {
             return Err(GlmmError::Separation);
         }
     }
-    Err(GlmmError::NotConverged(max_iter))
+    // Still climbing after every iteration: towards infinity, or not at all.
+    if p.iter().any(|v| v.abs() > DIVERGED) {
+        Err(GlmmError::Separation)
+    } else {
+        Err(GlmmError::NotConverged(max_iter))
+    }
 }
 
 /// Below this sigma the likelihood is the plain logistic regression's.
@@ -393,15 +423,19 @@ pub fn fit_logistic_glmm(
     }
     let prob = Problem::new(x, y, group, n_agq);
     let rate = y.iter().filter(|&&v| v).count() as f64 / y.len() as f64;
-    let mut start = vec![0.0; p + 1];
+    // The plain logistic regression first (concave, quick), then the mixed model from its
+    // estimates and a moderate sigma: far from the fixed effects' optimum the likelihood
+    // rewards a large sigma, a slow road back.
+    let mut start = vec![0.0; p];
     start[0] = (rate / (1.0 - rate)).ln();
-    start[p] = 1.0;
+    let glm = |q: &[f64]| prob.glm_log_likelihood(q);
+    let (beta0, _, glm_iterations) = maximise(&glm, start, 100)?;
     let mixed = |q: &[f64]| prob.log_likelihood(&q[..p], q[p]);
-    let (mut opt, mut hess, mut iterations) = maximise(&mixed, start.clone(), 200)?;
+    let (mut opt, mut hess, mut iterations) = maximise(&mixed, [beta0, vec![0.5]].concat(), 100)?;
+    iterations += glm_iterations;
     let singular = opt[p].abs() < SIGMA_SINGULAR;
     if singular {
-        let glm = |q: &[f64]| prob.glm_log_likelihood(q);
-        let (b, h, it) = maximise(&glm, opt[..p].to_vec(), 200)?;
+        let (b, h, it) = maximise(&glm, opt[..p].to_vec(), 100)?;
         opt = [b, vec![0.0]].concat();
         hess = h;
         iterations += it;

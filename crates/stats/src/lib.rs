@@ -23,7 +23,7 @@ pub mod within;
 pub use glmm::{GlmmError, GlmmFit, Term, fit_logistic_glmm, wald_joint, wald_terms};
 pub use pairs::{PairedT, holm, paired_t};
 pub use ranks::{Friedman, Wilcoxon, WilcoxonMethod, friedman, wilcoxon};
-pub use within::{RmAnovaK, Sphericity, rm_anova_k};
+pub use within::{RmAnovaK, Sphericity, chi2_sf, np2_interval, rm_anova_k};
 
 /// Arithmetic mean; NaN for an empty slice.
 pub fn mean(xs: &[f64]) -> f64 {

@@ -40,11 +40,18 @@ pub struct RmAnovaK {
     pub p_hf: f64,
     /// `None` with two conditions, where sphericity always holds.
     pub sphericity: Option<Sphericity>,
-    /// Partial eta squared: SS_effect / (SS_effect + SS_error).
+    /// Partial eta squared: SS_effect / (SS_effect + SS_error); its interval is
+    /// [`np2_interval`]'s (apart, since it costs a root search on the noncentral F).
     pub np2: f64,
-    /// Its 95% interval: the noncentralities that put the observed F at the 97.5th and
-    /// 2.5th percentiles, each mapped as the estimate is (lambda / (lambda + df2)).
-    pub np2_ci: [f64; 2],
+}
+
+/// The 95% interval of `a`'s partial eta squared: the noncentralities that put the observed
+/// F at the 97.5th and 2.5th percentiles, each mapped as the estimate is
+/// (lambda / (lambda + df2)).
+pub fn np2_interval(a: &RmAnovaK) -> [f64; 2] {
+    let lambda = |tail| noncentrality_for(a.f, a.df1, a.df2, tail);
+    let np2_of = |l: f64| l / (l + a.df2);
+    [np2_of(lambda(0.025)), np2_of(lambda(0.975))]
 }
 
 /// Helmert contrasts, orthonormal: column j compares condition j + 1 with the mean of the
@@ -118,7 +125,7 @@ pub(crate) fn ln_det_spd(m: &[Vec<f64>]) -> Option<f64> {
 }
 
 /// P(X > x) for the chi-square distribution (statrs's; 0 for an infinite x).
-pub(crate) fn chi2_sf(x: f64, df: f64) -> f64 {
+pub fn chi2_sf(x: f64, df: f64) -> f64 {
     use statrs::distribution::{ChiSquared, ContinuousCDF};
     if x.is_infinite() {
         return 0.0;
@@ -157,7 +164,7 @@ fn noncentrality_for(f: f64, d1: f64, d2: f64, tail: f64) -> f64 {
         hi *= 2.0;
     }
     let mut lo = 0.0;
-    for _ in 0..100 {
+    while hi - lo > 1e-12 * hi {
         let mid = 0.5 * (lo + hi);
         if ncf_sf(f, d1, d2, mid) < tail {
             lo = mid;
@@ -187,8 +194,6 @@ pub fn rm_anova_k(y: &[Vec<f64>]) -> Option<RmAnovaK> {
         let hf = ((n as f64 * d * gg - 2.0) / (d * (n as f64 - 1.0 - d * gg))).min(1.0);
         (gg, hf, Some(mauchly(&m, n, k)))
     };
-    let lambda = |tail| noncentrality_for(a.f, df1, df2, tail);
-    let np2_of = |l: f64| l / (l + df2);
     Some(RmAnovaK {
         f: a.f,
         df1,
@@ -200,6 +205,5 @@ pub fn rm_anova_k(y: &[Vec<f64>]) -> Option<RmAnovaK> {
         p_hf: f_sf(a.f, df1 * epsilon_hf, df2 * epsilon_hf),
         sphericity,
         np2: a.f * df1 / (a.f * df1 + df2),
-        np2_ci: [np2_of(lambda(0.025)), np2_of(lambda(0.975))],
     })
 }

@@ -97,8 +97,8 @@ fn the_k_condition_anova_matches_pingouin() {
             a.epsilon_hf,
             a.p_hf,
             a.np2,
-            a.np2_ci[0],
-            a.np2_ci[1],
+            sa_stats::np2_interval(&a)[0],
+            sa_stats::np2_interval(&a)[1],
         ];
         for (g, w) in got.iter().zip(want) {
             close(*g, w, 1e-8);

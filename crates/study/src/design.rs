@@ -23,8 +23,8 @@ use super::plan::{BlockKind, Plan};
 use super::record::{EpisodeLog, Session};
 use sa_sim::Outcome;
 use sa_stats::{
-    GlmmError, Term, fit_logistic_glmm, friedman, holm, paired_t, rm_anova_k, wald_joint,
-    wald_terms, wilcoxon,
+    GlmmError, Term, fit_logistic_glmm, friedman, holm, np2_interval, paired_t, rm_anova_k,
+    wald_joint, wald_terms, wilcoxon,
 };
 
 /// Quadrature nodes per participant in the mixed model (`nAGQ` in `analysis.R`).
@@ -113,6 +113,10 @@ pub struct GlmmModel {
     pub log_likelihood: Option<f64>,
     /// The joint Wald test of the condition terms: (chi-square, df, p).
     pub condition_wald: Option<(f64, f64, f64)>,
+    /// The likelihood-ratio test of the condition (every compared one, left-out ones
+    /// included) against the model without it (lme4: `anova(without, with)`): (chi-square,
+    /// df, p).
+    pub condition_lrt: Option<(f64, f64, f64)>,
     /// Whether the block's position is in the model (not when the order never varies).
     pub position_term: bool,
     /// The conditions in the model, the first its reference: the compared conditions less
@@ -273,7 +277,9 @@ pub fn analyze(
     if d.no_test.is_none() {
         within_tests(&compared, &complete, &mut d);
         for m in MEASURES {
-            glmm_of(m, &compared, &d.rows.clone(), &mut d);
+            let (model, terms) = fit_measure(m, &compared, &d.rows);
+            d.glmm.extend(terms);
+            d.glmm_models.push(model);
         }
     }
     questionnaire_tests(&compared, answers, &mut d);
@@ -386,6 +392,7 @@ fn within_tests(compared: &[Condition], complete: &[Vec<&ParticipantRates>], d: 
             .collect();
         if let Some(a) = rm_anova_k(&table) {
             let fr = friedman(&table);
+            let np2_ci = np2_interval(&a);
             d.anova_k.push(MeasureAnova {
                 measure: m,
                 participants: table.len(),
@@ -400,8 +407,8 @@ fn within_tests(compared: &[Condition], complete: &[Vec<&ParticipantRates>], d: 
                 mauchly_w: a.sphericity.map(|s| s.w),
                 mauchly_p: a.sphericity.map(|s| s.p),
                 np2: a.np2,
-                np2_ci_low: a.np2_ci[0],
-                np2_ci_high: a.np2_ci[1],
+                np2_ci_low: np2_ci[0],
+                np2_ci_high: np2_ci[1],
                 friedman_q: fr.map(|f| f.q),
                 friedman_p: fr.map(|f| f.p),
                 kendall_w: fr.map(|f| f.w),
@@ -459,8 +466,53 @@ pub fn term_names(compared: &[Condition], position: bool) -> Vec<String> {
     names
 }
 
-fn glmm_of(m: &'static str, compared: &[Condition], rows: &[ModelRow], d: &mut Design) {
-    let outcome = |r: &ModelRow| if m == "success" { r.success } else { r.crash };
+/// The mixed model of outcome `m` over `rows`: `levels` as the condition's (the first the
+/// reference; no condition term when `condition` is false), with the position when asked.
+fn fit_rows(
+    m: &str,
+    rows: &[&ModelRow],
+    levels: &[Condition],
+    position: bool,
+    condition: bool,
+) -> Result<sa_stats::GlmmFit, GlmmError> {
+    let mut ids: BTreeMap<&str, usize> = BTreeMap::new();
+    for r in rows {
+        let n = ids.len();
+        ids.entry(r.participant.as_str()).or_insert(n);
+    }
+    let x: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            let mut x = vec![1.0];
+            if condition {
+                x.extend(
+                    levels[1..]
+                        .iter()
+                        .map(|&c| f64::from(u8::from(r.condition == c))),
+                );
+            }
+            if position {
+                x.push(f64::from(r.position));
+            }
+            x
+        })
+        .collect();
+    let y: Vec<bool> = rows.iter().map(|r| outcome(m, r)).collect();
+    let g: Vec<usize> = rows.iter().map(|r| ids[r.participant.as_str()]).collect();
+    fit_logistic_glmm(&x, &y, &g, GLMM_AGQ)
+}
+
+fn outcome(m: &str, r: &ModelRow) -> bool {
+    if m == "success" { r.success } else { r.crash }
+}
+
+/// One measure's mixed model over `rows` (see the module's contract): the model as a whole
+/// and its terms. `sa rehearse --power` fits the same on resampled groups.
+pub fn fit_measure(
+    m: &'static str,
+    compared: &[Condition],
+    rows: &[ModelRow],
+) -> (GlmmModel, Vec<GlmmTerm>) {
     let mut left_out = Vec::new();
     let levels: Vec<Condition> = compared
         .iter()
@@ -469,7 +521,7 @@ fn glmm_of(m: &'static str, compared: &[Condition], rows: &[ModelRow], d: &mut D
             let n = rows.iter().filter(|r| r.condition == c).count();
             let k = rows
                 .iter()
-                .filter(|r| r.condition == c && outcome(r))
+                .filter(|r| r.condition == c && outcome(m, r))
                 .count();
             let separated = n > 0 && (k == 0 || k == n);
             if separated {
@@ -482,73 +534,72 @@ fn glmm_of(m: &'static str, compared: &[Condition], rows: &[ModelRow], d: &mut D
             n > 0 && !separated
         })
         .collect();
-    let rows: Vec<&ModelRow> = rows
+    let all: Vec<&ModelRow> = rows
         .iter()
+        .filter(|r| compared.contains(&r.condition))
+        .collect();
+    let kept: Vec<&ModelRow> = all
+        .iter()
+        .copied()
         .filter(|r| levels.contains(&r.condition))
         .collect();
-    let compared = &levels[..];
-    let mut ids: BTreeMap<&str, usize> = BTreeMap::new();
-    for r in &rows {
-        let n = ids.len();
-        ids.entry(r.participant.as_str()).or_insert(n);
-    }
-    let design = |position: bool| -> Vec<Vec<f64>> {
-        rows.iter()
-            .map(|r| {
-                let mut x = vec![1.0];
-                x.extend(
-                    compared[1..]
-                        .iter()
-                        .map(|&c| f64::from(u8::from(r.condition == c))),
-                );
-                if position {
-                    x.push(f64::from(r.position));
-                }
-                x
-            })
-            .collect()
-    };
-    let y: Vec<bool> = rows.iter().map(|r| outcome(r)).collect();
-    let g: Vec<usize> = rows.iter().map(|r| ids[r.participant.as_str()]).collect();
     let mut position = true;
-    let mut fit = fit_logistic_glmm(&design(true), &y, &g, GLMM_AGQ);
+    let mut fit = fit_rows(m, &kept, &levels, true, true);
     if fit == Err(GlmmError::Singular) {
         // A fixed order: the position is the condition's, so it leaves the model.
         position = false;
-        fit = fit_logistic_glmm(&design(false), &y, &g, GLMM_AGQ);
+        fit = fit_rows(m, &kept, &levels, false, true);
     }
     let mut model = GlmmModel {
         measure: m,
-        episodes: rows.len(),
-        participants: ids.len(),
+        episodes: kept.len(),
+        participants: kept
+            .iter()
+            .map(|r| r.participant.as_str())
+            .collect::<std::collections::BTreeSet<_>>()
+            .len(),
         sigma: None,
         log_likelihood: None,
         condition_wald: None,
+        condition_lrt: None,
         position_term: position,
         levels: levels.clone(),
         left_out,
         not_fit: None,
     };
+    let mut terms = Vec::new();
     match fit {
         _ if levels.is_empty() => {
             model.not_fit = Some("no condition is left to model".into());
         }
         Ok(fit) => {
-            let names = term_names(compared, position);
-            d.glmm.extend(
+            let names = term_names(&levels, position);
+            terms.extend(
                 wald_terms(&fit, &names)
                     .into_iter()
                     .map(|term| GlmmTerm { measure: m, term }),
             );
             model.sigma = Some(fit.sigma);
             model.log_likelihood = Some(fit.log_likelihood);
-            model.condition_wald = (compared.len() > 1)
-                .then(|| wald_joint(&fit, &(1..compared.len()).collect::<Vec<_>>()))
+            model.condition_wald = (levels.len() > 1)
+                .then(|| wald_joint(&fit, &(1..levels.len()).collect::<Vec<_>>()))
                 .flatten();
+            if compared.len() > 1 {
+                // Against the model without the condition, over every compared condition's
+                // episodes: a left-out condition's episodes add nothing to the full model's
+                // log-likelihood at its supremum (its odds ratio gone to infinity), so the
+                // test holds under separation, where the Wald test cannot.
+                let reduced = fit_rows(m, &all, compared, position, false);
+                model.condition_lrt = reduced.ok().map(|r| {
+                    let chi2 = (2.0 * (fit.log_likelihood - r.log_likelihood)).max(0.0);
+                    let df = (compared.len() - 1) as f64;
+                    (chi2, df, sa_stats::chi2_sf(chi2, df))
+                });
+            }
         }
         Err(e) => model.not_fit = Some(e.to_string()),
     }
-    d.glmm_models.push(model);
+    (model, terms)
 }
 
 fn questionnaire_tests(compared: &[Condition], answers: &[Likert], d: &mut Design) {

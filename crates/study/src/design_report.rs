@@ -150,7 +150,7 @@ fn glmm(d: &Design, out: &mut String) {
             None => {
                 let _ = writeln!(
                     out,
-                    "- {}: {}{} episodes of {} participants; participants' intercepts sd {:.3}; conditions together: {}{}",
+                    "- {}: {}{} episodes of {} participants; participants' intercepts sd {:.3}; the condition: {}{}{}",
                     m.measure,
                     if m.left_out.is_empty() {
                         format!("reference {}; ", m.levels.first().map_or("-", |c| c.name()))
@@ -164,10 +164,15 @@ fn glmm(d: &Design, out: &mut String) {
                     m.episodes,
                     m.participants,
                     m.sigma.unwrap_or(f64::NAN),
-                    m.condition_wald.map_or("-".into(), |(chi2, df, p)| format!(
-                        "Wald χ²({df:.0}) = {chi2:.3}, p = {}",
+                    m.condition_lrt.map_or("-".into(), |(chi2, df, p)| format!(
+                        "likelihood ratio χ²({df:.0}) = {chi2:.3}, p = {}",
                         fmt_p(p)
                     )),
+                    m.condition_wald
+                        .map_or(String::new(), |(chi2, df, p)| format!(
+                            " (Wald χ²({df:.0}) = {chi2:.3}, p = {})",
+                            fmt_p(p)
+                        )),
                     if m.position_term {
                         ""
                     } else {

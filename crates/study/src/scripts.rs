@@ -64,13 +64,20 @@ fn literal(s: &str) -> String {
     out
 }
 
-/// Each model the report fit: (study id, measure, its conditions in order, whether it has
-/// the position term), the strings as literals.
-fn models(analyses: &[SceneAnalysis]) -> Vec<(String, String, String, bool)> {
+/// Each model the report fit: (study id, measure, its conditions in order, every compared
+/// condition, whether it has the position term), the strings as literals.
+fn models(analyses: &[SceneAnalysis]) -> Vec<(String, String, String, String, bool)> {
     analyses
         .iter()
         .flat_map(|a| {
             let study = literal(a.studies.first().map_or("", String::as_str));
+            let compared = a
+                .design
+                .compared
+                .iter()
+                .map(|c| literal(c.name()))
+                .collect::<Vec<_>>()
+                .join(", ");
             a.design
                 .glmm_models
                 .iter()
@@ -84,6 +91,7 @@ fn models(analyses: &[SceneAnalysis]) -> Vec<(String, String, String, bool)> {
                             .map(|c| literal(c.name()))
                             .collect::<Vec<_>>()
                             .join(", "),
+                        compared.clone(),
                         m.position_term,
                     )
                 })
@@ -122,14 +130,30 @@ fit <- function(study, measure, levels, position) {{
     }}
   }}
 }}
+# The condition's likelihood-ratio test over every compared condition (one the report left
+# out for separation included: glmer then nears the supremum, with a warning).
+lrt <- function(study, measure, levels, position) {{
+  s <- d[d$study == study & d$condition %in% levels, ]
+  s$condition <- factor(s$condition, levels = levels)
+  s$participant <- factor(s$participant)
+  rest <- if (position) "position + (1 | participant)" else "(1 | participant)"
+  fit1 <- function(terms) suppressWarnings(glmer(as.formula(paste(measure, "~", terms)), data = s,
+                                                  family = binomial, nAGQ = {GLMM_AGQ}))
+  with <- fit1(paste("condition +", rest))
+  without <- fit1(rest)
+  a <- anova(without, with)
+  cat(sprintf("\n%s, %s: the condition, likelihood ratio chi2(%d) = %.4f, p = %.4g\n", study, measure,
+              a$Df[2], a$Chisq[2], a[["Pr(>Chisq)"]][2]))
+  cat(sprintf("lrt\t%s\t%s\t%.10f\t%d\n", study, measure, a$Chisq[2], a$Df[2]))
+}}
 "#
     );
-    for (study, measure, levels, position) in models(analyses) {
-        let _ = writeln!(
-            out,
-            "fit({study}, {measure}, c({levels}), {})",
-            if position { "TRUE" } else { "FALSE" }
-        );
+    for (study, measure, levels, compared, position) in models(analyses) {
+        let position = if position { "TRUE" } else { "FALSE" };
+        let _ = writeln!(out, "fit({study}, {measure}, c({levels}), {position})");
+        if compared.contains(',') {
+            let _ = writeln!(out, "lrt({study}, {measure}, c({compared}), {position})");
+        }
     }
     out
 }
@@ -176,7 +200,7 @@ def fit(study, measure, levels, position):
 
 "#,
     );
-    for (study, measure, levels, position) in models(analyses) {
+    for (study, measure, levels, _, position) in models(analyses) {
         let _ = writeln!(
             out,
             "fit({study}, {measure}, [{levels}], {})",
