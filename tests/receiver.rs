@@ -1562,7 +1562,7 @@ fn a_full_disk_loses_nothing_and_the_session_completes_once_space_frees() {
     );
     let out = dir.join("analysis");
     let printed = support::analyze(&[disk], &out, &[]);
-    assert!(printed.contains("# lander (1 participants"), "{printed}");
+    assert!(printed.contains("# lander (1 participant;"), "{printed}");
 }
 
 /// `""`-like, blank, control-character and 10,000-character participant ids were stored by

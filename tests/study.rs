@@ -350,7 +350,7 @@ fn a_bot_and_its_copies_are_left_out_named_and_marked_for_review() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains("# lander (1 participants"), "{report}");
+    assert!(report.contains("# lander (1 participant;"), "{report}");
     assert!(
         report.contains("4 sessions show signs of a program; they are left out"),
         "{report}"

@@ -21,6 +21,10 @@ pub struct CheckArgs {
     /// A participant URL's query string to apply, e.g. "episodes=2&alpha=0.5&participant=P3".
     #[arg(long, default_value = "")]
     params: String,
+    /// Print the study as the page will run it (every field, defaults filled in) as JSON,
+    /// instead of the summary.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn check(args: CheckArgs) -> Result<()> {
@@ -38,6 +42,10 @@ pub fn check(args: CheckArgs) -> Result<()> {
         .find(|(k, _)| k == "number")
         .map(|(_, v)| v.parse::<u64>().context("number must be a whole number"))
         .transpose()?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&def)?);
+        return Ok(());
+    }
     println!(
         "study '{}' ({}): {} practice episodes, {} per condition, alpha {}, counterbalance {}",
         def.id,

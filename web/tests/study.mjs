@@ -375,7 +375,7 @@ try {
   check(/success rate: F\(1, 2\)|success rate: not computable/.test(out), 'it prints the repeated-measures ANOVA');
   check(/Replayed 12 test episodes through the simulator: 0 did not reproduce/.test(out),
     'every recorded lander episode replays natively to the same observations');
-  check(/# quadrotor \(1 participants/.test(out) && /Replayed 3 test episodes through the simulator: 0 did not reproduce/.test(out),
+  check(/# quadrotor \(1 participant;/.test(out) && /Replayed 3 test episodes through the simulator: 0 did not reproduce/.test(out),
     'the quadrotor session is analysed on its own and replays too');
   check(/Solo copilot \(simulated\): success [0-9.]+, crash [0-9.]+ over 2 episodes/.test(out),
     'without a watch block the solo copilot comes from simulation on the assisted seeds');

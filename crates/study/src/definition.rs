@@ -39,20 +39,26 @@ fn default_learn_in() -> Vec<Condition> {
 pub struct StudyDef {
     /// Names the study in records and storage keys: letters, digits, '-', '_' or '.'.
     pub id: String,
+    /// Shown to participants at the top of the consent screen and in the page's title.
     #[serde(default)]
     pub title: String,
+    /// `lander` (Lunar Lander) or `quadrotor` (the perching scene).
     #[serde(default = "default_scene")]
     pub scene: SceneKind,
     /// The condition blocks, in the order counterbalancing starts from.
     #[serde(default = "default_conditions")]
     pub conditions: Vec<Condition>,
+    /// How each participant's order of the condition blocks is chosen from their number:
+    /// `latin` (a balanced Latin square), `alternate` (listed and reversed) or `fixed`.
     #[serde(default = "default_counterbalance")]
     pub counterbalance: Counterbalance,
     /// Who flies the practice block.
     #[serde(default = "default_practice_condition")]
     pub practice_condition: Condition,
+    /// Episodes of the practice block before the condition blocks (0: no practice).
     #[serde(default = "default_practice_episodes")]
     pub practice_episodes: u32,
+    /// Episodes in each condition block.
     #[serde(default = "default_episodes_per_condition")]
     pub episodes_per_condition: u32,
     /// Tolerance of the control-sharing rule while a key is held (0 while none is).
@@ -98,8 +104,10 @@ pub struct StudyDef {
     /// from the optimal pilot's network, a file must hold a decoded copilot).
     #[serde(default)]
     pub decoder: DecoderKind,
+    /// Seconds of rest before each block's first episode (a countdown over the game).
     #[serde(default = "default_pause_between_blocks_s")]
     pub pause_between_blocks_s: f32,
+    /// Seconds between a block's episodes; the copilot trains on the last one meanwhile.
     #[serde(default = "default_pause_between_episodes_s")]
     pub pause_between_episodes_s: f32,
     /// Ends an episode as a timeout after this many ticks (the scene's own limit if absent).
@@ -121,8 +129,10 @@ pub struct StudyDef {
     /// Base of every episode seed; each block and episode derives its own from it.
     #[serde(default)]
     pub seed: u64,
+    /// The consent text the participant agrees to before anything is recorded.
     #[serde(default = "default_consent")]
     pub consent: String,
+    /// Shown after consent, before the practice block.
     #[serde(default = "default_instructions")]
     pub instructions: String,
     /// Asked after every block the participant flew with the copilot.
@@ -137,6 +147,8 @@ pub struct StudyDef {
     /// Where the completion screen sends the participant (after the upload is confirmed).
     #[serde(default)]
     pub completion_url: Option<String>,
+    /// Where the session is sent as it is made (see `upload` below); absent, the participant
+    /// downloads it.
     #[serde(default)]
     pub upload: Option<Upload>,
     /// The receiver's `/assign` (`sa receive`): the page asks it for the participant's

@@ -18,11 +18,16 @@ pub enum ItemKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Item {
+    /// Names the answer in records and the report (unique within its questionnaire).
     pub id: String,
+    /// The statement or question shown.
     pub text: String,
+    /// `likert7` (a 7-point agreement scale) or `text` (free text, never required).
     pub kind: ItemKind,
+    /// The label of the scale's 1.
     #[serde(default = "default_low")]
     pub low: String,
+    /// The label of the scale's 7.
     #[serde(default = "default_high")]
     pub high: String,
     /// Whether the participant must answer before going on (free text never is).
