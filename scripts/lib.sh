@@ -98,6 +98,17 @@ quick_install() {
 }
 
 trunk_present() { trunk --version 2>/dev/null | grep -q " ${TRUNK_VERSION}\$"; }
+# mdBook builds the researcher's guide (scripts/build-guide.sh); unoptimised, like Trunk: it
+# renders a few dozen pages.
+MDBOOK_VERSION=0.5.4
+mdbook_present() { mdbook --version 2>/dev/null | grep -q "v${MDBOOK_VERSION}\$"; }
+ensure_mdbook() {
+  export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
+  if ! mdbook_present; then
+    step "installing mdBook ${MDBOOK_VERSION} (about 2 minutes on 2 cores)"
+    QUICK_OPT_LEVEL=0 quick_install --locked mdbook --version "${MDBOOK_VERSION}"
+  fi
+}
 wasm_bindgen_present() { wasm-bindgen --version 2>/dev/null | grep -q " ${WASM_BINDGEN_VERSION}\$"; }
 
 ensure_trunk() {
@@ -120,6 +131,7 @@ start_tool_installs() {
   local need=()
   wasm_bindgen_present || need+=("wasm-bindgen-cli ${WASM_BINDGEN_VERSION}")
   trunk_present || need+=("Trunk ${TRUNK_VERSION}")
+  mdbook_present || need+=("mdBook ${MDBOOK_VERSION}")
   [ "${#need[@]}" -gt 0 ] || return 0
   mkdir -p target
   printf '\n==> compiling %s in the background (log: %s)\n' "$(IFS=,; echo "${need[*]}")" "$TOOLS_LOG"
@@ -127,6 +139,7 @@ start_tool_installs() {
     set -e
     wasm_bindgen_present || quick_install wasm-bindgen-cli --version "${WASM_BINDGEN_VERSION}"
     trunk_present || QUICK_OPT_LEVEL=0 quick_install --locked trunk --version "${TRUNK_VERSION}"
+    mdbook_present || QUICK_OPT_LEVEL=0 quick_install --locked mdbook --version "${MDBOOK_VERSION}"
   ) >"$TOOLS_LOG" 2>&1 < /dev/null &
   TOOLS_PID=$!
   renice -n 15 -p "$TOOLS_PID" >/dev/null 2>&1 || true
@@ -188,6 +201,7 @@ wait_for_tools() {
   fi
   ensure_wasm_bindgen_cli
   ensure_trunk
+  ensure_mdbook
 }
 
 # Clippy inside the builds: every build of this workspace's crates below goes through

@@ -78,7 +78,11 @@ cargo test --profile web --target wasm32-unknown-unknown --test golden --locked 
 
 wait_for_tools
 
-step "release build of the page (trunk build --release: wasm-bindgen, wasm-opt -O1, assets)"
+# The guide is published with the page: Trunk copies target/guide into dist/guide.
+step "the researcher's guide (mdBook: the field reference from the source, the book, its links)"
+SA_BIN=target/debug/sa scripts/build-guide.sh target/guide
+
+step "release build of the page (trunk build --release: wasm-bindgen, wasm-opt -O1, assets, the guide)"
 trunk build --release --locked
 wasm_gz=$(gzip -9c dist/*.wasm | wc -c)
 printf 'wasm bundle: %s bytes, %s bytes gzipped (budget 1500000)\n' "$(stat -c %s dist/*.wasm)" "$wasm_gz"

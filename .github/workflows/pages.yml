@@ -1,4 +1,4 @@
-# Publishes the static site (the game and the study pages) to GitHub Pages on every push to
+# Publishes the static site (the game, the study pages and the researcher's guide) to GitHub Pages on every push to
 # main. The site uses relative URLs, so it works under https://OWNER.github.io/REPO/.
 name: pages
 on:
@@ -27,6 +27,8 @@ jobs:
           ensure_wasm_bindgen_cli
           ensure_node_packages
           ensure_trunk
+          cargo build --locked --bin sa
+          scripts/build-guide.sh target/guide
           trunk build --release --locked
       - uses: actions/upload-pages-artifact@v3
         with:

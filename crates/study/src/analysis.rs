@@ -1,6 +1,7 @@
 //! The analysis of a user study: per-participant rates, the repeated-measures ANOVA with
 //! the copilot's presence as the factor, per-participant binomial tests against the solo
-//! copilot, questionnaire summaries, and the data behind the paper's user-study figures.
+//! copilot, questionnaire summaries, the data behind the paper's user-study figures, and
+//! every condition of the study's own design compared (`study::design`).
 //!
 //! Contract: practice episodes never enter the statistics. A participant counts in the
 //! ANOVA only if they flew both the solo and the assisted condition; the binomial tests use
@@ -23,29 +24,7 @@ use super::verify::{Blocks, verify_episodes};
 use sa_sim::{Outcome, SceneKind, SceneView};
 use sa_stats::{Anova, binom_test_two_sided, mean, rm_anova, std_err};
 
-#[derive(Clone, Debug, Serialize)]
-pub struct ParticipantRates {
-    pub participant: String,
-    pub condition: Condition,
-    pub episodes: u32,
-    pub successes: u32,
-    pub crashes: u32,
-    /// Executed-action changes per step.
-    pub action_change_rate: f64,
-    /// The share of steps where the copilot's action replaced the participant's (IDA's
-    /// autonomy measure; under equation 3, the share it overrode): `None` in a block
-    /// without a copilot.
-    pub intervention_rate: Option<f64>,
-}
-
-impl ParticipantRates {
-    pub fn success(&self) -> f64 {
-        f64::from(self.successes) / f64::from(self.episodes.max(1))
-    }
-    pub fn crash(&self) -> f64 {
-        f64::from(self.crashes) / f64::from(self.episodes.max(1))
-    }
-}
+pub use super::rates::ParticipantRates;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct ConditionSummary {

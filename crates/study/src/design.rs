@@ -17,9 +17,9 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::analysis::ParticipantRates;
 use super::definition::{Condition, StudyDef};
 use super::plan::{BlockKind, Plan};
+use super::rates::ParticipantRates;
 use super::record::{EpisodeLog, Session};
 use sa_sim::Outcome;
 use sa_stats::{
@@ -160,21 +160,6 @@ pub struct ItemTest {
     pub p_holm: Option<f64>,
 }
 
-/// How a condition's counted episodes ran on the participants' machines.
-#[derive(Clone, Debug, Serialize)]
-pub struct Timing {
-    pub condition: Condition,
-    pub episodes: usize,
-    /// The page's measured share of real time (1 = the clock kept up), where recorded.
-    pub realtime_mean: Option<f64>,
-    pub realtime_min: Option<f64>,
-    /// Seconds from an episode's end to the next one's start within a block.
-    pub pause_mean_s: Option<f64>,
-    /// How long episodes waited for the copilot's training after the pause (ms).
-    pub learner_wait_mean_ms: Option<f64>,
-    pub learner_wait_max_ms: Option<f64>,
-}
-
 /// One validated 7-point answer: (participant's session, condition of the block, item, value).
 pub type Likert = (String, Condition, String, u8);
 
@@ -209,7 +194,7 @@ pub struct Design {
     /// Why the questionnaires are not compared, when they are not.
     pub questionnaire_no_test: Option<String>,
     /// The pace the sessions kept, per condition.
-    pub timing: Vec<Timing>,
+    pub timing: Vec<super::pace::Timing>,
     #[serde(skip)]
     pub rows: Vec<ModelRow>,
 }
@@ -247,7 +232,7 @@ pub fn analyze(
     d.rows = model_rows(group, episodes, &compared);
     orders(def, group, &mut d);
     positions(&mut d);
-    d.timing = timing(&compared, episodes);
+    d.timing = super::pace::timing(&compared, episodes);
     let complete: Vec<Vec<&ParticipantRates>> = group
         .iter()
         .filter_map(|s| {
@@ -672,40 +657,4 @@ fn median(xs: &[f64]) -> f64 {
         n if n % 2 == 1 => s[n / 2],
         n => (s[n / 2 - 1] + s[n / 2]) / 2.0,
     }
-}
-
-fn timing(compared: &[Condition], episodes: &[Vec<(&EpisodeLog, Outcome)>]) -> Vec<Timing> {
-    let some = |xs: Vec<f64>| (!xs.is_empty()).then(|| sa_stats::mean(&xs));
-    let top = |xs: &[f64]| xs.iter().copied().reduce(f64::max);
-    compared
-        .iter()
-        .map(|&c| {
-            let mut pauses = Vec::new();
-            let mut eps: Vec<&EpisodeLog> = Vec::new();
-            for session in episodes {
-                let mine: Vec<&EpisodeLog> = session
-                    .iter()
-                    .map(|(e, _)| *e)
-                    .filter(|e| e.condition == c)
-                    .collect();
-                for w in mine.windows(2) {
-                    if w[1].block == w[0].block && w[1].episode == w[0].episode + 1 {
-                        pauses.push((w[1].started_at_ms - w[0].ended_at_ms) / 1000.0);
-                    }
-                }
-                eps.extend(mine);
-            }
-            let realtime: Vec<f64> = eps.iter().filter_map(|e| e.realtime).collect();
-            let waits: Vec<f64> = eps.iter().filter_map(|e| e.learner_wait_ms).collect();
-            Timing {
-                condition: c,
-                episodes: eps.len(),
-                realtime_min: realtime.iter().copied().reduce(f64::min),
-                realtime_mean: some(realtime),
-                pause_mean_s: some(pauses),
-                learner_wait_max_ms: top(&waits),
-                learner_wait_mean_ms: some(waits),
-            }
-        })
-        .collect()
 }

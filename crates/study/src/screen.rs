@@ -6,7 +6,7 @@
 //! (a client cannot choose them). No sign is proof: the analysis leaves suspect sessions
 //! out unless told to count them, and names every one with its reasons. What a person's
 //! session looks like, and why each threshold sits where it does, is said beside it; the
-//! signs a patient bot can avoid are listed in the README's threat model.
+//! signs a patient bot can avoid are listed in the researcher's guide's threat model.
 //!
 //! The signs:
 //! - its pieces came faster than they could be played ([`super::log::paced`], at
@@ -280,7 +280,7 @@ pub fn section(suspects: &[Suspect], counted: bool) -> String {
     let md = super::markdown::md;
     let mut out = String::from("\n## Sessions that look flown by a program\n\n");
     if suspects.is_empty() {
-        out.push_str("No session shows a sign of a program (see the README's threat model for what is checked).\n");
+        out.push_str("No session shows a sign of a program (see the researcher's guide's threat model for what is checked).\n");
         return out;
     }
     let _ = writeln!(
