@@ -37,7 +37,7 @@ fn gym_err(e: GymError) -> PyErr {
         | GymError::InvalidThrottle(..)
         | GymError::ContinuousAction
         | GymError::DiscreteAction => InvalidAction::new_err(e.to_string()),
-        GymError::ResetNeeded => ResetNeeded::new_err(e.to_string()),
+        GymError::ResetNeeded | GymError::NotReset => ResetNeeded::new_err(e.to_string()),
         GymError::Unseeded | GymError::Config(_) => PyValueError::new_err(e.to_string()),
     }
 }

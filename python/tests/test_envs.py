@@ -186,6 +186,14 @@ def test_a_bad_seed_raises_gymnasiums_error():
             env.reset(seed=bad)
 
 
+def test_a_step_before_any_reset_says_so_not_that_the_episode_ended():
+    # It said "the episode has ended" of an episode never begun.
+    for env in [shared_autonomy.SharedAutonomyEnv("lander"),
+                shared_autonomy.SharedAutonomyEnv("lander", pilot="laggy")]:
+        with pytest.raises(ResetNeeded, match="before reset"):
+            env.step(1)
+
+
 def test_stepping_past_the_end_needs_a_reset():
     env = shared_autonomy.SharedAutonomyEnv("lander", max_episode_steps=3)
     env.reset(seed=1)

@@ -377,8 +377,8 @@ try {
     'every recorded lander episode replays natively to the same observations');
   check(/# quadrotor \(1 participant;/.test(out) && /Replayed 3 test episodes through the simulator: 0 did not reproduce/.test(out),
     'the quadrotor session is analysed on its own and replays too');
-  check(/Solo copilot \(simulated\): success [0-9.]+, crash [0-9.]+ over 2 episodes/.test(out),
-    'without a watch block the solo copilot comes from simulation on the assisted seeds');
+  check(/The copilot alone \(simulated\): success [0-9.]+, crash [0-9.]+ over 2 episodes/.test(out),
+    'without a watch block the copilot alone comes from simulation on the assisted seeds');
   console.log('\n== sent as the study goes: the receiver\'s numbers, a second tab, a dropout');
   const sessionsDir = join(uploads, 'lander-paper', 'sessions');
   const merged = async (who) => {

@@ -163,7 +163,8 @@ impl GymEnv for Assisted {
         let a = action_index(action, self.n_actions())?;
         let ep = match &mut self.episode {
             Some(ep) if ep.outcome().is_none() => ep,
-            _ => return Err(GymError::ResetNeeded),
+            Some(_) => return Err(GymError::ResetNeeded),
+            None => return Err(GymError::NotReset),
         };
         let tick = ep.step_decided(self.env.as_mut(), self.asked, a);
         let reward = tick.step.reward.general + tick.step.reward.feedback;

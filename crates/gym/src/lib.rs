@@ -47,6 +47,9 @@ pub enum GymError {
     DiscreteAction,
     #[error("the episode has ended: call reset() before stepping again")]
     ResetNeeded,
+    /// A step before any reset said "the episode has ended" of an episode never begun.
+    #[error("step() before reset(): call reset() first")]
+    NotReset,
     #[error("reset needs a seed the first time")]
     Unseeded,
     #[error("{0}")]
@@ -303,7 +306,8 @@ impl Bare {
     fn running(&mut self) -> Result<(&mut dyn Env, &mut Episode), GymError> {
         match &mut self.episode {
             Some(ep) if ep.outcome().is_none() => Ok((self.env.as_mut(), ep)),
-            _ => Err(GymError::ResetNeeded),
+            Some(_) => Err(GymError::ResetNeeded),
+            None => Err(GymError::NotReset),
         }
     }
 

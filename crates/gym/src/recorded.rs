@@ -220,7 +220,7 @@ mod tests {
             Recorded::new(Bare::new(SceneId::GymLander, &SceneOptions::default()).unwrap());
         fresh.restore(&Snapshot::default()).unwrap();
         assert_eq!(fresh.snapshot(), Some(Snapshot::default()));
-        assert_eq!(fresh.step(0).unwrap_err(), GymError::ResetNeeded);
+        assert_eq!(fresh.step(0).unwrap_err(), GymError::NotReset);
         // Six actions of the paper's lander replayed on Gymnasium's four-action lander.
         let foreign = Snapshot {
             seeds: Seeds::default(),

@@ -282,7 +282,7 @@ pub fn rehearsal_summary(a: &SceneAnalysis) -> String {
     let better = better_assisted(a);
     let _ = writeln!(
         out,
-        "\nAssisted success above solo for {} of {} participants, assisted crash below solo for {}; both for {}.",
+        "\nSuccess with the copilot above the pilot alone's for {} of {} participants, crash below it for {}; both for {}.",
         better.0, better.3, better.1, better.2
     );
     for (name, t) in [("success", &a.anova_success), ("crash", &a.anova_crash)] {

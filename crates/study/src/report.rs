@@ -91,7 +91,7 @@ pub fn report(analyses: &[SceneAnalysis]) -> String {
         let (better_s, better_c, better_both, paired) = super::power::better_assisted(a);
         let _ = writeln!(
             out,
-            "- assisted success above solo for {better_s} of {paired} participants, assisted crash below solo for {better_c}, both for {better_both}"
+            "- success with the copilot above the pilot alone's for {better_s} of {paired} participants, crash below it for {better_c}, both for {better_both}"
         );
         let _ = writeln!(
             out,
