@@ -67,6 +67,34 @@ fn run(args: &[&str]) -> String {
     String::from_utf8_lossy(&r.stdout).into_owned()
 }
 
+/// `sa rehearse` of `file` with `participants` into DIR/reh (and `extra` flags), then `sa
+/// analyze` into DIR/out: what each printed, and the analysis folder.
+fn rehearse_and_analyze(
+    dir: &Path,
+    file: &Path,
+    participants: &str,
+    extra: &[&str],
+) -> (String, String, PathBuf) {
+    let (reh, out) = (dir.join("reh"), dir.join("out"));
+    let mut args = vec![
+        "rehearse",
+        file.to_str().unwrap(),
+        "--participants",
+        participants,
+        "--out",
+        reh.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    let rehearsed = run(&args);
+    let report = run(&[
+        "analyze",
+        reh.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    (rehearsed, report, out)
+}
+
 /// The lines `analysis.R` / `analysis.py` print per term: (measure, term) -> (estimate, se).
 fn terms(out: &str) -> Vec<(String, String, f64, f64)> {
     out.lines()
@@ -88,23 +116,7 @@ fn terms(out: &str) -> Vec<(String, String, f64, f64)> {
 fn every_condition_of_a_three_condition_study_is_compared_and_the_scripts_refit_it() {
     let dir = temp("design");
     let file = study_file(&dir, &["pilot", "pilot-copilot", "pilot-intervention"], 10);
-    let (reh, out) = (dir.join("reh"), dir.join("out"));
-    run(&[
-        "rehearse",
-        file.to_str().unwrap(),
-        "--participants",
-        "6",
-        "--seed",
-        "4242",
-        "--out",
-        reh.to_str().unwrap(),
-    ]);
-    let report = run(&[
-        "analyze",
-        reh.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (_, report, out) = rehearse_and_analyze(&dir, &file, "6", &["--seed", "4242"]);
     assert!(report.contains("## Every condition compared (pilot (the pilot alone); pilot-copilot (equation3 at alpha 0.6); pilot-intervention (intervention))"), "{report}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
@@ -226,21 +238,7 @@ fn every_condition_of_a_three_condition_study_is_compared_and_the_scripts_refit_
 fn a_study_of_one_condition_gets_its_rates_and_says_why_there_is_no_test() {
     let dir = temp("design-one");
     let file = study_file(&dir, &["pilot"], 2);
-    let (reh, out) = (dir.join("reh"), dir.join("out"));
-    run(&[
-        "rehearse",
-        file.to_str().unwrap(),
-        "--participants",
-        "2",
-        "--out",
-        reh.to_str().unwrap(),
-    ]);
-    let report = run(&[
-        "analyze",
-        reh.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (_, report, out) = rehearse_and_analyze(&dir, &file, "2", &[]);
     assert!(
         report.contains(
             "No test: the study has one condition the participants fly (pilot (the pilot alone))"
@@ -258,21 +256,7 @@ fn a_study_of_one_condition_gets_its_rates_and_says_why_there_is_no_test() {
 fn an_episodes_csv_edited_by_hand_is_not_read_as_a_session() {
     let dir = temp("design-csv");
     let file = study_file(&dir, &["pilot", "pilot-copilot"], 2);
-    let (reh, out) = (dir.join("reh"), dir.join("out"));
-    run(&[
-        "rehearse",
-        file.to_str().unwrap(),
-        "--participants",
-        "2",
-        "--out",
-        reh.to_str().unwrap(),
-    ]);
-    run(&[
-        "analyze",
-        reh.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (_, _, out) = rehearse_and_analyze(&dir, &file, "2", &[]);
     let csv = out.join("episodes.csv");
     let edited = std::fs::read_to_string(&csv)
         .unwrap()
@@ -306,22 +290,20 @@ fn an_episodes_csv_edited_by_hand_is_not_read_as_a_session() {
 fn rehearsal_power_covers_every_condition_and_the_mixed_model() {
     let dir = temp("design-power");
     let file = study_file(&dir, &["pilot", "pilot-copilot", "pilot-intervention"], 4);
-    let reh = dir.join("reh");
-    let text = run(&[
-        "rehearse",
-        file.to_str().unwrap(),
-        "--participants",
+    let (text, _, _) = rehearse_and_analyze(
+        &dir,
+        &file,
         "2",
-        "--power",
-        "--power-pool",
-        "6",
-        "--power-draws",
-        "40",
-        "--power-glmm-draws",
-        "8",
-        "--out",
-        reh.to_str().unwrap(),
-    ]);
+        &[
+            "--power",
+            "--power-pool",
+            "6",
+            "--power-draws",
+            "40",
+            "--power-glmm-draws",
+            "8",
+        ],
+    );
     assert!(
         text.contains("40 groups per size (8 for the mixed model)"),
         "{text}"
