@@ -304,6 +304,7 @@ fn rehearsal_power_covers_every_condition_and_the_mixed_model() {
             "8",
         ],
     );
+    assert!(text.contains("RM-ANOVA over the 3 conditions"), "{text}");
     assert!(
         text.contains("40 groups per size (8 for the mixed model)"),
         "{text}"

@@ -290,7 +290,7 @@ pub fn rehearsal_summary(a: &SceneAnalysis) -> String {
             Some(t) => {
                 let _ = writeln!(
                     out,
-                    "RM-ANOVA on {name}: F({}, {}) = {:.2}, p = {:.2e}",
+                    "RM-ANOVA on {name} (the pilot alone against pilot-copilot): F({}, {}) = {:.2}, p = {:.2e}",
                     t.df_effect, t.df_error, t.f, t.p
                 );
             }
@@ -300,6 +300,31 @@ pub fn rehearsal_summary(a: &SceneAnalysis) -> String {
                     "RM-ANOVA on {name}: not defined (no variance left, or fewer than 2 participants)"
                 );
             }
+        }
+    }
+    // The design's own comparison, where it has more than the paper's two conditions.
+    if a.design.compared.len() > 2 {
+        for m in &a.design.anova_k {
+            let _ = writeln!(
+                out,
+                "RM-ANOVA over the {} conditions on {}: F({}, {}) = {:.2}, p = {:.2e}, Greenhouse-Geisser p = {:.2e}",
+                a.design.compared.len(),
+                m.measure,
+                m.df1,
+                m.df2,
+                m.f,
+                m.p,
+                m.p_gg
+            );
+        }
+        if let Some(why) = &a.design.no_test {
+            let _ = writeln!(out, "The conditions are not compared: {why}.");
+        } else if a.design.anova_k.is_empty() {
+            let _ = writeln!(
+                out,
+                "RM-ANOVA over the {} conditions: not defined (no variance left for the error term)",
+                a.design.compared.len()
+            );
         }
     }
     for p in noncentral(a) {
