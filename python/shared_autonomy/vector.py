@@ -24,7 +24,12 @@ class SharedAutonomyVectorEnv(VectorEnv):
     threads share the environments (results are identical for any count). It pickles and
     deep-copies as the single environment does. With ``render_mode="rgb_array"``,
     ``render()`` draws every scene. ``continuous=True`` takes ``(num_envs, 2)`` throttles;
-    ``reset(options={"pilot": ..., "decoder": ...})`` switches every assisted scene's."""
+    ``reset(options={"pilot": ..., "decoder": ...})`` switches every assisted scene's.
+
+    ``infos`` has the single environment's keys, each an array over the environments with its
+    ``_key`` mask: ``goal`` (``(num_envs, goal_dim)``), ``seed``, ``steps``, ``outcome``
+    (``_outcome`` marks the environments whose episode ended; ``None`` elsewhere), the
+    reward's parts, ``pilot_action`` where there is a pilot, and ``reset``."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 

@@ -57,7 +57,11 @@ fn masked<'py>(
 /// pilot). Under same-step autoreset an ended environment's infos are its new episode's (its
 /// `pilot_action`), and the ended step's are in `final_info`, beside `final_obs`, as
 /// Gymnasium's `SyncVectorEnv` has them.
-fn batch_info<'py>(py: Python<'py>, b: &sa_gym::vector::Batch) -> PyResult<Bound<'py, PyDict>> {
+fn batch_info<'py>(
+    py: Python<'py>,
+    b: &sa_gym::vector::Batch,
+    assisted: bool,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = b.reward.len();
     let same_step = !b.final_obs.is_empty();
@@ -65,7 +69,15 @@ fn batch_info<'py>(py: Python<'py>, b: &sa_gym::vector::Batch) -> PyResult<Bound
         .map(|i| same_step && (b.terminated[i] || b.truncated[i]))
         .collect();
     let stepped: Vec<bool> = ended.iter().map(|e| !e).collect();
-    step_info(&d, b, &stepped, &b.pilot_action)?;
+    let now = Episodes {
+        goal: &b.goal,
+        seed: &b.seed,
+        steps: &b.steps,
+        pilot_action: assisted.then_some(&b.pilot_action[..]),
+    };
+    // The episode's own keys are every environment's (the new episode's after a same-step
+    // autoreset), as each single environment's info has them.
+    step_info(&d, b, &stepped, &vec![true; n], &now)?;
     masked(
         &d,
         "reset",
@@ -74,7 +86,13 @@ fn batch_info<'py>(py: Python<'py>, b: &sa_gym::vector::Batch) -> PyResult<Bound
     )?;
     if same_step {
         let last = PyDict::new(py);
-        step_info(&last, b, &ended, &b.final_pilot_action)?;
+        let then = Episodes {
+            goal: &b.final_goal,
+            seed: &b.final_seed,
+            steps: &b.final_steps,
+            pilot_action: assisted.then_some(&b.final_pilot_action[..]),
+        };
+        step_info(&last, b, &ended, &ended, &then)?;
         masked(&d, "final_info", last, ended.clone())?;
         let rows = PyArray1::from_slice(py, &b.final_obs).reshape([n, b.final_obs.len() / n])?;
         masked(&d, "final_obs", rows, ended)?;
@@ -82,12 +100,36 @@ fn batch_info<'py>(py: Python<'py>, b: &sa_gym::vector::Batch) -> PyResult<Bound
     Ok(d)
 }
 
+/// What an info says of each environment's episode: its goal (`num_envs * goal_dim`), seed
+/// and ticks, and the assisted pilot's action (`None`: a bare scene, which has no such key,
+/// as its single environment has none).
+struct Episodes<'a> {
+    goal: &'a [f32],
+    seed: &'a [u64],
+    steps: &'a [u32],
+    pilot_action: Option<&'a [i64]>,
+}
+
+/// `goal`, `seed` and `steps` for the environments in `rows`, as the single environment's
+/// info has them (a `(num_envs, goal_dim)` float32 array, uint64 seeds, int64 ticks).
+fn episode_info(d: &Bound<'_, PyDict>, rows: &[bool], e: &Episodes<'_>) -> PyResult<()> {
+    let py = d.py();
+    let n = rows.len();
+    let goal_dim = e.goal.len() / n.max(1);
+    let goals = PyArray1::from_slice(py, e.goal).reshape([n, goal_dim])?;
+    masked(d, "goal", goals, rows.to_vec())?;
+    masked(d, "seed", PyArray1::from_slice(py, e.seed), rows.to_vec())?;
+    let steps: Vec<i64> = e.steps.iter().map(|&s| i64::from(s)).collect();
+    masked(d, "steps", PyArray1::from_vec(py, steps), rows.to_vec())
+}
+
 /// The keys of a step's own infos, for the environments in `rows`.
 fn step_info(
     d: &Bound<'_, PyDict>,
     b: &sa_gym::vector::Batch,
     rows: &[bool],
-    pilot_action: &[i64],
+    episode_rows: &[bool],
+    e: &Episodes<'_>,
 ) -> PyResult<()> {
     let py = d.py();
     let outcome: Vec<Py<PyAny>> = b
@@ -118,13 +160,17 @@ fn step_info(
             .collect();
         masked(d, name, PyArray1::from_vec(py, col), rows.to_vec())?;
     }
-    let asked = pilot_action.iter().map(|&a| a >= 0).collect();
-    masked(
-        d,
-        "pilot_action",
-        PyArray1::from_slice(py, pilot_action),
-        asked,
-    )
+    episode_info(d, episode_rows, e)?;
+    if let Some(pilot_action) = e.pilot_action {
+        let asked = pilot_action.iter().map(|&a| a >= 0).collect();
+        masked(
+            d,
+            "pilot_action",
+            PyArray1::from_slice(py, pilot_action),
+            asked,
+        )?;
+    }
+    Ok(())
 }
 
 #[pymethods]
@@ -283,8 +329,29 @@ impl VectorEnv {
         }
         let obs = PyArray1::from_vec(py, obs).reshape([n, d])?;
         let info = PyDict::new(py);
-        let asked = pilot.iter().map(|&a| a >= 0).collect();
-        masked(&info, "pilot_action", PyArray1::from_vec(py, pilot), asked)?;
+        let (goal, seed) = inner.episode_infos();
+        let steps = vec![0; n];
+        let every = vec![true; n];
+        let assisted = self.args.pilot.is_some();
+        let e = Episodes {
+            goal: &goal,
+            seed: &seed,
+            steps: &steps,
+            pilot_action: assisted.then_some(&pilot[..]),
+        };
+        episode_info(&info, &every, &e)?;
+        // No episode has an outcome yet (the key is there, as after the single reset).
+        let none: Vec<Py<PyAny>> = (0..n).map(|_| py.None()).collect();
+        masked(
+            &info,
+            "outcome",
+            PyArray1::from_vec(py, none),
+            vec![false; n],
+        )?;
+        if assisted {
+            let asked = pilot.iter().map(|&a| a >= 0).collect();
+            masked(&info, "pilot_action", PyArray1::from_vec(py, pilot), asked)?;
+        }
         Ok((obs, info))
     }
 
@@ -305,7 +372,7 @@ impl VectorEnv {
         let actions = actions.as_slice()?.to_vec();
         let v = &mut *inner;
         let b = py.detach(|| v.step(&actions)).map_err(gym_err)?;
-        batch_out(py, b, v.obs_dim())
+        batch_out(py, b, v.obs_dim(), self.args.pilot.is_some())
     }
 
     /// `step` of continuous landers: an `(n, 2)` float32 array of `[main, lateral]`.
@@ -328,7 +395,7 @@ impl VectorEnv {
         let b = py
             .detach(|| v.step_throttles(&throttles))
             .map_err(gym_err)?;
-        batch_out(py, b, v.obs_dim())
+        batch_out(py, b, v.obs_dim(), self.args.pilot.is_some())
     }
 }
 
@@ -341,8 +408,13 @@ type BatchOut<'py> = (
     Bound<'py, PyDict>,
 );
 
-fn batch_out(py: Python<'_>, b: sa_gym::vector::Batch, obs_dim: usize) -> PyResult<BatchOut<'_>> {
-    let info = batch_info(py, &b)?;
+fn batch_out(
+    py: Python<'_>,
+    b: sa_gym::vector::Batch,
+    obs_dim: usize,
+    assisted: bool,
+) -> PyResult<BatchOut<'_>> {
+    let info = batch_info(py, &b, assisted)?;
     let n = b.reward.len();
     Ok((
         PyArray1::from_vec(py, b.obs).reshape([n, obs_dim])?,

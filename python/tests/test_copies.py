@@ -177,7 +177,8 @@ def test_same_step_autoreset_matches_gymnasiums_sync_vector_env(env_id):
                 assert mine.get(f"_{key}", absent)[k] == gyms.get(f"_{key}", absent)[k], key
                 if gyms.get(f"_{key}", absent)[k]:
                     assert mine[key][k] == gyms[key][k], key
-            assert i1["_pilot_action"][k] == i2.get("_pilot_action", absent)[k]
+            # A bare scene has no pilot_action key at all, as in Gymnasium's.
+            assert i1.get("_pilot_action", absent)[k] == i2.get("_pilot_action", absent)[k]
             if "pilot_action" in i2:
                 assert i1["pilot_action"][k] == i2["pilot_action"][k]
             ended += 1

@@ -63,12 +63,28 @@ pub struct Batch {
     /// (`-1` where none ended or there is no pilot); `pilot_action` is then the new
     /// episode's. Empty under next-step autoreset.
     pub final_pilot_action: Vec<i64>,
+    /// The episode's hidden goal (`num_envs * goal_dim`), seed and ticks since its reset, as
+    /// the single environment's info has them (after an autoreset, the new episode's).
+    pub goal: Vec<f32>,
+    pub seed: Vec<u64>,
+    pub steps: Vec<u32>,
+    /// Same-step autoreset: the ended episode's goal, seed and steps (empty under next-step).
+    pub final_goal: Vec<f32>,
+    pub final_seed: Vec<u64>,
+    pub final_steps: Vec<u32>,
 }
 
 impl Batch {
-    fn sized(n: usize, obs_dim: usize, mode: Autoreset) -> Batch {
+    fn sized(n: usize, obs_dim: usize, goal_dim: usize, mode: Autoreset) -> Batch {
         let same = mode == Autoreset::SameStep;
+        let ended = |k: usize| if same { k } else { 0 };
         Batch {
+            goal: vec![0.0; n * goal_dim],
+            seed: vec![0; n],
+            steps: vec![0; n],
+            final_goal: vec![0.0; ended(n * goal_dim)],
+            final_seed: vec![0; ended(n)],
+            final_steps: vec![0; ended(n)],
             final_obs: if same {
                 vec![0.0; n * obs_dim]
             } else {
@@ -118,6 +134,7 @@ impl Chunk {
                 self.out.parts[i] = [0.0; 3];
                 self.out.outcome[i] = None;
                 self.out.reset[i] = true;
+                self.out.steps[i] = 0;
                 pilot = gym.pilot_action();
                 obs
             } else {
@@ -134,8 +151,13 @@ impl Chunk {
                 if ended && self.mode == Autoreset::SameStep {
                     self.out.final_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&s.obs);
                     self.out.final_pilot_action[i] = s.pilot_action.map_or(-1, |a| a as i64);
+                    let g = gym.goal();
+                    self.out.final_goal[i * g.len()..(i + 1) * g.len()].copy_from_slice(&g);
+                    self.out.final_seed[i] = gym.episode_seed();
+                    self.out.final_steps[i] = s.steps;
                     let obs = gym.reset(None)?;
                     self.out.reset[i] = true;
+                    self.out.steps[i] = 0;
                     pilot = gym.pilot_action();
                     obs
                 } else {
@@ -145,12 +167,16 @@ impl Chunk {
                     }
                     self.done[i] = ended;
                     self.out.reset[i] = false;
+                    self.out.steps[i] = s.steps;
                     pilot = s.pilot_action;
                     s.obs
                 }
             };
             self.out.pilot_action[i] = pilot.map_or(-1, |a| a as i64);
             self.out.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
+            let g = gym.goal();
+            self.out.goal[i * g.len()..(i + 1) * g.len()].copy_from_slice(&g);
+            self.out.seed[i] = gym.episode_seed();
         }
         Ok(())
     }
@@ -252,10 +278,17 @@ impl VectorEnv {
                 "a vector environment needs at least one".into(),
             ));
         };
-        let (obs_dim, n_actions, continuous) =
-            (first.obs_dim(), first.n_actions(), first.continuous());
+        let (obs_dim, n_actions, continuous, goal_dim) = (
+            first.obs_dim(),
+            first.n_actions(),
+            first.continuous(),
+            first.goal().len(),
+        );
         if envs.iter().any(|e| {
-            e.obs_dim() != obs_dim || e.n_actions() != n_actions || e.continuous() != continuous
+            e.obs_dim() != obs_dim
+                || e.n_actions() != n_actions
+                || e.continuous() != continuous
+                || e.goal().len() != goal_dim
         }) {
             return Err(GymError::Config(
                 "the environments of a vector environment must have the same spaces".into(),
@@ -276,7 +309,7 @@ impl VectorEnv {
                 envs,
                 done: vec![false; n],
                 actions: vec![Action::Index(0); n],
-                out: Batch::sized(n, obs_dim, mode),
+                out: Batch::sized(n, obs_dim, goal_dim, mode),
                 mode,
             })));
         }
@@ -387,6 +420,16 @@ impl VectorEnv {
     }
 
     /// Resets every environment: `(obs, pilot_action)` columns.
+    /// Every environment's (goal, episode seed) now, in order: a reset's infos.
+    pub fn episode_infos(&self) -> (Vec<f32>, Vec<u64>) {
+        let (mut goals, mut seeds) = (Vec::new(), Vec::new());
+        self.for_each(|_, e| {
+            goals.extend(e.goal());
+            seeds.push(e.episode_seed());
+        });
+        (goals, seeds)
+    }
+
     pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<f32>, Vec<i64>), GymError> {
         let seeds: Vec<_> = (0..self.num_envs as u64)
             .map(|i| seed.map(|s| s.wrapping_add(i)))
@@ -513,6 +556,12 @@ impl VectorEnv {
             out.final_obs.extend_from_slice(&b.final_obs);
             out.final_pilot_action
                 .extend_from_slice(&b.final_pilot_action);
+            out.goal.extend_from_slice(&b.goal);
+            out.seed.extend_from_slice(&b.seed);
+            out.steps.extend_from_slice(&b.steps);
+            out.final_goal.extend_from_slice(&b.final_goal);
+            out.final_seed.extend_from_slice(&b.final_seed);
+            out.final_steps.extend_from_slice(&b.final_steps);
         }
         Ok(out)
     }
