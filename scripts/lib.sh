@@ -175,14 +175,19 @@ start_stats_installs() {
   ) >"$STATS_LOG" 2>&1 < /dev/null &
   STATS_PID=$!
 }
+# Waits for background job PID (a step named WHAT); on failure shows LOG and says so.
+join_background() {
+  local pid=$1 log=$2 what=$3
+  step "waiting for the background installs of $what"
+  if ! wait "$pid"; then
+    cat "$log" >&2
+    echo "installing $what failed (log above)" >&2
+    return 1
+  fi
+}
 wait_for_stats_tools() {
   if [ -n "$STATS_PID" ]; then
-    step "waiting for the background installs of R (lme4) and SciPy/statsmodels"
-    if ! wait "$STATS_PID"; then
-      cat "$STATS_LOG" >&2
-      echo "installing R's lme4 or SciPy/statsmodels failed (log above)" >&2
-      return 1
-    fi
+    join_background "$STATS_PID" "$STATS_LOG" "R (lme4) and SciPy/statsmodels"
     STATS_PID=""
   fi
   r_lme4_present || { echo "Rscript cannot load lme4" >&2; return 1; }
@@ -191,12 +196,7 @@ wait_for_stats_tools() {
 }
 wait_for_tools() {
   if [ -n "$TOOLS_PID" ]; then
-    step "waiting for the background tool installs"
-    if ! wait "$TOOLS_PID"; then
-      cat "$TOOLS_LOG" >&2
-      echo "installing the page's build tools failed (log above)" >&2
-      return 1
-    fi
+    join_background "$TOOLS_PID" "$TOOLS_LOG" "the page's build tools and mdBook"
     TOOLS_PID=""
   fi
   ensure_wasm_bindgen_cli

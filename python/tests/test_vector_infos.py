@@ -43,10 +43,10 @@ def test_vector_infos_have_the_sync_vector_envs_keys(env_id, kwargs, mode):
             for k in ("goal", "seed", "steps"):
                 mask = si["final_info"][f"_{k}"]
                 np.testing.assert_array_equal(oi["final_info"][f"_{k}"], mask)
-                np.testing.assert_array_equal(oi["final_info"][k][mask] if k != "goal"
-                                              else oi["final_info"][k][mask],
-                                              np.array([list(g) for g in si["final_info"][k][mask]])
-                                              if k == "goal" else si["final_info"][k][mask])
+                theirs = si["final_info"][k][mask]
+                if k == "goal":
+                    theirs = np.array([list(g) for g in theirs])
+                np.testing.assert_array_equal(oi["final_info"][k][mask], theirs)
         if not kwargs:
             assert "pilot_action" not in oi, "a bare scene has no pilot"
     ours.close()

@@ -25,6 +25,17 @@ pub use pairs::{PairedT, holm, paired_t};
 pub use ranks::{Friedman, Wilcoxon, WilcoxonMethod, friedman, wilcoxon};
 pub use within::{RmAnovaK, Sphericity, chi2_sf, np2_interval, rm_anova_k};
 
+/// The median (the mean of the middle two for an even count); NaN for an empty slice.
+pub fn median(xs: &[f64]) -> f64 {
+    let mut s = xs.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => (s[n / 2 - 1] + s[n / 2]) / 2.0,
+    }
+}
+
 /// Arithmetic mean; NaN for an empty slice.
 pub fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64

@@ -532,13 +532,7 @@ fn summarize_answers(
         .into_iter()
         .map(|((after, item), vs)| {
             let xs: Vec<f64> = vs.iter().map(|&v| f64::from(v)).collect();
-            let mut sorted = xs.clone();
-            sorted.sort_by(f64::total_cmp);
-            let median = if sorted.len() % 2 == 1 {
-                sorted[sorted.len() / 2]
-            } else {
-                (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
-            };
+            let median = sa_stats::median(&xs);
             let mut counts = [0u32; 7];
             for &v in &vs {
                 if (1..=7).contains(&v) {

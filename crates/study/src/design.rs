@@ -630,7 +630,7 @@ fn questionnaire_tests(compared: &[Condition], answers: &[Likert], d: &mut Desig
                     a,
                     b,
                     participants: pairs.len(),
-                    median_diff: median(&diffs),
+                    median_diff: sa_stats::median(&diffs),
                     w: w.map(|w| w.w),
                     p: w.map(|w| w.p),
                     p_holm: None,
@@ -646,15 +646,5 @@ fn questionnaire_tests(compared: &[Condition], answers: &[Likert], d: &mut Desig
     );
     for (t, p) in d.questionnaire_tests.iter_mut().zip(adjusted) {
         t.p_holm = t.p.map(|_| p);
-    }
-}
-
-fn median(xs: &[f64]) -> f64 {
-    let mut s = xs.to_vec();
-    s.sort_by(f64::total_cmp);
-    match s.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => s[n / 2],
-        n => (s[n / 2 - 1] + s[n / 2]) / 2.0,
     }
 }

@@ -10,14 +10,7 @@ use std::fmt::Write;
 use super::analysis::SceneAnalysis;
 use super::definition::Condition;
 use super::design::{Design, GLMM_AGQ};
-
-fn fmt_p(p: f64) -> String {
-    if p < 0.001 {
-        format!("{p:.2e}")
-    } else {
-        format!("{p:.3}")
-    }
-}
+use super::markdown::fmt_p;
 
 fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or("-".into(), f)

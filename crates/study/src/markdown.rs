@@ -22,3 +22,12 @@ pub fn md(s: &str) -> String {
     }
     out
 }
+
+/// A p-value as the report prints it: three decimals, or two significant digits below 0.001.
+pub fn fmt_p(p: f64) -> String {
+    if p < 0.001 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.3}")
+    }
+}

@@ -7,16 +7,9 @@
 use super::analysis::SceneAnalysis;
 use sa_stats::Anova;
 
+use super::markdown::fmt_p;
 pub use super::markdown::md;
 pub use super::tables::conditions_table;
-
-fn fmt_p(p: f64) -> String {
-    if p < 0.001 {
-        format!("{p:.2e}")
-    } else {
-        format!("{p:.3}")
-    }
-}
 
 fn fmt_anova(a: &Option<Anova>) -> String {
     match a {

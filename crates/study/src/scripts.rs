@@ -114,20 +114,18 @@ fit <- function(study, measure, levels, position) {{
   s <- d[d$study == study & d$condition %in% levels, ]
   s$condition <- factor(s$condition, levels = levels)
   s$participant <- factor(s$participant)
-  {{
-    terms <- if (length(levels) < 2) "position" else if (position) "condition + position" else "condition"
-    f <- as.formula(paste(measure, "~", terms, "+ (1 | participant)"))
-    m <- tryCatch(glmer(f, data = s, family = binomial, nAGQ = {GLMM_AGQ}),
-                  error = function(e) {{ message(study, " ", measure, ": ", conditionMessage(e)); NULL }})
-    if (is.null(m)) return(invisible(NULL))
-    cf <- summary(m)$coefficients
-    cat(sprintf("\n%s, %s: sd of the participants' intercepts %.4f\n", study, measure,
-                attr(VarCorr(m)$participant, "stddev")))
-    print(cbind(cf, odds_ratio = exp(cf[, 1]), ci_low = exp(cf[, 1] - qnorm(0.975) * cf[, 2]),
-                ci_high = exp(cf[, 1] + qnorm(0.975) * cf[, 2])))
-    for (i in seq_len(nrow(cf))) {{
-      cat(sprintf("term\t%s\t%s\t%s\t%.10f\t%.10f\n", study, measure, rownames(cf)[i], cf[i, 1], cf[i, 2]))
-    }}
+  terms <- if (length(levels) < 2) "position" else if (position) "condition + position" else "condition"
+  f <- as.formula(paste(measure, "~", terms, "+ (1 | participant)"))
+  m <- tryCatch(glmer(f, data = s, family = binomial, nAGQ = {GLMM_AGQ}),
+                error = function(e) {{ message(study, " ", measure, ": ", conditionMessage(e)); NULL }})
+  if (is.null(m)) return(invisible(NULL))
+  cf <- summary(m)$coefficients
+  cat(sprintf("\n%s, %s: sd of the participants' intercepts %.4f\n", study, measure,
+              attr(VarCorr(m)$participant, "stddev")))
+  print(cbind(cf, odds_ratio = exp(cf[, 1]), ci_low = exp(cf[, 1] - qnorm(0.975) * cf[, 2]),
+              ci_high = exp(cf[, 1] + qnorm(0.975) * cf[, 2])))
+  for (i in seq_len(nrow(cf))) {{
+    cat(sprintf("term\t%s\t%s\t%s\t%.10f\t%.10f\n", study, measure, rownames(cf)[i], cf[i, 1], cf[i, 2]))
   }}
 }}
 # The condition's likelihood-ratio test over every compared condition (one the report left
