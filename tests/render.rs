@@ -102,6 +102,22 @@ fn lander_in_flight_with_flames_matches_its_reference() {
     check("lander-flight", w, h, &px);
 }
 
+/// Climbing above the view: the terrain keeps its scale, the lander is cut under the time
+/// bar and a marker at the top says where it is.
+#[test]
+fn lander_above_the_view_is_marked_at_its_top() {
+    let mut env = Lander::new(LanderConfig::default());
+    env.reset(0);
+    let mut ex = Exhaust::new(0);
+    for _ in 0..90 {
+        env.step(4);
+        ex.update(&env.view(), 0.02);
+    }
+    let (w, h) = (600, 400);
+    let px = gpu(w, h).draw(&draw(&env.view(), Some(&ex), w, h)).unwrap();
+    check("lander-above-view", w, h, &px);
+}
+
 #[test]
 fn crashed_lander_in_a_wide_canvas_is_letterboxed_red() {
     let mut env = Lander::new(LanderConfig::default());

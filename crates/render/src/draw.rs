@@ -33,16 +33,18 @@ pub const BANNER_SHARE: f32 = 0.12;
 /// spins), metres.
 const HULL_REACH: f32 = 1.4;
 
-/// The height of the lander's view: the world and its strip of sky, taller while the hull
-/// flies above them (so the lander is always drawn, never hidden behind the banner), and the
-/// banner's share on top.
-pub fn lander_view_h(v: &LanderView) -> f32 {
-    (v.hull.y + HULL_REACH).max(LANDER_VIEW_H) / (1.0 - BANNER_SHARE)
-}
+/// The height of the lander's view: the world and its strip of sky, and the banner's share
+/// on top. Fixed, so the terrain keeps its scale however high the lander flies (the view once
+/// grew with the hull and the terrain shrank from 906 to 676 px wide as it climbed).
+pub const LANDER_VIEW_TOTAL_H: f32 = LANDER_VIEW_H / (1.0 - BANNER_SHARE);
 
 /// Where the lander's time bar runs: at the top of that strip, above the hull through its
 /// spawn and first rise, and above all of Gymnasium's viewport.
 const LANDER_TIME_BAR: [f32; 2] = [H + 1.9, H + 2.1];
+
+/// What of the lander is drawn ends here, just under the time bar: a lander flying higher is
+/// cut there and [`off_screen_marker`] shows where it is, so the bar never crosses it.
+const LANDER_CEILING: f32 = LANDER_TIME_BAR[0] - 0.1;
 
 pub const SKY: Rgba = [0.02, 0.02, 0.06, 1.0];
 const TERRAIN: Rgba = [0.93, 0.93, 0.93, 1.0];
@@ -116,11 +118,45 @@ impl Mapper {
 struct Painter {
     m: Mapper,
     out: Vec<f32>,
+    /// Nothing is drawn above this height (world units): the lander's [`LANDER_CEILING`].
+    ceiling: f32,
 }
 
 impl Painter {
+    fn new(m: Mapper, out: Vec<f32>) -> Self {
+        Painter {
+            m,
+            out,
+            ceiling: f32::INFINITY,
+        }
+    }
+
     fn tri(&mut self, a: [f32; 2], b: [f32; 2], c: [f32; 2], col: Rgba) {
-        for p in [a, b, c] {
+        if a[1] <= self.ceiling && b[1] <= self.ceiling && c[1] <= self.ceiling {
+            return self.emit([a, b, c], col);
+        }
+        // Cut at the ceiling (one edge of Sutherland-Hodgman): at most a quadrilateral
+        // remains, drawn as two triangles.
+        let mut kept: Vec<[f32; 2]> = Vec::with_capacity(4);
+        let pts = [a, b, c];
+        for k in 0..3 {
+            let (p, q) = (pts[k], pts[(k + 1) % 3]);
+            let (p_in, q_in) = (p[1] <= self.ceiling, q[1] <= self.ceiling);
+            if p_in {
+                kept.push(p);
+            }
+            if p_in != q_in {
+                let t = (self.ceiling - p[1]) / (q[1] - p[1]);
+                kept.push([p[0] + t * (q[0] - p[0]), self.ceiling]);
+            }
+        }
+        for i in 1..kept.len().saturating_sub(1) {
+            self.emit([kept[0], kept[i], kept[i + 1]], col);
+        }
+    }
+
+    fn emit(&mut self, pts: [[f32; 2]; 3], col: Rgba) {
+        for p in pts {
             let q = self.m.map(p);
             self.out
                 .extend_from_slice(&[q[0], q[1], 0.0, col[0], col[1], col[2], col[3]]);
@@ -264,10 +300,10 @@ pub fn draw_belief(
     height: u32,
 ) {
     let SceneView::Lander(v) = view else { return };
-    let mut p = Painter {
-        m: Mapper::new(W, lander_view_h(v), width, height),
-        out: std::mem::take(&mut frame.vertices),
-    };
+    let mut p = Painter::new(
+        Mapper::new(W, LANDER_VIEW_TOTAL_H, width, height),
+        std::mem::take(&mut frame.vertices),
+    );
     for &(goal, prob) in belief {
         let x = (goal + 1.0) * W / 2.0;
         let y = terrain_height(&v.terrain, x);
@@ -300,10 +336,11 @@ pub fn draw_outcome_color(frame: &mut Frame, view: &SceneView, width: u32, heigh
         Outcome::Success => SUCCESS_GREEN,
         _ => FAILURE_RED,
     };
-    let mut p = Painter {
-        m: Mapper::new(W, lander_view_h(v), width, height),
-        out: std::mem::take(&mut frame.vertices),
-    };
+    let mut p = Painter::new(
+        Mapper::new(W, LANDER_VIEW_TOTAL_H, width, height),
+        std::mem::take(&mut frame.vertices),
+    );
+    p.ceiling = LANDER_CEILING;
     let (s, c) = (libm::sinf(v.hull.angle), libm::cosf(v.hull.angle));
     let hull: Vec<[f32; 2]> = HULL_POLY
         .iter()
@@ -378,13 +415,12 @@ fn time_bar(
 }
 
 fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) -> Frame {
-    let view_h = lander_view_h(v);
-    let mut p = Painter {
-        m: Mapper::new(W, view_h, width, height),
-        out: Vec::new(),
-    };
+    let mut p = Painter::new(
+        Mapper::new(W, LANDER_VIEW_TOTAL_H, width, height),
+        Vec::new(),
+    );
     // The sky fills the letterbox; this quad marks the world's own box.
-    p.rect(0.0, 0.0, W, view_h, outcome_tint(v.outcome));
+    p.rect(0.0, 0.0, W, LANDER_VIEW_TOTAL_H, outcome_tint(v.outcome));
     // Terrain: a strip from each surface segment down to the bottom.
     for seg in v.terrain.windows(2) {
         let (a, b) = (seg[0], seg[1]);
@@ -405,6 +441,8 @@ fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) ->
             FLAG,
         );
     }
+    // The lander and its flames, cut under the time bar.
+    p.ceiling = LANDER_CEILING;
     if let Some(ex) = exhaust {
         for q in &ex.particles {
             let a = q.life.clamp(0.0, 1.0);
@@ -449,6 +487,8 @@ fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) ->
     for k in 0..hull.len() {
         p.line(hull[k], hull[(k + 1) % hull.len()], 1.5 / SCALE, HULL_EDGE);
     }
+    p.ceiling = f32::INFINITY;
+    off_screen_marker(&mut p, v);
     time_bar(&mut p, v.steps, v.max_steps, W, LANDER_TIME_BAR, v.outcome);
     Frame {
         vertices: p.out,
@@ -456,13 +496,29 @@ fn lander(v: &LanderView, exhaust: Option<&Exhaust>, width: u32, height: u32) ->
     }
 }
 
+/// Once the hull's centre is above [`LANDER_CEILING`], a chevron under the ceiling at the
+/// hull's x says where the lander is, smaller the higher it flies (down to half size at
+/// 10 m above), in the hull's colour.
+fn off_screen_marker(p: &mut Painter, v: &LanderView) {
+    let above = v.hull.y - LANDER_CEILING;
+    if above <= 0.0 {
+        return;
+    }
+    let size = 0.6 * (1.0 - 0.05 * above.min(10.0));
+    let x = v.hull.x.clamp(size, W - size);
+    let tip = LANDER_CEILING - 0.05;
+    let base = tip - 1.2 * size;
+    p.convex(&[[x, tip], [x - size, base], [x, base + 0.4 * size]], HULL);
+    p.convex(&[[x, tip], [x, base + 0.4 * size], [x + size, base]], HULL);
+}
+
 fn quadrotor(v: &QuadrotorView, width: u32, height: u32) -> Frame {
     // Seen from above: the room is [-B, B]^2, shifted so its corner is the origin.
     let side = 2.0 * BOUND_XY;
-    let mut p = Painter {
-        m: Mapper::new(side, side / (1.0 - BANNER_SHARE), width, height),
-        out: Vec::new(),
-    };
+    let mut p = Painter::new(
+        Mapper::new(side, side / (1.0 - BANNER_SHARE), width, height),
+        Vec::new(),
+    );
     let w = |x: f32, y: f32| [x + BOUND_XY, y + BOUND_XY];
     p.rect(0.0, 0.0, side, side, [0.16, 0.16, 0.18, 1.0]);
     let floor = match v.outcome {
@@ -597,7 +653,7 @@ mod tests {
                     unreachable!()
                 };
                 let f = draw(&view, None, width, height);
-                let top = banner_bottom(W, lander_view_h(v), width, height);
+                let top = banner_bottom(W, LANDER_VIEW_TOTAL_H, width, height);
                 let sky = outcome_tint(v.outcome);
                 for vtx in f.vertices.chunks_exact(VERTEX_FLOATS) {
                     assert!(vtx[0].abs() <= 1.0 + 1e-5 && vtx[1].abs() <= 1.0 + 1e-5);
@@ -625,6 +681,63 @@ mod tests {
         }
     }
 
+    /// The view once grew with the climbing hull, so the terrain shrank (906 to 676 px wide)
+    /// and the time bar ended up across the lander: the scale is fixed, the lander is cut
+    /// under the bar, and a marker at the top says where it is.
+    #[test]
+    fn regression_the_terrain_keeps_its_scale_and_the_time_bar_its_place_as_the_lander_climbs() {
+        let (width, height) = (1000, 560);
+        let m = Mapper::new(W, LANDER_VIEW_TOTAL_H, width, height);
+        let ceiling = m.map([0.0, LANDER_CEILING])[1];
+        let lander_colours = [HULL, HULL_EDGE, LEG, LEG_TOUCH, FLAME];
+        let mut env = Lander::new(LanderConfig::default());
+        env.reset(0);
+        let mut terrain_first = None;
+        let mut marked = 0;
+        for tick in 0..400 {
+            let done = env
+                .step(if tick % 7 == 0 { 5 } else { 4 })
+                .outcome
+                .is_some();
+            let view = env.view();
+            let SceneView::Lander(v) = &view else {
+                unreachable!()
+            };
+            let f = draw(&view, None, width, height);
+            // The terrain's first triangle (after the world's box) is where it always was.
+            let first: Vec<f32> = f.vertices[6 * VERTEX_FLOATS..7 * VERTEX_FLOATS].to_vec();
+            assert_eq!(first[3..7], TERRAIN);
+            assert_eq!(
+                *terrain_first.get_or_insert(first.clone()),
+                first,
+                "tick {tick}"
+            );
+            for vtx in f.vertices.chunks_exact(VERTEX_FLOATS) {
+                if lander_colours.iter().any(|c| vtx[3..7] == *c) {
+                    assert!(
+                        vtx[1] <= ceiling + 1e-5,
+                        "tick {tick}: lander above the bar"
+                    );
+                }
+            }
+            if v.hull.y > LANDER_CEILING {
+                let x = m.map([v.hull.x.clamp(0.6, W - 0.6), 0.0])[0];
+                let marker = f.vertices.chunks_exact(VERTEX_FLOATS).any(|vtx| {
+                    vtx[3..7] == HULL && (vtx[0] - x).abs() < 0.05 && vtx[1] > ceiling - 0.01
+                });
+                assert!(marker, "tick {tick}: no marker at the hull's x");
+                marked += 1;
+            }
+            if done {
+                break;
+            }
+        }
+        assert!(
+            marked > 20,
+            "the test flies above the view ({marked} ticks)"
+        );
+    }
+
     /// A flag at the view's right edge was cut off: its cloth now flies inward.
     #[test]
     fn a_flag_at_the_edge_is_drawn_whole() {
@@ -636,7 +749,7 @@ mod tests {
         let y = v.pad_y;
         v.pad_x = [W - 4.0, W - 0.05];
         let f = lander(&v, None, 800, 500);
-        let m = Mapper::new(W, lander_view_h(&v), 800, 500);
+        let m = Mapper::new(W, LANDER_VIEW_TOTAL_H, 800, 500);
         let right = m.map([W, 0.0])[0];
         let flag = f
             .vertices
@@ -680,7 +793,7 @@ mod tests {
         let SceneView::Lander(v) = &view else {
             unreachable!()
         };
-        assert!((max_y - lander_view_h(v) / W).abs() < 1e-4, "{max_y}");
+        assert!((max_y - LANDER_VIEW_TOTAL_H / W).abs() < 1e-4, "{max_y}");
         let max_x = world.iter().map(|p| p[0].abs()).fold(0.0, f32::max);
         assert!((max_x - 1.0).abs() < 1e-4);
     }
