@@ -112,8 +112,9 @@ async function runBackend(backend, base, figures) {
         });
         check(px.top >= bannerBelow, `the banner (down to row ${bannerBelow.toFixed(0)}) covers none of the lander (topmost row ${px.top})`);
         if (viewport.width === 900) {
-          // Main engine held for 4 s: the lander climbs far above the world's top, and the
-          // view grows to keep it drawn below the banner.
+          // Main engine held for 4 s: the lander climbs far above the world's top; the view
+          // keeps its scale and a marker under the time bar shows where it is, below the
+          // banner.
           await p.locator('#game').focus();
           await p.keyboard.down('ArrowUp');
           await p.waitForTimeout(4000);
@@ -162,6 +163,27 @@ async function runBackend(backend, base, figures) {
     check(thrustChange > freeChange + 0.1,
       `the up arrow changes the motion (vy over 40 ticks ${freeChange.toFixed(3)} -> ${thrustChange.toFixed(3)})`);
 
+    // 2a. The default mode (you with the copilot) waits for the pilot's first key, so the
+    // copilot does not fly off alone while a visitor reads.
+    {
+      const p = await open(browser, `${base}?seed=1`, errors);
+      await p.waitForTimeout(1500);
+      const still = await state(p);
+      const cue = await p.evaluate(() => {
+        const e = document.querySelector('#countdown');
+        return e.classList.contains('hidden') ? '' : e.textContent;
+      });
+      check(still.mode === 'human-copilot' && still.steps === 0 && /Press a key/.test(cue),
+        `the default mode waits for a key (${still.steps} steps after 1.5 s; "${cue}")`);
+      await p.locator('#game').focus();
+      await p.keyboard.down('ArrowUp');
+      await waitFor(p, () => JSON.parse(window.saState()).steps > 10, 'the flight to start', 20000);
+      await p.keyboard.up('ArrowUp');
+      const hidden = await p.evaluate(() => document.querySelector('#countdown').classList.contains('hidden'));
+      check(hidden, 'a key starts the flight and the prompt goes');
+      await p.close();
+    }
+
     // 2b. A gamepad (a mocked navigator.getGamepads, standard mapping) through the same
     // controls table: d-pad up (button 12) fires the main engine.
     const padCtx = await browser.newContext();
@@ -209,6 +231,8 @@ async function runBackend(backend, base, figures) {
       'training to finish', 90000, before);
     s = await state(page);
     check(s.updates > before, `the copilot trained after the episode (${s.updates - before} updates)`);
+    check(s.trains_in_worker && s.learner_ms.length > 0,
+      `free play trains in the worker, off the page's thread (answers in ${s.learner_ms.map((m) => m.toFixed(0)).join(', ')} ms)`);
     const stats = JSON.parse(await page.evaluate(() => window.saFrameStats()));
     figures[backend.name] = stats;
     console.log(`  frames ${stats.frames}: work p50 ${stats.work_p50_ms.toFixed(2)} ms, p99 ${stats.work_p99_ms.toFixed(2)} ms, max ${stats.work_max_ms.toFixed(2)} ms; ` +

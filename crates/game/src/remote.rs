@@ -63,16 +63,30 @@ impl Game {
         self.job_out
     }
 
-    /// The learner's answer to the job out: the copilot takes it, and the episode's
-    /// training is done.
-    pub fn finish_training(&mut self, state: ActingState) -> Result<(), RemoteError> {
+    /// The learner's answer to the job out (and its updates' mean loss): the copilot takes
+    /// it, and the episode's training is done.
+    pub fn finish_training(
+        &mut self,
+        state: ActingState,
+        loss: Option<f32>,
+    ) -> Result<(), RemoteError> {
         if !self.job_out {
             return Err(RemoteError::NoJob);
         }
         self.copilot.take_acting_state(state)?;
         self.job_out = false;
         self.pending_updates = 0;
+        if loss.is_some() {
+            self.last_loss = loss;
+        }
         Ok(())
+    }
+
+    /// Drops the training owed to a learner that is gone (its copilot replaced, or its
+    /// worker failed): the next episode does not wait for it.
+    pub fn forget_training(&mut self) {
+        self.job_out = false;
+        self.pending_updates = 0;
     }
 }
 
@@ -144,7 +158,7 @@ mod tests {
                 let e = Experience::from_bytes(&job.experience.to_bytes()).unwrap();
                 let s = learner.train(e, job.updates as usize).unwrap();
                 there
-                    .finish_training(ActingState::from_bytes(&s.to_bytes()).unwrap())
+                    .finish_training(ActingState::from_bytes(&s.to_bytes()).unwrap(), None)
                     .unwrap();
             }
             if episodes.0.len() >= 6 && here.training().pending == 0 {
@@ -178,7 +192,7 @@ mod tests {
         let nothing = shipped_copilot(SceneKind::Lander).take_experience();
         let stale = learner.train(nothing, 0).unwrap();
         assert!(matches!(
-            g.finish_training(stale.clone()),
+            g.finish_training(stale.clone(), None),
             Err(RemoteError::NoJob)
         ));
         let mut frame = 0;
@@ -194,13 +208,13 @@ mod tests {
         let before = g.copilot().q_params().to_vec();
         // An answer from before this episode's steps is refused.
         assert!(matches!(
-            g.finish_training(stale),
+            g.finish_training(stale, None),
             Err(RemoteError::Refused(SplitError::OutOfStep { .. }))
         ));
         assert!(g.awaiting_learner());
         assert!(ActingState::from_bytes(b"not a message").is_err());
         let s = learner.train(job.experience, job.updates as usize).unwrap();
-        g.finish_training(s).unwrap();
+        g.finish_training(s, None).unwrap();
         assert!(!g.awaiting_learner());
         assert_eq!(g.training().pending, 0);
         assert_eq!(before.len(), g.copilot().q_params().len());
@@ -235,7 +249,7 @@ mod tests {
             );
         }
         let s = learner.train(job.experience, job.updates as usize).unwrap();
-        g.finish_training(s).unwrap();
+        g.finish_training(s, None).unwrap();
         g.frame(0.1, Keys::default(), 64);
         assert!(g.pause_left().is_none(), "the next episode started");
         // The frame that starts it counts too: it ran past the pause with training owed.

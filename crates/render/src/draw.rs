@@ -29,10 +29,6 @@ pub const LANDER_VIEW_H: f32 = H + 2.2;
 /// object: the world is drawn below it, sky above.
 pub const BANNER_SHARE: f32 = 0.12;
 
-/// How far above the hull's centre the lander reaches at most (a leg pointing up while it
-/// spins), metres.
-const HULL_REACH: f32 = 1.4;
-
 /// The height of the lander's view: the world and its strip of sky, and the banner's share
 /// on top. Fixed, so the terrain keeps its scale however high the lander flies (the view once
 /// grew with the hull and the terrain shrank from 906 to 676 px wide as it climbed).

@@ -22,8 +22,9 @@ use sa_game::{Game, Keys};
 use sa_render::{Camera, Exhaust, Frame, draw_belief, draw_through};
 use sa_sim::SceneKind;
 
-/// Milliseconds of training per frame at most: with the frame's own work this stays well
-/// under the 20 ms frame target.
+/// Milliseconds of training per frame at most, for a game that trains here (the page's
+/// copilots train in the worker, `learner`; this bounds any that does not): with the frame's
+/// own work this stays well under the 20 ms frame target.
 pub const TRAIN_BUDGET_MS: f64 = 6.0;
 /// Between episodes the scene stands still and only the last frame is shown: training may
 /// take most of the frame, so the pause it runs in stays short.
@@ -40,6 +41,11 @@ pub trait Driver {
     /// block, between its cards.
     fn playing(&self) -> bool {
         true
+    }
+    /// Whether a held control counts: while playing, and for free play also while an
+    /// episode waits for the pilot's first key.
+    fn takes_keys(&self) -> bool {
+        self.playing()
     }
     /// Start of a frame: handle the clicks and files the driver's panels queued.
     fn before_frame(&mut self, _ctx: &mut Ctx) {}
@@ -224,7 +230,7 @@ pub struct App {
 
 impl super::input::Controlled for App {
     fn playing(&self) -> bool {
-        self.driver.playing()
+        self.driver.takes_keys()
     }
     fn keyboard_allowed(&self) -> bool {
         self.ctx.keyboard_allowed
@@ -409,9 +415,10 @@ impl App {
                     saved,
                     ms,
                     checkpoint,
+                    loss,
                 } => c
                     .game
-                    .finish_training(state)
+                    .finish_training(state, loss)
                     .and_then(|()| match checkpoint {
                         Some(b) => c.game.take_learner_state(&b),
                         None => Ok(()),

@@ -4,12 +4,17 @@
 //! Contract: the buttons only queue what they ask for; the frame loop carries it out in
 //! [`Driver::before_frame`], so no callback touches the game. A bad import names the file and
 //! changes nothing. The copilot is saved in localStorage whenever training has finished.
+//! Training runs in the page's worker, as in a study (`learner`): a copilot reset or
+//! imported gets a new learner, and a learner that fails leaves the copilot flying as it last
+//! learned, with a message. With you and the copilot flying together, an episode waits at
+//! its start for your first key, so the copilot does not fly off alone while you read.
 
 use std::cell::RefCell;
 use std::rc::Rc;
 
 use super::app::{Ctx, Driver};
 use super::error::PageError;
+use super::learner::Trainer;
 use super::{dom, storage};
 use sa_agent::copilot::Copilot;
 use sa_agent::dqn::DqnConfig;
@@ -17,7 +22,7 @@ use sa_agent::weights;
 use sa_episode::pilots::decoding::{
     CopilotPlan, DEFAULT_BETA, DecoderKind, DecodingError, assisted_copilot, attach_decoder,
 };
-use sa_game::{load_copilot, shipped_copilot};
+use sa_game::{Keys, Mode, load_copilot, shipped_copilot};
 use sa_sim::{Preset, SceneKind};
 
 enum Request {
@@ -35,6 +40,10 @@ pub struct FreePlay {
     preset: Preset,
     /// `copilot=recurrent`: the page's recurrent copilot, saved under its own key.
     recurrent: bool,
+    /// Whether episodes wait for the pilot's first key (you with the copilot).
+    waits_for_pilot: bool,
+    /// Whether this frame's episode is waiting for it.
+    holding: bool,
 }
 
 /// The copilot a fresh start gets: the shipped raw copilot (pretrained with the no-op
@@ -107,6 +116,7 @@ impl FreePlay {
         preset: Preset,
         decoder: DecoderKind,
         recurrent: bool,
+        mode: Mode,
     ) -> Result<FreePlay, PageError> {
         let requests: Rc<RefCell<Vec<Request>>> = Rc::default();
         let q = requests.clone();
@@ -123,8 +133,41 @@ impl FreePlay {
             decoder,
             preset,
             recurrent,
+            waits_for_pilot: mode == Mode::HumanCopilot,
+            holding: false,
         })
     }
+
+    /// The copilot was replaced: its old learner goes, a new one learns from here.
+    fn new_learner(&self, ctx: &mut Ctx) {
+        if ctx.trainer.is_none() {
+            return;
+        }
+        ctx.game.forget_training();
+        match Trainer::start(ctx.game.copilot()) {
+            Ok(t) => ctx.trainer = Some(t),
+            Err(why) => stop_learning(ctx, &why.to_string()),
+        }
+    }
+}
+
+/// The learner is gone: the copilot flies on as it last learned.
+fn stop_learning(ctx: &mut Ctx, why: &str) {
+    ctx.trainer = None;
+    ctx.game.forget_training();
+    ctx.game.learning = false;
+    dom::error(&format!(
+        "The copilot stopped learning ({why}); it flies on as it last learned. Reload the page to start it learning again."
+    ));
+}
+
+/// Any control held now, on any device.
+fn any_key(ctx: &Ctx) -> bool {
+    let pad = match ctx.gamepad_allowed {
+        true => super::input::gamepad_keys(ctx.game.scene),
+        false => Keys::default(),
+    };
+    ctx.keys.or(ctx.touch).or(pad).bits() != 0
 }
 
 fn export(ctx: &Ctx) {
@@ -141,7 +184,13 @@ fn export(ctx: &Ctx) {
     dom::message(&format!("Exported {stem}.safetensors and {stem}.json."));
 }
 
-fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)], preset: Preset, decoder: DecoderKind) {
+/// Whether the import replaced the copilot.
+fn import(
+    ctx: &mut Ctx,
+    files: &[(String, Vec<u8>)],
+    preset: Preset,
+    decoder: DecoderKind,
+) -> bool {
     let scene = ctx.game.scene;
     let body = files.iter().find(|(n, _)| !n.ends_with(".json"));
     let json = files
@@ -150,7 +199,7 @@ fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)], preset: Preset, decoder: D
         .map(|(_, b)| String::from_utf8_lossy(b).into_owned());
     let Some((name, body)) = body else {
         dom::error("Choose a .safetensors file (and, optionally, its .json record).");
-        return;
+        return false;
     };
     let loaded = load_copilot(scene, body, json.as_deref())
         .map_err(|e| e.to_string())
@@ -168,10 +217,14 @@ fn import(ctx: &mut Ctx, files: &[(String, Vec<u8>)], preset: Preset, decoder: D
                 "Loaded {name}: {} updates.",
                 ctx.game.copilot().updates()
             ));
+            true
         }
-        Err(e) => dom::error(&format!(
-            "{name} was not loaded: {e}. The current copilot is unchanged."
-        )),
+        Err(e) => {
+            dom::error(&format!(
+                "{name} was not loaded: {e}. The current copilot is unchanged."
+            ));
+            false
+        }
     }
 }
 
@@ -188,15 +241,44 @@ impl Driver for FreePlay {
                         Ok(c) => {
                             ctx.game
                                 .replace_copilot(c.with_sharing_of(ctx.game.copilot()));
+                            self.new_learner(ctx);
                             dom::message("The copilot is back to where it started.");
                         }
                         Err(e) => dom::error(&format!("The copilot could not be reset: {e}")),
                     }
                 }
-                Request::Import(files) => import(ctx, &files, self.preset, self.decoder),
+                Request::Import(files) => {
+                    if import(ctx, &files, self.preset, self.decoder) {
+                        self.new_learner(ctx);
+                    }
+                }
             }
             self.saved_updates = ctx.game.copilot().updates();
         }
+        let at_start = !ctx.game.waiting() && ctx.game.env().steps() == 0;
+        let holding = self.waits_for_pilot && at_start && !any_key(ctx);
+        if holding != self.holding {
+            self.holding = holding;
+            if let Ok(e) = dom::by_id("countdown") {
+                e.set_text_content(Some("Press a key or a flight button to start."));
+                let _ = match holding {
+                    true => e.class_list().remove_1("hidden"),
+                    false => e.class_list().add_1("hidden"),
+                };
+            }
+        }
+    }
+
+    fn playing(&self) -> bool {
+        !self.holding
+    }
+
+    fn takes_keys(&self) -> bool {
+        true
+    }
+
+    fn learner_failed(&mut self, ctx: &mut Ctx, why: &str) {
+        stop_learning(ctx, why);
     }
 
     fn after_frame(&mut self, ctx: &mut Ctx) {

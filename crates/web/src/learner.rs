@@ -10,7 +10,7 @@
 //! whole state) and then one `train` per finished learned episode (its experience, the
 //! updates it owes, and, in a study, the number of recorded episodes, for the stored
 //! learner, and at a block's end a request for its whole state); the worker answers
-//! `loaded` once it listens, `ready`, `trained` (the acting state, the whole state when
+//! `loaded` once it listens, `ready`, `trained` (the acting state and the updates' loss, the whole state when
 //! asked, and in a study the stored learner's JSON and fingerprint, made in the worker so
 //! the page never encodes megabytes) or `failed` with a reason. Bytes travel as
 //! `Uint8Array`s whose buffers are transferred. Anything else, a message that does not
@@ -39,6 +39,8 @@ pub enum Reply {
         ms: f64,
         /// The learner's whole state, when it was asked for (a block's last episode).
         checkpoint: Option<Vec<u8>>,
+        /// The mean loss of the updates made (none before learning starts).
+        loss: Option<f32>,
     },
     Failed(String),
 }
@@ -152,6 +154,7 @@ impl Trainer {
                             state,
                             ms: get(&data, "ms").as_f64().unwrap_or(f64::NAN),
                             checkpoint: bytes_of(&get(&data, "checkpoint")),
+                            loss: get(&data, "loss").as_f64().map(|l| l as f32),
                             saved: get(&data, "learner").as_string().map(|json| Saved {
                                 json,
                                 fingerprint: get(&data, "fingerprint")
@@ -319,6 +322,9 @@ fn handle(learner: &Rc<RefCell<Option<Learner>>>, data: &JsValue) -> Result<JsVa
             let state = l.train(e, updates as usize)?;
             let m = message("trained");
             set(&m, "ms", &JsValue::from(js_sys::Date::now() - t0));
+            if let Some(loss) = l.last_loss() {
+                set(&m, "loss", &JsValue::from(loss));
+            }
             if get(data, "whole").as_bool() == Some(true) {
                 set(&m, "checkpoint", &Uint8Array::from(&l.checkpoint()[..]));
             }

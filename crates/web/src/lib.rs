@@ -130,16 +130,26 @@ async fn run() -> Result<(), StartError> {
     let outcome_colors = prepared
         .as_ref()
         .is_some_and(|p| p.run.session.study.outcome_colors);
-    // A study's copilot trains in a worker (see `learner`), when any of its blocks learns.
-    let learns = prepared.as_ref().is_some_and(|p| {
-        let def = &p.run.session.study;
-        def.conditions.iter().any(|c| def.learns_in(*c))
-    });
+    // The copilot trains in a worker (see `learner`): in free play when the mode learns, in
+    // a study when any of its blocks does.
+    let learns = match &prepared {
+        Some(p) => {
+            let def = &p.run.session.study;
+            def.conditions.iter().any(|c| def.learns_in(*c))
+        }
+        None => s.mode.assisted(),
+    };
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note))),
         None => {
             let (c, source) = free_play::start_copilot(s.scene, s.preset, s.decoder, s.recurrent)?;
-            let fp = free_play::FreePlay::install(c.updates(), s.preset, s.decoder, s.recurrent)?;
+            let fp = free_play::FreePlay::install(
+                c.updates(),
+                s.preset,
+                s.decoder,
+                s.recurrent,
+                s.mode,
+            )?;
             (c, source, Box::new(fp))
         }
     };

@@ -218,6 +218,9 @@ impl Dqn {
 /// The training half (see the module contract).
 pub struct Learner {
     dqn: Dqn,
+    /// The mean loss of the last [`Learner::train`]'s updates (none when it made none), for
+    /// the researcher's panel: the actor, which made no update, has none of its own.
+    last_loss: Option<f32>,
 }
 
 impl Learner {
@@ -229,7 +232,10 @@ impl Learner {
             .map_err(|e| SplitError::Shape(e.to_string()))?;
         let mut dqn = Dqn::new(spec.input_dim, spec.n_actions, spec.cfg, 0);
         dqn.restore(checkpoint)?;
-        Ok(Learner { dqn })
+        Ok(Learner {
+            dqn,
+            last_loss: None,
+        })
     }
 
     /// Takes in an episode and makes `updates` minibatch updates (none before the replay
@@ -237,8 +243,12 @@ impl Learner {
     /// flies with next. A refused message changes nothing.
     pub fn train(&mut self, e: Experience, updates: usize) -> Result<ActingState, SplitError> {
         self.dqn.absorb(e)?;
-        self.dqn.train(updates);
+        self.last_loss = self.dqn.train(updates);
         Ok(self.dqn.acting_state())
+    }
+
+    pub fn last_loss(&self) -> Option<f32> {
+        self.last_loss
     }
 
     /// The whole state, as [`Dqn::checkpoint`]: what the page stores.
