@@ -41,7 +41,8 @@ pub struct Card {
 
 /// The card of `stage`. `bindings` is the scene's controls help text (from the page's one
 /// controls table); `note` a message to show on it; `resumed` whether the page was reopened
-/// on a session under way (no break then).
+/// on a session under way (no break then); `touch_only` whether the device flies with the
+/// buttons under the game (a phone, a tablet: see [`instructions`]).
 pub fn card(
     plan: &Plan,
     session: &Session,
@@ -49,6 +50,7 @@ pub fn card(
     resumed: bool,
     note: Option<&str>,
     bindings: &str,
+    touch_only: bool,
 ) -> Card {
     let def = &session.study;
     let note = note
@@ -71,7 +73,7 @@ pub fn card(
         )),
         Stage::Instructions => html(format!(
             "<h2>How to play</h2>{note}{}{keys}<button id=\"{INSTRUCTED_BUTTON}\">Start the practice</button>",
-            paragraphs(&def.instructions),
+            paragraphs(&instructions(def, touch_only)),
         )),
         Stage::Block { block, episode } => {
             let b = &plan.blocks[block];
@@ -163,6 +165,21 @@ fn intervention_hint(name: &str) -> String {
         "The {name} leaves your controls alone unless it is sure its own action is better, \
          wherever you are heading; then it steps in for a moment."
     )
+}
+
+/// The instructions a participant reads: on a touch-only device the study's
+/// `instructions_touch`, or without it its `instructions` and a line saying that the buttons
+/// under the game are the keys they name (a phone was told of arrow keys and key presses).
+pub fn instructions(def: &super::StudyDef, touch_only: bool) -> String {
+    match (touch_only, &def.instructions_touch) {
+        (false, _) => def.instructions.clone(),
+        (true, Some(t)) => t.clone(),
+        (true, None) => format!(
+            "{}\n\nOn this device you fly with the buttons under the game: each is marked \
+             with the key it stands for.",
+            def.instructions
+        ),
+    }
 }
 
 /// What a participant on a touch-only device (a phone, a tablet) is told before consent when
@@ -317,7 +334,7 @@ mod tests {
                     block: b.index,
                     episode: 0,
                 };
-                all.push(card(&plan, &s, stage, false, None, "").html);
+                all.push(card(&plan, &s, stage, false, None, "", false).html);
                 all.push(crate::progress::progress_text(
                     &plan,
                     stage,
@@ -334,6 +351,7 @@ mod tests {
                     false,
                     None,
                     "",
+                    false,
                 )
                 .html;
                 assert_eq!(
@@ -347,8 +365,17 @@ mod tests {
                 all.push(q);
             }
             for stage in [Stage::Consent, Stage::Instructions, Stage::Complete] {
-                all.push(card(&plan, &s, stage, false, None, "").html);
+                all.push(card(&plan, &s, stage, false, None, "", false).html);
             }
+            // On a phone the instructions speak of the buttons under the game, not of keys.
+            let touch = card(&plan, &s, Stage::Instructions, false, None, "", true).html;
+            assert!(
+                touch.contains("buttons under the game")
+                    && !instructions(&def, true).to_lowercase().contains("key"),
+                "{}: {touch}",
+                def.id
+            );
+            all.push(touch);
             let assisted = plan
                 .blocks
                 .iter()
@@ -379,6 +406,20 @@ mod tests {
                 def.id
             );
         }
+    }
+
+    /// A study without touch instructions still tells a phone what the buttons are.
+    #[test]
+    fn a_phone_reads_of_the_buttons_under_the_game() {
+        let mut def =
+            StudyDef::parse(include_str!("../../../assets/studies/lander-paper.json")).unwrap();
+        assert!(instructions(&def, false).contains("arrow keys"));
+        assert!(!instructions(&def, true).contains("arrow keys"));
+        def.instructions_touch = None;
+        let t = instructions(&def, true);
+        assert!(t.starts_with(&def.instructions) && t.contains("buttons under the game"));
+        def.instructions_touch = Some(" ".into());
+        assert!(def.validate().is_err());
     }
 
     /// A phone got a game it could not fly, with no word of it.
@@ -433,7 +474,7 @@ mod tests {
     #[test]
     fn every_stage_has_its_button_and_escapes_what_it_shows() {
         let (plan, s) = setup("<b>P1</b>");
-        let at = |stage| card(&plan, &s, stage, false, Some("a & b"), "← steer");
+        let at = |stage| card(&plan, &s, stage, false, Some("a & b"), "← steer", false);
         let consent = at(Stage::Consent);
         assert!(consent.html.contains(CONSENT_BUTTON));
         assert!(consent.html.contains("&lt;b&gt;P1&lt;/b&gt;") && !consent.html.contains("<b>P1"));
@@ -454,10 +495,10 @@ mod tests {
             block: 1,
             episode: 0,
         };
-        let fresh = card(&plan, &s, block, false, None, "");
+        let fresh = card(&plan, &s, block, false, None, "", false);
         assert_eq!(fresh.pause_s, s.study.pause_between_blocks_s);
         assert!(fresh.html.contains("The practice is over"));
-        assert_eq!(card(&plan, &s, block, true, None, "").pause_s, 0.0);
+        assert_eq!(card(&plan, &s, block, true, None, "", false).pause_s, 0.0);
         let middle = card(
             &plan,
             &s,
@@ -468,6 +509,7 @@ mod tests {
             false,
             None,
             "",
+            false,
         );
         assert_eq!(middle.pause_s, 0.0);
         assert!(middle.html.contains("continuing at episode 4"));

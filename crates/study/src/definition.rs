@@ -135,6 +135,12 @@ pub struct StudyDef {
     /// Shown after consent, before the practice block.
     #[serde(default = "default_instructions")]
     pub instructions: String,
+    /// Shown instead of `instructions` on a touch-only device (a phone, a tablet), where the
+    /// controls are the buttons under the game. Without it such a participant reads
+    /// `instructions` and a line saying that each button is marked with the key it stands
+    /// for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instructions_touch: Option<String>,
     /// Asked after every block the participant flew with the copilot.
     #[serde(default = "default_block_questions")]
     pub block_questions: Vec<Item>,
@@ -430,6 +436,16 @@ impl StudyDef {
             return Err(field(
                 "copilot_name",
                 "1 to 40 characters, none of them control characters",
+            ));
+        }
+        if self
+            .instructions_touch
+            .as_ref()
+            .is_some_and(|t| t.trim().is_empty())
+        {
+            return Err(field(
+                "instructions_touch",
+                "a text for touch-only devices, or leave the field out",
             ));
         }
         if self.devices.is_empty() {

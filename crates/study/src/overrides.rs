@@ -193,8 +193,8 @@ fn param_value(key: &str, raw: &str, current: &Value) -> Result<Value, BadValue>
             serde_json::from_str(raw).map_err(|e| format!("expects a JSON list of items: {e}"))?
         }
         "completion_code" | "completion_url" | "assign_url" | "id" | "title" | "copilot"
-        | "consent" | "instructions" | "scene" | "counterbalance" | "practice_condition"
-        | "decoder" | "view" => {
+        | "consent" | "instructions" | "instructions_touch" | "scene" | "counterbalance"
+        | "practice_condition" | "decoder" | "view" => {
             if raw.is_empty() && matches!(key, "completion_code" | "completion_url" | "assign_url")
             {
                 Value::Null

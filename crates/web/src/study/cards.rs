@@ -74,6 +74,7 @@ pub fn render_stage(st: &StudyRun, note: Option<&str>) {
         st.skip_break,
         note,
         &bindings,
+        crate::input::touch_only(),
     );
     show_card(&c.html);
     let on = |id: &str, event: fn() -> Event| {
