@@ -64,6 +64,19 @@ def with_time_limit(options, time_limit):
         options["max_episode_steps"] = time_limit
 
 
+class EpisodeSeed(int):
+    """An episode's seed, as ``info["seed"]`` gives it: an ``int`` (``json.dumps`` and
+    ``reset(seed=...)`` take it) of its own type. Unseeded episodes draw full 64-bit seeds,
+    and Gymnasium's vector envs keep a plain ``int`` info in a C long array, which overflowed
+    past 2**63 at the first such autoreset; a subclass of ``int`` is kept in an object array
+    there instead."""
+
+    __slots__ = ()
+
+    def __repr__(self):
+        return f"EpisodeSeed({int(self)})"
+
+
 def core_seed(seed):
     """A seed as the core takes it (64 bits), after Gymnasium's own check: any
     non-negative integer Gymnasium accepts is accepted (128-bit ``SeedSequence().entropy``
@@ -156,8 +169,8 @@ class SharedAutonomyEnv(gymnasium.Env):
         self._bind_step()
 
     def reset(self, *, seed=None, options=None):
-        # An info's seed is a numpy.uint64 (a full 64-bit seed); Gymnasium seeds from ints.
-        if isinstance(seed, np.integer):
+        # Gymnasium seeds from plain ints (a numpy integer, or an info's EpisodeSeed).
+        if isinstance(seed, (np.integer, int)) and not isinstance(seed, bool):
             seed = int(seed)
         switch = reset_options(options, self._assisted)
         core = core_seed(seed)

@@ -199,20 +199,23 @@ struct EnvState {
     args: Args,
 }
 
-/// An episode seed as `numpy.uint64`. Unseeded episodes draw full 64-bit seeds, and
-/// Gymnasium's vector envs store a Python int's info in a C long array: a seed past 2^63
-/// raised OverflowError at the first such autoreset. A uint64 scalar gets a uint64 array, and
-/// `reset(seed=info["seed"])` still takes it.
+/// An episode seed as `shared_autonomy.envs.EpisodeSeed`, an `int` of its own type: JSON
+/// takes it (a `numpy.uint64` it did not), and Gymnasium's vector envs keep it in an object
+/// array, where a plain int's C long array overflowed past 2^63 (see its docstring).
 fn seed_scalar(py: Python<'_>, seed: u64) -> PyResult<Bound<'_, PyAny>> {
-    static UINT64: pyo3::sync::PyOnceLock<Py<PyAny>> = pyo3::sync::PyOnceLock::new();
-    let uint64 = UINT64.get_or_try_init(py, || {
-        Ok::<_, PyErr>(py.import("numpy")?.getattr("uint64")?.unbind())
+    static SEED: pyo3::sync::PyOnceLock<Py<PyAny>> = pyo3::sync::PyOnceLock::new();
+    let class = SEED.get_or_try_init(py, || {
+        Ok::<_, PyErr>(
+            py.import("shared_autonomy.envs")?
+                .getattr("EpisodeSeed")?
+                .unbind(),
+        )
     })?;
-    uint64.bind(py).call1((seed,))
+    class.bind(py).call1((seed,))
 }
 
-/// What an `info` repeats from step to step, built once: the episode's seed as a
-/// `numpy.uint64` (a Python call each step otherwise) and the goal's tuple, built again only
+/// What an `info` repeats from step to step, built once: the episode's seed as an
+/// `EpisodeSeed` (a Python call each step otherwise) and the goal's tuple, built again only
 /// when the goal moves (the quadrotor's bearing does, the lander's pad does not). Both are
 /// immutable, so every info may hold the same object.
 #[derive(Default)]

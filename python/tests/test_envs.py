@@ -59,10 +59,23 @@ def test_an_info_seed_replays_its_episode():
     env.unwrapped.reset()
     _, info = env.unwrapped.reset()
     seed = info["seed"]
-    assert isinstance(seed, np.uint64)
+    assert isinstance(seed, shared_autonomy.envs.EpisodeSeed) and isinstance(seed, int)
     obs, _ = env.unwrapped.reset(seed=seed)
     again, _ = env.unwrapped.reset(seed=int(seed))
     assert np.array_equal(obs, again)
+
+
+def test_an_info_serialises_to_json_as_gymnasiums_do():
+    """json.dumps(info) raised on the numpy.uint64 seed; Gymnasium's lander's infos are
+    empty, so an info here must dump as plain JSON too, seeds past 2**63 included."""
+    import json
+
+    env = gym.make("shared_autonomy/AssistedLunarLander-v0")
+    _, info = env.reset(seed=2**64 - 1)
+    assert json.loads(json.dumps(info))["seed"] == 2**64 - 1
+    _, _, _, _, info = env.step(0)
+    assert json.loads(json.dumps(info))["seed"] == 2**64 - 1
+    json.dumps(gym.make("LunarLander-v3").reset(seed=0)[1])
 
 
 @pytest.mark.parametrize("env_id", sorted(shared_autonomy.IDS))
