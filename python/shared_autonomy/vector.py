@@ -27,9 +27,11 @@ class SharedAutonomyVectorEnv(VectorEnv):
     ``reset(options={"pilot": ..., "decoder": ...})`` switches every assisted scene's.
 
     ``infos`` has the single environment's keys, each an array over the environments with its
-    ``_key`` mask: ``goal`` (``(num_envs, goal_dim)``), ``seed``, ``steps``, ``outcome``
-    (``_outcome`` marks the environments whose episode ended; ``None`` elsewhere), the
-    reward's parts, ``pilot_action`` where there is a pilot, and ``reset``."""
+    ``_key`` mask, the keys and masks of Gymnasium's ``SyncVectorEnv`` over the same id:
+    ``goal`` (``(num_envs, goal_dim)``), ``seed``, ``steps``, ``outcome`` (``None`` where the
+    episode runs on; which ended is ``terminations | truncations``), the reward's parts
+    (not in a next-step autoreset's info, which is the reset's), ``pilot_action`` where there
+    is a pilot, and, ours alone, ``reset``."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 

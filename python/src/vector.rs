@@ -53,10 +53,12 @@ fn masked<'py>(
 }
 
 /// A step's infos in Gymnasium's vector layout: one array per key, with its `_key` mask
-/// (`outcome` an object array, set where an episode ended; `pilot_action` where there is a
-/// pilot). Under same-step autoreset an ended environment's infos are its new episode's (its
-/// `pilot_action`), and the ended step's are in `final_info`, beside `final_obs`, as
-/// Gymnasium's `SyncVectorEnv` has them.
+/// marking the environments whose single info has that key, and a key only where one has it,
+/// as Gymnasium's `SyncVectorEnv` gathers them (`outcome` an object array, `None` where the
+/// episode runs on, in every info; the reward's parts in a step's info, not in the reset's
+/// that a next-step autoreset gives; `pilot_action` where there is a pilot). Under same-step
+/// autoreset an ended environment's infos are its new episode's (its `pilot_action`), and the
+/// ended step's are in `final_info`, beside `final_obs`, on a step where an episode ended.
 fn batch_info<'py>(
     py: Python<'py>,
     b: &sa_gym::vector::Batch,
@@ -76,7 +78,9 @@ fn batch_info<'py>(
         pilot_action: assisted.then_some(&b.pilot_action[..]),
     };
     // The episode's own keys are every environment's (the new episode's after a same-step
-    // autoreset), as each single environment's info has them.
+    // autoreset), as each single environment's info has them; the reward's parts are a
+    // step's, so not those of a next-step autoreset, whose info is the reset's.
+    let stepped: Vec<bool> = stepped.iter().zip(&b.reset).map(|(&s, &r)| s && !r).collect();
     step_info(&d, b, &stepped, &vec![true; n], &now)?;
     masked(
         &d,
@@ -84,7 +88,7 @@ fn batch_info<'py>(
         PyArray1::from_slice(py, &b.reset),
         vec![true; n],
     )?;
-    if same_step {
+    if ended.contains(&true) {
         let last = PyDict::new(py);
         let then = Episodes {
             goal: &b.final_goal,
@@ -123,7 +127,8 @@ fn episode_info(d: &Bound<'_, PyDict>, rows: &[bool], e: &Episodes<'_>) -> PyRes
     masked(d, "steps", PyArray1::from_vec(py, steps), rows.to_vec())
 }
 
-/// The keys of a step's own infos, for the environments in `rows`.
+/// The keys of a step's own infos: `outcome` and the episode's keys for the environments in
+/// `episode_rows`, the reward's parts for those in `rows` (left out where none is).
 fn step_info(
     d: &Bound<'_, PyDict>,
     b: &sa_gym::vector::Batch,
@@ -141,13 +146,15 @@ fn step_info(
             _ => py.None(),
         })
         .collect();
-    let has = b
-        .outcome
-        .iter()
-        .zip(rows)
-        .map(|(o, &r)| r && o.is_some())
-        .collect();
-    masked(d, "outcome", PyArray1::from_vec(py, outcome), has)?;
+    masked(
+        d,
+        "outcome",
+        PyArray1::from_vec(py, outcome),
+        episode_rows.to_vec(),
+    )?;
+    if !rows.contains(&true) {
+        return episode_info(d, episode_rows, e).and_then(|()| pilot_info(d, e));
+    }
     for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
         .iter()
         .enumerate()
@@ -161,12 +168,16 @@ fn step_info(
         masked(d, name, PyArray1::from_vec(py, col), rows.to_vec())?;
     }
     episode_info(d, episode_rows, e)?;
+    pilot_info(d, e)
+}
+
+fn pilot_info(d: &Bound<'_, PyDict>, e: &Episodes<'_>) -> PyResult<()> {
     if let Some(pilot_action) = e.pilot_action {
         let asked = pilot_action.iter().map(|&a| a >= 0).collect();
         masked(
             d,
             "pilot_action",
-            PyArray1::from_slice(py, pilot_action),
+            PyArray1::from_slice(d.py(), pilot_action),
             asked,
         )?;
     }
@@ -340,14 +351,9 @@ impl VectorEnv {
             pilot_action: assisted.then_some(&pilot[..]),
         };
         episode_info(&info, &every, &e)?;
-        // No episode has an outcome yet (the key is there, as after the single reset).
+        // No episode has an outcome yet (the key is there, `None`, as after the single reset).
         let none: Vec<Py<PyAny>> = (0..n).map(|_| py.None()).collect();
-        masked(
-            &info,
-            "outcome",
-            PyArray1::from_vec(py, none),
-            vec![false; n],
-        )?;
+        masked(&info, "outcome", PyArray1::from_vec(py, none), every)?;
         if assisted {
             let asked = pilot.iter().map(|&a| a >= 0).collect();
             masked(&info, "pilot_action", PyArray1::from_vec(py, pilot), asked)?;

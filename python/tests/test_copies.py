@@ -114,7 +114,8 @@ def test_the_vector_envs_infos_follow_gymnasiums_masks():
     for _ in range(1000):
         _, _, term, trunc, info = vec.step(rng.integers(0, 6, size=4))
         ended = term | trunc
-        np.testing.assert_array_equal(info["_outcome"], ended)
+        # Every environment's info has an outcome (None while it runs), as in Gymnasium's.
+        assert info["_outcome"].all()
         assert info["outcome"].dtype == object
         assert all(isinstance(o, str) for o in info["outcome"][ended])
         assert all(o is None for o in info["outcome"][~ended])
@@ -167,6 +168,10 @@ def test_same_step_autoreset_matches_gymnasiums_sync_vector_env(env_id):
         np.testing.assert_array_equal(t1, t2)
         np.testing.assert_array_equal(u1, u2)
         done = t1 | u1
+        # final_obs and final_info only on a step where an episode ended, as in Gymnasium's.
+        assert ("final_obs" in i1) == ("final_obs" in i2) == done.any()
+        if not done.any():
+            continue
         np.testing.assert_array_equal(i1["_final_obs"], done)
         for k in np.flatnonzero(done):
             np.testing.assert_array_equal(i1["final_obs"][k], i2["final_obs"][k])
