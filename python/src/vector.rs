@@ -80,7 +80,11 @@ fn batch_info<'py>(
     // The episode's own keys are every environment's (the new episode's after a same-step
     // autoreset), as each single environment's info has them; the reward's parts are a
     // step's, so not those of a next-step autoreset, whose info is the reset's.
-    let stepped: Vec<bool> = stepped.iter().zip(&b.reset).map(|(&s, &r)| s && !r).collect();
+    let stepped: Vec<bool> = stepped
+        .iter()
+        .zip(&b.reset)
+        .map(|(&s, &r)| s && !r)
+        .collect();
     step_info(&d, b, &stepped, &vec![true; n], &now)?;
     masked(
         &d,

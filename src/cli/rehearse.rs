@@ -172,15 +172,25 @@ pub fn rehearse(args: RehearseArgs) -> Result<()> {
 fn replay(file: &Path) -> Result<()> {
     let text =
         std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-    let s = Session::parse(&text)
-        .with_context(|| format!("{} is not a session export", file.display()))?;
-    let learner = verify_session(&s)?;
-    println!(
-        "{}: {} episodes and {} copilot snapshots replay bit for bit; learner {}",
-        s.session_id,
-        s.episodes.len(),
-        s.copilots.len(),
-        learner.fingerprint()
-    );
+    // A page's export (one session), or a jsPsych data export of the plugin's timeline.
+    let sessions = if sa_study::jspsych::is_export(&text) {
+        sa_study::jspsych::sessions(&text)
+            .with_context(|| format!("{} is not a readable jsPsych export", file.display()))?
+    } else {
+        vec![
+            Session::parse(&text)
+                .with_context(|| format!("{} is not a session export", file.display()))?,
+        ]
+    };
+    for s in &sessions {
+        let learner = verify_session(s)?;
+        println!(
+            "{}: {} episodes and {} copilot snapshots replay bit for bit; learner {}",
+            s.session_id,
+            s.episodes.len(),
+            s.copilots.len(),
+            learner.fingerprint()
+        );
+    }
     Ok(())
 }

@@ -7,7 +7,10 @@
 //! scenes reset together all reach the ground at once, falls on both ways alike); the faster
 //! way over the second halves of its blocks runs the rest of the period. A period is [`PERIOD`] calls, doubled (up to [`MAX_PERIOD`]) each time the probes
 //! choose as they did before, so that probing the slower way costs under 1% once the choice
-//! is settled, and a change of load is still followed within seconds. Only second halves count because switching has costs of its own that
+//! is settled, and a change of load is still followed within seconds. Probing the threads
+//! costs most when they lose (a parallel call waits for a busy core): a parallel block
+//! [`FAR_SLOWER`] times as slow as the serial one ends the probes at once, and a settled
+//! serial choice probes up to [`MAX_SERIAL_PERIOD`] apart. Only second halves count because switching has costs of its own that
 //! the steady state does not pay: the workers sleep through serial calls, and a woken thread
 //! is often put on its waker's core, sharing it with the caller until the scheduler moves it
 //! a few milliseconds later (measured: two threads no faster than one when the two ways
@@ -22,6 +25,15 @@ use std::time::Duration;
 pub const PERIOD: u64 = 4096;
 /// The longest period: a few seconds at the vector env's speeds.
 pub const MAX_PERIOD: u64 = 32 * 1024;
+/// The longest period while the caller alone is faster: probing the threads costs most then
+/// (a parallel call waits for a busy core, measured 20 times a serial one's time), so the
+/// probes come less often (about 12 s apart at the vector env's serial speed; measured in
+/// `benches/vector_threads.rs`: two threads 8% slower than one with the other core busy at
+/// `MAX_PERIOD`).
+pub const MAX_SERIAL_PERIOD: u64 = 4 * MAX_PERIOD;
+/// A parallel probe block this many times as slow as the serial one before it ends the
+/// probes at once (the caller alone wins): the rest of them would only cost.
+const FAR_SLOWER: u32 = 3;
 /// Calls in a row one way while probing.
 pub const BLOCK: u64 = 64;
 /// Calls at the start of each period that measure: two blocks each way.
@@ -74,17 +86,34 @@ impl Tuner {
             if at % BLOCK >= BLOCK / 2 {
                 self.spent[usize::from(parallel_block(at / BLOCK))] += took;
             }
+            if at == 2 * BLOCK - 1 && self.spent[1] > self.spent[0] * FAR_SLOWER {
+                self.decide(false);
+                self.at = PROBES;
+                return self.wrap();
+            }
             if at == PROBES - 1 {
-                let now = self.spent[1] < self.spent[0];
-                self.period = if self.parallel == Some(now) {
-                    (self.period * 2).min(MAX_PERIOD)
-                } else {
-                    PERIOD
-                };
-                self.parallel = Some(now);
+                self.decide(self.spent[1] < self.spent[0]);
             }
         }
         self.at += 1;
+        self.wrap();
+    }
+
+    fn decide(&mut self, parallel: bool) {
+        let max = if parallel {
+            MAX_PERIOD
+        } else {
+            MAX_SERIAL_PERIOD
+        };
+        self.period = if self.parallel == Some(parallel) {
+            (self.period * 2).min(max)
+        } else {
+            PERIOD
+        };
+        self.parallel = Some(parallel);
+    }
+
+    fn wrap(&mut self) {
         if self.at == self.period {
             self.at = 0;
         }
@@ -169,6 +198,37 @@ mod tests {
         assert_eq!(t.period, MAX_PERIOD);
         run(&mut t, 1, |p| if p { 170 } else { 100 });
         assert_eq!((t.period, t.parallel), (PERIOD, Some(false)));
+    }
+
+    /// With the other core busy two threads were 8% slower than one: the probes of the
+    /// threads, each call waiting for a core, cost that much every 32,768 calls.
+    #[test]
+    fn regression_probing_threads_that_lose_badly_costs_little() {
+        let mut t = Tuner::default();
+        let mut parallel_calls = 0;
+        let cost = |p: bool| if p { 2000 } else { 100 };
+        // Settle on serial, then count the parallel calls over many calls.
+        run(&mut t, 8, cost);
+        assert_eq!((t.parallel, t.period), (Some(false), MAX_SERIAL_PERIOD));
+        let calls = 4 * MAX_SERIAL_PERIOD;
+        for _ in 0..calls {
+            let p = t.parallel();
+            parallel_calls += u64::from(p);
+            t.record(Duration::from_micros(cost(p)));
+        }
+        // One parallel block per period, each call 20 times a serial one: under 1% extra.
+        assert_eq!(parallel_calls, 4 * BLOCK);
+        let extra = parallel_calls as f64 * 19.0 / calls as f64;
+        assert!(extra < 0.01, "{extra}");
+        // A parallel way only somewhat slower still runs all four probe blocks.
+        let mut t = Tuner::default();
+        let mut n = 0;
+        for _ in 0..PROBES {
+            n += u64::from(t.parallel());
+            t.record(Duration::from_micros(if t.parallel() { 250 } else { 100 }));
+        }
+        assert_eq!(n, 2 * BLOCK);
+        assert_eq!(t.parallel, Some(false));
     }
 
     #[test]

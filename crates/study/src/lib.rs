@@ -20,6 +20,7 @@ pub mod figure3;
 #[cfg(all(not(target_arch = "wasm32"), any(test, feature = "fixtures")))]
 pub mod fixtures;
 pub mod json;
+pub mod jspsych;
 pub mod log;
 pub mod markdown;
 pub mod merge;

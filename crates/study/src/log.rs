@@ -152,11 +152,17 @@ pub fn read_log(text: &str) -> Result<ReadLog, StudyError> {
 }
 
 /// The sessions in a stored file, each with the arrivals of its log's lines: a receiver's
-/// session log (`.jsonl`), else an export (one session or a list; no arrivals).
+/// session log (`.jsonl`), a jsPsych data export of the plugin's timeline
+/// ([`super::jspsych`]), else an export (one session or a list; no arrivals).
 pub fn parse_stored(name: &str, text: &str) -> Result<Vec<(Session, Vec<Arrival>)>, StudyError> {
     if name.ends_with(".jsonl") {
         let log = read_log(text)?;
         Ok(vec![(log.session, log.arrivals)])
+    } else if super::jspsych::is_export(text) {
+        Ok(super::jspsych::sessions(text)?
+            .into_iter()
+            .map(|s| (s, Vec::new()))
+            .collect())
     } else {
         Ok(super::record::parse_export(text)?
             .into_iter()
