@@ -228,6 +228,17 @@ ensure_node_packages() {
   export PATH="$PWD/node_modules/.bin:$PATH"
 }
 
+# The jsPsych plugin's demo timeline (jspsych/: jsPsych and two of its plugins from npm at
+# pinned versions, bundled by esbuild), built into target/jspsych for the site's jspsych/.
+build_jspsych_demo() {
+  ensure_node
+  if [ ! -d jspsych/node_modules/jspsych ] || [ ! -x jspsych/node_modules/.bin/esbuild ]; then
+    step "installing the jsPsych demo's Node packages (jsPsych 8.3, two of its plugins, esbuild)"
+    (cd jspsych && npm ci --no-audit --no-fund)
+  fi
+  node jspsych/build.mjs target/jspsych
+}
+
 apt_install() {
   step "installing $* (apt)"
   if [ "$(id -u)" = 0 ]; then

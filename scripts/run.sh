@@ -26,10 +26,12 @@ elif [ ! -f target/guide/index.html ]; then
     'served here. Its source is <code>docs/guide/src/</code> in the repository.</p>' \
     > target/guide/index.html
 fi
+build_jspsych_demo
 step "serving the game at http://127.0.0.1:8080/ (Ctrl-C stops)"
 printf '    the study:          http://127.0.0.1:8080/?study=lander-paper\n'
 printf '    stored sessions:    http://127.0.0.1:8080/?researcher\n'
 printf '    the guide:          http://127.0.0.1:8080/guide/\n'
+printf '    in jsPsych:         http://127.0.0.1:8080/jspsych/?participant=P1\n'
 printf '    a preview:          http://127.0.0.1:8080/?study=lander-paper&preview=1  (any study, locked or not: 1 practice, 2 per block, nothing sent)\n'
 
 exec trunk serve --release --locked "$@"

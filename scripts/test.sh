@@ -82,7 +82,16 @@ wait_for_tools
 step "the researcher's guide (mdBook: the field reference from the source, the book, its links)"
 SA_BIN=target/debug/sa scripts/build-guide.sh target/guide
 
-step "release build of the page (trunk build --release: wasm-bindgen, wasm-opt -O1, assets, the guide)"
+step "the jsPsych plugin's demo timeline (npm packages at pinned versions, esbuild)"
+build_jspsych_demo
+plugin_gz=$(gzip -9c target/jspsych/plugin.js | wc -c)
+printf 'jsPsych plugin: %s bytes gzipped beside the page'"'"'s wasm (budget 100000)\n' "$plugin_gz"
+if [ "$plugin_gz" -gt 100000 ]; then
+  echo "the jsPsych plugin is over its 100 KB gzipped budget" >&2
+  exit 1
+fi
+
+step "release build of the page (trunk build --release: wasm-bindgen, wasm-opt -O1, assets, the guide, the jsPsych demo)"
 trunk build --release --locked
 wasm_gz=$(gzip -9c dist/*.wasm | wc -c)
 printf 'wasm bundle: %s bytes, %s bytes gzipped (budget 1500000)\n' "$(stat -c %s dist/*.wasm)" "$wasm_gz"
@@ -101,9 +110,9 @@ cargo test --profile web --target wasm32-unknown-unknown --test golden --locked
 # backends and the study test run at once, since each mostly waits on the page's real-time
 # frames (the backends one after the other took 201 s on a fresh 2-core machine, and the
 # study test after them another 190 s); the study test's pause checks allow a few frames.
-step "browser tests and the study test (Playwright, headless Chromium: WebGPU, WebGL2 and the study at once)"
+step "browser tests, the study test and the jsPsych timeline (Playwright, headless Chromium: all at once)"
 export SA_BIN=target/debug/sa
 run_together "webgpu=node web/tests/browser.mjs webgpu" "webgl2=node web/tests/browser.mjs webgl2" \
-  "study=node web/tests/study.mjs"
+  "study=node web/tests/study.mjs" "jspsych=node web/tests/jspsych.mjs"
 
 step "all checks passed"

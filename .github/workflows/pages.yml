@@ -29,6 +29,7 @@ jobs:
           ensure_trunk
           cargo build --locked --bin sa
           scripts/build-guide.sh target/guide
+          build_jspsych_demo
           trunk build --release --locked
       - uses: actions/upload-pages-artifact@v3
         with:

@@ -77,7 +77,8 @@ fn order_text(p: &Plan) -> String {
 
 #[derive(clap::Args)]
 pub struct AnalyzeArgs {
-    /// Exported session files (JSON, one session or a list), or folders searched for them.
+    /// Exported session files (JSON, one session or a list; or a jsPsych data export of the
+    /// plugin's timeline), or folders searched for them.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
     /// Where the report, its JSON and the figures go.

@@ -3,7 +3,9 @@
 //!
 //! Contract: a trial's data holds, under `sa_piece`, a piece of the session exactly as the
 //! page sends the receiver one (the session's header with the block's episodes and its
-//! copilot snapshot), beside a few plain columns for jsPsych's own tools (`sa_block`,
+//! copilot snapshot), as JSON text: JavaScript reads numbers as doubles, and an episode seed
+//! past 2^53 came back from jsPsych's data another seed (its replay then failed). Beside it
+//! are a few plain columns for jsPsych's own tools (`sa_block`,
 //! `sa_condition`, counts). Reading an export ([`sessions`]) takes every trial of
 //! [`TRIAL_TYPE`], merges the pieces of each session as the receiver merges pieces
 //! (`merge`: a block's piece seen twice, as after a reload that re-ran the timeline, is the
@@ -24,8 +26,8 @@ pub const TRIAL_TYPE: &str = "shared-autonomy";
 /// One trial's data (see the module contract).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialData {
-    /// The block's piece of the session: header, episodes, snapshot.
-    pub sa_piece: Session,
+    /// The block's piece of the session (header, episodes, snapshot), as JSON text.
+    pub sa_piece: String,
     pub sa_session_id: String,
     pub sa_block: usize,
     /// `practice` or `test`.
@@ -69,7 +71,7 @@ pub fn trial_data(session: &Session, plan: &Plan, block: usize, resumed: bool) -
         sa_successes: count(|e| e.success),
         sa_crashes: count(|e| e.crash),
         sa_resumed: resumed,
-        sa_piece: piece,
+        sa_piece: serde_json::to_string(&piece).expect("a session serializes"),
     }
 }
 
@@ -90,7 +92,7 @@ struct AnyTrial {
     trial_type: Option<String>,
     trial_index: Option<u64>,
     #[serde(default)]
-    sa_piece: Option<Session>,
+    sa_piece: Option<String>,
 }
 
 /// The sessions in a jsPsych data export (see the module contract), in the order their
@@ -110,12 +112,14 @@ pub fn sessions(json: &str) -> Result<Vec<Session>, StudyError> {
             Some(k) => format!("trial_index {k}"),
             None => format!("trial {}", i + 1),
         };
-        let piece = t.sa_piece.clone().ok_or_else(|| {
+        let text = t.sa_piece.as_deref().ok_or_else(|| {
             StudyError::Record(format!(
                 "{}: a {TRIAL_TYPE} trial without its sa_piece",
                 at()
             ))
         })?;
+        let piece =
+            Session::parse(text).map_err(|e| StudyError::Record(format!("{}: {e}", at())))?;
         match out.iter_mut().find(|s| s.session_id == piece.session_id) {
             Some(s) => {
                 merge(s, piece).map_err(|e| StudyError::Record(format!("{}: {e}", at())))?;
@@ -174,6 +178,27 @@ mod tests {
         assert_eq!(back, vec![s]);
     }
 
+    /// A seed past 2^53 came back from jsPsych's data (JavaScript's numbers) another seed.
+    #[test]
+    fn regression_a_seed_past_2_53_survives_javascripts_numbers() {
+        let mut s = session("J3", 1, 2);
+        s.episodes[0].seed = (1 << 60) + 1;
+        let plan = Plan::new(&s.study, s.participant_number);
+        let t = serde_json::to_value(trial_data(&s, &plan, s.episodes[0].block, false)).unwrap();
+        // Every number in the trial's data is one a double holds exactly.
+        fn doubles(v: &serde_json::Value) -> bool {
+            match v {
+                serde_json::Value::Number(n) => n.as_u64().is_none_or(|u| u < 1 << 53),
+                serde_json::Value::Array(a) => a.iter().all(doubles),
+                serde_json::Value::Object(o) => o.values().all(doubles),
+                _ => true,
+            }
+        }
+        assert!(doubles(&t));
+        let json = export(&s, &plan, &[]);
+        assert_eq!(sessions(&json).unwrap()[0].episodes[0].seed, (1 << 60) + 1);
+    }
+
     #[test]
     fn a_forged_or_foreign_export_is_refused_by_name() {
         let s = session("J2", 1, 2);
@@ -182,7 +207,10 @@ mod tests {
             serde_json::from_str(&export(&s, &plan, &[])).unwrap();
         // Another record of a flown episode: refused, naming the trial.
         let mut forged = trials[2].clone();
-        forged["sa_piece"]["episodes"][0]["return_general"] = 999.0.into();
+        let mut piece: serde_json::Value =
+            serde_json::from_str(forged["sa_piece"].as_str().unwrap()).unwrap();
+        piece["episodes"][0]["return_general"] = 999.0.into();
+        forged["sa_piece"] = piece.to_string().into();
         trials.push(forged);
         let e = sessions(&serde_json::to_string(&trials).unwrap())
             .unwrap_err()

@@ -74,6 +74,11 @@ pub trait Driver {
     }
     /// The worker trained on the last episode and the copilot took its answer.
     fn learner_answered(&mut self, _ctx: &mut Ctx, _saved: Option<Saved>) {}
+    /// Whether the driver is done with the page (a jsPsych trial's block is over): the frame
+    /// loop stops and the learner's worker with it.
+    fn finished(&self) -> bool {
+        false
+    }
     /// The worker failed: no copilot other than its learner's may fly on.
     fn learner_failed(&mut self, _ctx: &mut Ctx, why: &str) {
         super::dom::error(&format!("The copilot stopped learning: {why}"));
@@ -496,6 +501,11 @@ pub fn start_loop(app: Rc<RefCell<App>>) {
             app.borrow_mut().ctx.last_time = None;
         } else {
             app.borrow_mut().frame(t);
+        }
+        if app.borrow().driver.finished() {
+            // No next frame; the worker goes (its closure, and so the app, stay behind).
+            app.borrow_mut().ctx.trainer = None;
+            return;
         }
         if let Some(cb) = f.borrow().as_ref() {
             let _ = window().request_animation_frame(cb.as_ref().unchecked_ref());

@@ -29,18 +29,38 @@ async fn body(url: &str, request: js_sys::Promise) -> Result<Vec<u8>, PageError>
     Ok(js_sys::Uint8Array::new(&buf).to_vec())
 }
 
+thread_local! {
+    /// Where the game's files are, for a page that is not the game's own (the jsPsych
+    /// plugin's): prefixed to every relative path. Empty on the game's page.
+    static BASE: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+}
+
+/// Sets where the game's files are (see `BASE`).
+pub fn set_base(base: &str) {
+    BASE.with(|b| *b.borrow_mut() = base.to_string());
+}
+
+/// `path` under the game's files: relative paths are prefixed with the base.
+pub fn url(path: &str) -> String {
+    if path.contains("://") || path.starts_with('/') || path.starts_with("data:") {
+        return path.to_string();
+    }
+    BASE.with(|b| format!("{}{path}", b.borrow()))
+}
+
 pub async fn bytes(url: &str) -> Result<Vec<u8>, PageError> {
-    body(url, window().fetch_with_str(url)).await
+    let url = self::url(url);
+    body(&url, window().fetch_with_str(&url)).await
 }
 
 /// Fetches `assets`, all at once, and hands them to [`shipped::provide`].
 pub async fn networks(assets: &[Shipped]) -> Result<(), PageError> {
     let requests: Vec<_> = assets
         .iter()
-        .map(|a| window().fetch_with_str(a.path()))
+        .map(|a| window().fetch_with_str(&url(a.path())))
         .collect();
     for (&a, request) in assets.iter().zip(requests) {
-        shipped::provide(a, body(a.path(), request).await?);
+        shipped::provide(a, body(&url(a.path()), request).await?);
     }
     Ok(())
 }

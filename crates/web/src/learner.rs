@@ -102,9 +102,23 @@ fn message(kind: &str) -> Object {
     o
 }
 
+thread_local! {
+    /// The module and WebAssembly URLs a page that is not the game's own names (the jsPsych
+    /// plugin's, which imported them itself).
+    static NAMED: std::cell::RefCell<Option<(String, String)>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Names the module and its WebAssembly for the worker (see `NAMED`).
+pub fn name_module(module: String, wasm: String) {
+    NAMED.with(|n| *n.borrow_mut() = Some((module, wasm)));
+}
+
 /// The page's own JavaScript module and its WebAssembly (Trunk preloads both, under hashed
 /// names), as absolute URLs.
 fn module_urls() -> Result<(String, String), LearnerError> {
+    if let Some(named) = NAMED.with(|n| n.borrow().clone()) {
+        return Ok(named);
+    }
     let href = |selector: &str| {
         super::window()
             .document()
@@ -124,7 +138,8 @@ impl Trainer {
     pub fn start(copilot: &Copilot) -> Result<Trainer, LearnerError> {
         let (module, wasm) = module_urls()?;
         let url = format!(
-            "learner-worker.js?module={}&wasm={}",
+            "{}?module={}&wasm={}",
+            super::fetch::url("learner-worker.js"),
             String::from(js_sys::encode_uri_component(&module)),
             String::from(js_sys::encode_uri_component(&wasm))
         );

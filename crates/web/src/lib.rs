@@ -9,6 +9,7 @@
 
 mod app;
 mod dom;
+mod embed;
 mod error;
 mod fetch;
 mod free_play;
@@ -40,6 +41,10 @@ pub fn start() {
     // The same module runs the copilot's learner in a worker (see `learner`).
     if learner::in_worker() {
         learner::serve();
+        return;
+    }
+    // Imported by the jsPsych plugin, which runs blocks itself (`embed`).
+    if embed::embedded() {
         return;
     }
     std::panic::set_hook(Box::new(|info| {
@@ -88,6 +93,14 @@ async fn run() -> Result<(), StartError> {
     } else {
         None
     };
+    launch(prepared, &params).await
+}
+
+/// The page's game, drawn in the `#game` canvas: free play, or the prepared study.
+async fn launch(
+    prepared: Option<study::Prepared>,
+    params: &[(String, String)],
+) -> Result<(), StartError> {
     let s = match &prepared {
         Some(p) => {
             let def = &p.run.session.study;
@@ -103,7 +116,7 @@ async fn run() -> Result<(), StartError> {
                 recurrent: false,
             }
         }
-        None => settings(&params).map_err(PageError::from)?,
+        None => settings(params).map_err(PageError::from)?,
     };
     let canvas: web_sys::HtmlCanvasElement = by_id("game")?
         .dyn_into()

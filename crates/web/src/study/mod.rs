@@ -10,6 +10,7 @@
 //! What the page shows and the keys it stores under come from `study::progress`.
 
 pub mod cards;
+pub mod embedded;
 mod persistence;
 pub mod researcher;
 mod upload;
@@ -31,7 +32,7 @@ use sa_study::record::{CopilotSnapshot, Environment, EpisodeLog, Session, file_s
 use sa_study::{Plan, Stage};
 
 use cards::render_stage;
-pub use persistence::{PrepareError, prepare};
+pub use persistence::{PrepareError, Prepared, prepare};
 use persistence::{Store, iso_now};
 
 /// What a card's button asks for.
@@ -78,6 +79,8 @@ pub struct StudyRun {
     skip_break: bool,
     upload: Rc<RefCell<String>>,
     events: Rc<RefCell<Vec<Event>>>,
+    /// A jsPsych trial flying one block (see `embedded`); `None` on the study's own page.
+    pub embedded: Option<embedded::Trial>,
 }
 
 impl StudyRun {
@@ -128,7 +131,7 @@ impl StudyRun {
     fn save_and_advance(&mut self) {
         self.save_meta();
         self.advance();
-        render_stage(self, None);
+        self.show_stage();
     }
 
     fn json(&self) -> String {
@@ -154,12 +157,18 @@ impl StudyRun {
         }
         let title = &self.session.study.title;
         set_text("page-title", if title.is_empty() { "Study" } else { title });
-        render_stage(&self, note.as_deref());
-        let q = self.events.clone();
+        let mut this = self;
+        if this.embedded.is_some() {
+            this.enter_trial();
+        } else {
+            render_stage(&this, note.as_deref());
+        }
+        let s = this;
+        let q = s.events.clone();
         cards::click("study-save-now", move || {
             q.borrow_mut().push(Event::DownloadJson)
         });
-        self
+        s
     }
 
     fn start_block(&mut self, ctx: &mut Ctx, block: usize, episode: u32) {
@@ -281,6 +290,7 @@ impl Driver for StudyRun {
         // with every finished episode already stored.
         self.stopped = true;
         self.playing = false;
+        self.fail_trial(&format!("the assistant's learning stopped ({why})"));
         dom::show_fatal(&format!(
             "The study cannot go on in this browser: the assistant's learning stopped ({why}). \
              Every flight you finished is saved here: please download your data with the \
@@ -290,6 +300,10 @@ impl Driver for StudyRun {
 
     fn playing(&self) -> bool {
         self.playing
+    }
+
+    fn finished(&self) -> bool {
+        self.embedded.as_ref().is_some_and(|t| t.done)
     }
 
     fn before_frame(&mut self, ctx: &mut Ctx) {
@@ -360,6 +374,9 @@ impl Driver for StudyRun {
         self.send_piece(Some(&log), None);
         let log_learned = log.learned;
         self.session.episodes.push(log);
+        if let Some(t) = self.embedded.as_mut() {
+            t.flew = true;
+        }
         self.episode_started_ms = clock;
         if log_learned {
             self.copilot_dirty = true;
@@ -406,8 +423,9 @@ impl Driver for StudyRun {
         }
         if pending == 0 && !self.copilot_dirty && self.block_ending.take().is_some() {
             self.advance();
-            render_stage(self, None);
+            self.show_stage();
         }
+        self.poll_trial();
         let text = progress_text(&self.plan, self.stage, &self.store.save.borrow());
         set_text("study-bar", &text);
         self.show_countdown(ctx.game.pause_left().filter(|_| self.playing));

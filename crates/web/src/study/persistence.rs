@@ -92,6 +92,11 @@ impl From<&str> for PrepareError {
     }
 }
 
+thread_local! {
+    /// The session locks this page holds (until it goes).
+    static HELD: RefCell<std::collections::BTreeSet<String>> = RefCell::default();
+}
+
 /// Holds the Web Lock named `name` for as long as the page lives, if no other tab holds it:
 /// `Some(false)` when another does, `None` where the browser has no Web Locks.
 async fn hold_lock(name: &str) -> Option<bool> {
@@ -263,12 +268,15 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         let _ = s.set_item(&remembered_key, &participant);
     }
     let sid = Session::id_for(&def.id, &participant);
-    // One tab per session: a second one would write over the first's records.
-    if hold_lock(&format!("shared-autonomy-study:{sid}")).await == Some(false) {
+    // One tab per session: a second one would write over the first's records. (A jsPsych
+    // timeline prepares the session once per trial, in the tab that holds the lock.)
+    let lock = format!("shared-autonomy-study:{sid}");
+    if !HELD.with(|h| h.borrow().contains(&lock)) && hold_lock(&lock).await == Some(false) {
         return Err(PrepareError::Participant(
             "This study is already open in another tab or window of this browser. Please close this one and continue in the other.".into(),
         ));
     }
+    HELD.with(|h| h.borrow_mut().insert(lock));
     let db = Db::open().await;
     let mut note = None;
     let (db, stored) = match db {
@@ -392,6 +400,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         skip_break: resumed,
         upload: Rc::new(RefCell::new(String::new())),
         events: Rc::default(),
+        embedded: None,
     };
     run.save_meta();
     if resumed {
