@@ -786,9 +786,6 @@ mod tests {
         let f = draw(&view, None, 600, 600);
         let world: Vec<[f32; 2]> = clip_points(&f).take(6).collect();
         let max_y = world.iter().map(|p| p[1].abs()).fold(0.0, f32::max);
-        let SceneView::Lander(v) = &view else {
-            unreachable!()
-        };
         assert!((max_y - LANDER_VIEW_TOTAL_H / W).abs() < 1e-4, "{max_y}");
         let max_x = world.iter().map(|p| p[0].abs()).fold(0.0, f32::max);
         assert!((max_x - 1.0).abs() < 1e-4);
