@@ -27,6 +27,13 @@ const errors = [];
 const saState = (page) => page.evaluate(() => (window.saStudy ? JSON.parse(window.saStudy()) : null));
 const trialType = (page) => page.evaluate(() => window.saJsPsych?.getCurrentTrial()?.type?.info?.name ?? null);
 
+// An element of the trial just ended may go between finding and clicking it (jsPsych clears
+// the display element, a block's card is replaced): the walk then looks again.
+const gone = (e) => {
+  if (/not attached|Timeout|detached|closed/.test(String(e))) return;
+  throw e;
+};
+
 // Walks the timeline until `until(page)` says so (or its end): jsPsych's buttons, the
 // Likert items, and the game's blocks flown with the arrow keys.
 async function walk(page, until) {
@@ -35,16 +42,18 @@ async function walk(page, until) {
     if (until && (await until(page))) return 'until';
     const type = await trialType(page);
     if (type === 'html-button-response') {
-      await page.click('.jspsych-btn');
+      await page.click('.jspsych-btn', { timeout: 3000 }).catch(gone);
     } else if (type === 'survey-likert') {
-      const names = await page.$$eval('input[type=radio]', (els) => [...new Set(els.map((e) => e.name))]);
-      for (const [i, n] of names.entries()) await page.check(`input[name="${n}"][value="${(i + 3) % 7}"]`);
-      await page.click('#jspsych-survey-likert-next');
+      try {
+        const names = await page.$$eval('input[type=radio]', (els) => [...new Set(els.map((e) => e.name))]);
+        for (const [i, n] of names.entries()) await page.check(`input[name="${n}"][value="${(i + 3) % 7}"]`, { timeout: 3000 });
+        await page.click('#jspsych-survey-likert-next', { timeout: 3000 });
+      } catch (e) { gone(e); }
     } else if (type === 'shared-autonomy') {
       const s = await saState(page);
       if (s && s.stage.stage === 'block' && !s.playing && !s.closing) {
         const start = await page.$('#study-start:not([disabled])');
-        if (start) await start.click();
+        if (start) await start.click({ timeout: 3000 }).catch(gone);
       } else if (s && s.playing) {
         await page.keyboard.down('ArrowUp');
         await page.waitForTimeout(160);
