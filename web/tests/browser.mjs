@@ -144,17 +144,29 @@ async function runBackend(backend, base, figures) {
     // from the moment the key goes down (or would), with and without it. Counted from the
     // press, since the game ticks from its first frame and a busy machine delays the press.
     // The change in vertical speed over the 40 ticks after `press` runs, and the state then.
-    const change40 = async (p, press) => {
-      const before = await state(p);
-      await press();
-      await waitFor(p, (n) => JSON.parse(window.saState()).steps >= n, '40 ticks', 60000, before.steps + 40);
-      const after = await state(p);
-      return { change: after.obs[3] - before.obs[3], after };
+    // On a busy machine the page may have ticked long before the press, so that the lander
+    // reaches the ground inside the 40 ticks and a new episode starts (a free fall once read
+    // +0.559): such a try is measured again on the page reloaded, after `release`.
+    const change40 = async (p, press, release = async () => {}) => {
+      for (let attempt = 0; attempt < 4; attempt++) {
+        const before = await state(p);
+        await press();
+        await waitFor(p, (n) => JSON.parse(window.saState()).steps >= n, '40 ticks', 60000, before.steps + 40);
+        const after = await state(p);
+        if (after.episode === before.episode && after.outcomes.length === before.outcomes.length) {
+          return { change: after.obs[3] - before.obs[3], after };
+        }
+        await release();
+        await p.reload();
+        await waitFor(p, () => document.querySelector('#app.ready'), 'the game to start again');
+      }
+      throw new Error('every try of the 40 ticks ran into the end of its episode');
     };
     const vyChange40 = async (hold) => {
       const p = await open(browser, `${base}?mode=human&seed=1`, errors);
       await p.locator('#game').focus();
-      const { change } = await change40(p, async () => { if (hold) await p.keyboard.down('ArrowUp'); });
+      const { change } = await change40(p, async () => { if (hold) await p.keyboard.down('ArrowUp'); },
+        async () => { if (hold) await p.keyboard.up('ArrowUp'); });
       if (hold) await p.keyboard.up('ArrowUp');
       await p.close();
       return change;
@@ -211,7 +223,8 @@ async function runBackend(backend, base, figures) {
     check(await engine.isVisible(), 'a touch screen shows an on-screen "main engine" button');
     const labels = await tp.$$eval('#touch button', (bs) => bs.map((b) => b.getAttribute('aria-label')));
     check(labels.length === 4 && labels.includes('steer left'), `one button per control (${labels.join(', ')})`);
-    const touch = await change40(tp, () => engine.dispatchEvent('pointerdown', { pointerId: 1, pointerType: 'touch', isPrimary: true }));
+    const touch = await change40(tp, () => engine.dispatchEvent('pointerdown', { pointerId: 1, pointerType: 'touch', isPrimary: true }),
+      () => engine.dispatchEvent('pointerup', { pointerId: 1, pointerType: 'touch', isPrimary: true }));
     const held = touch.after;
     check(touch.change > freeChange + 0.1 && held.devices.includes('touch') && (held.keys & 4) === 4,
       `holding the on-screen button fires the main engine (vy over 40 ticks ${touch.change.toFixed(3)}; devices ${held.devices})`);
