@@ -3,24 +3,44 @@
 // scripted key presses, a reload in the last block (the timeline starts again: the blocks
 // flown end at once with their stored records, the last resumes at its episode), the Likert
 // items, the end. The exported jsPsych data then replays natively bit for bit and `sa
-// analyze` reports it; bad plugin parameters end the trial with a message, not a blank canvas.
+// analyze` reports it; the receiver (`sa receive`) got every episode as it was flown, the
+// same records; bad plugin parameters end the trial with a message, not a blank canvas.
 //
 //   node web/tests/jspsych.mjs        (after trunk build; SA_BIN names the native sa)
 
 import { chromium } from 'playwright-core';
 import { execFileSync } from 'node:child_process';
-import { mkdtemp, readFile, writeFile } from 'node:fs/promises';
+import { spawn } from 'node:child_process';
+import { mkdtemp, readFile, readdir, writeFile } from 'node:fs/promises';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor } from './common.mjs';
 
+function startReceiver(dir, origin) {
+  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir, '--allow-origin', origin], { stdio: ['ignore', 'pipe', 'inherit'] });
+  return new Promise((ok, fail) => {
+    let out = '';
+    child.stdout.on('data', (d) => {
+      out += d;
+      const m = out.match(/at (http:\/\/\S+\/upload)/);
+      if (m) ok({ child, url: m[1] });
+    });
+    child.on('exit', (code) => fail(new Error(`sa receive exited (${code})`)));
+  });
+}
+
 // The shipped study is locked; the test shortens it through the page's address, so it
-// serves a copy that opens every field (as the study test does).
+// serves a copy that opens every field (as the study test does), sending to a receiver.
 const def = JSON.parse(await readFile(join(DIST, 'studies', 'lander-jspsych.json'), 'utf8'));
-const server = await serve({ '/studies/lander-jspsych.json': JSON.stringify({ ...def, url_overrides: ['*'] }) });
-const base = `http://127.0.0.1:${server.address().port}/sub/study/`;
-const short = 'practice=1&episodes=2&max_steps=60&pause_episodes=0.2&pause_blocks=0.3';
 const work = await mkdtemp(join(tmpdir(), 'sa-jspsych-'));
+const uploads = join(work, 'uploads');
+const served = {};
+const server = await serve(served);
+const origin = `http://127.0.0.1:${server.address().port}`;
+const receiver = await startReceiver(uploads, origin);
+served['/studies/lander-jspsych.json'] = JSON.stringify({ ...def, url_overrides: ['*'], upload: { url: receiver.url } });
+const base = `${origin}/sub/study/`;
+const short = 'practice=1&episodes=2&max_steps=60&pause_episodes=0.2&pause_blocks=0.3';
 const browser = await chromium.launch({ executablePath: CHROMIUM, args: [...BASE_ARGS, ...WEBGL2_ARGS] });
 const errors = [];
 
@@ -112,6 +132,25 @@ try {
   const episodesCsv = await readFile(join(out, 'episodes.csv'), 'utf8');
   check(episodesCsv.trim().split('\n').length === 1 + 5, 'sa analyze counts its 5 episodes');
 
+  console.log('\n== what the receiver got as the blocks were flown');
+  // Every episode went to `sa receive` as it was flown (the study file's upload), so the
+  // records do not depend on jsPsych's data at the end: the receiver's session log gives
+  // the same episodes, replayed the same.
+  const logs = join(uploads, 'lander-jspsych', 'sessions');
+  let log = null;
+  for (let i = 0; i < 100 && !log; i++) {
+    const names = await readdir(logs).catch(() => []);
+    const text = names.length ? await readFile(join(logs, names[0]), 'utf8') : '';
+    if ((text.match(/"episode":/g) || []).length >= 5 && /"completed_at":"/.test(text)) log = join(logs, names[0]);
+    else await new Promise((r) => setTimeout(r, 200));
+  }
+  check(log !== null, 'the receiver holds the session, complete, with its 5 episodes');
+  const fromReceiver = execFileSync(SA, ['analyze', '--include-suspect', uploads, '--out', join(work, 'report-receiver')]).toString();
+  check(/# lander \(1 participant; studies: lander-jspsych\)/.test(fromReceiver), 'sa analyze reads it from the receiver');
+  const a = (await readFile(join(out, 'episodes.csv'), 'utf8'));
+  const b = (await readFile(join(work, 'report-receiver', 'episodes.csv'), 'utf8'));
+  check(a === b, 'the receiver\'s episodes are the jsPsych export\'s, row for row');
+
   console.log('\n== bad plugin parameters');
   for (const [q, word] of [['episodes=-1', 'episodes'], ['conditions=bogus', 'bogus'], ['study=no-such-study', 'no-such-study']]) {
     const p = await ctx.newPage();
@@ -132,5 +171,6 @@ try {
   check(errors.length === 0, `no page errors (${errors.join(' | ')})`);
 } finally {
   await browser.close();
+  receiver.child.kill();
   server.close();
 }
