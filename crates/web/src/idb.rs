@@ -111,10 +111,10 @@ impl Db {
     }
 
     /// Stores `value` under `key` and waits for the commit.
-    pub async fn put(&self, key: &str, value: &str) -> Result<(), PageError> {
+    pub async fn put(&self, key: &str, value: &JsValue) -> Result<(), PageError> {
         let (tx, store) = self.store(web_sys::IdbTransactionMode::Readwrite)?;
         store
-            .put_with_key(&JsValue::from_str(value), &JsValue::from_str(key))
+            .put_with_key(value, &JsValue::from_str(key))
             .map_err(|e| js_err("writing", e))?;
         committed(&tx).await.map_err(|e| js_err("saving", e))
     }

@@ -47,7 +47,10 @@ pub enum Reply {
 
 /// The stored learner after a study's episode, as `learner_key` holds it.
 pub struct Saved {
-    pub json: String,
+    /// Kept a JavaScript string from the worker to IndexedDB: the learner with its replay is
+    /// megabytes, and copying it into Rust and back took a frame of its own on a throttled
+    /// CPU (a frame while the copilot trained reached 23.6 ms at 4x).
+    pub json: js_sys::JsString,
     pub fingerprint: String,
 }
 
@@ -170,12 +173,15 @@ impl Trainer {
                             ms: get(&data, "ms").as_f64().unwrap_or(f64::NAN),
                             checkpoint: bytes_of(&get(&data, "checkpoint")),
                             loss: get(&data, "loss").as_f64().map(|l| l as f32),
-                            saved: get(&data, "learner").as_string().map(|json| Saved {
-                                json,
-                                fingerprint: get(&data, "fingerprint")
-                                    .as_string()
-                                    .unwrap_or_default(),
-                            }),
+                            saved: get(&data, "learner")
+                                .dyn_into::<js_sys::JsString>()
+                                .ok()
+                                .map(|json| Saved {
+                                    json,
+                                    fingerprint: get(&data, "fingerprint")
+                                        .as_string()
+                                        .unwrap_or_default(),
+                                }),
                         },
                         Err(e) => Reply::Failed(format!("its answer did not read: {e}")),
                     },

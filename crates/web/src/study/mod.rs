@@ -402,15 +402,15 @@ impl Driver for StudyRun {
             self.copilot_dirty = false;
             // The worker's learner is the copilot's state; trained here, the copilot's own.
             let (json, fingerprint) = match self.saved_learner.take() {
-                Some(s) => (s.json, s.fingerprint),
+                Some(s) => (JsValue::from(s.json), s.fingerprint),
                 None => {
                     let learner = StoredLearner::of(&self.session, ctx.game.copilot());
                     let json = serde_json::to_string(&learner).expect("a learner serializes");
-                    (json, learner.fingerprint())
+                    (JsValue::from_str(&json), learner.fingerprint())
                 }
             };
             self.learner_hash = Some(fingerprint);
-            self.store.write(learner_key(&self.sid()), json);
+            self.store.write_text(learner_key(&self.sid()), json);
             if let Some(block) = self.block_ending {
                 let snap = protocol::block_snapshot(&self.session.study, block, ctx.game.copilot());
                 self.store.write(

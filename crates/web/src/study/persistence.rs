@@ -43,6 +43,11 @@ impl Store {
 
     /// Writes `value` under `key` in the background; the save state follows the commit.
     pub fn write(&self, key: String, value: String) {
+        self.write_text(key, wasm_bindgen::JsValue::from_str(&value));
+    }
+
+    /// [`Store::write`] of a text already in JavaScript (the worker's stored learner).
+    pub fn write_text(&self, key: String, value: wasm_bindgen::JsValue) {
         let Some(db) = self.db.clone() else { return };
         let save = self.save.clone();
         save.borrow_mut().pending += 1;
