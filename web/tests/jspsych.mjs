@@ -115,6 +115,8 @@ try {
   check(trials[0].sa_resumed && trials[1].sa_resumed && !trials[2].sa_resumed,
     'the blocks flown before the reload are read back from the browser, the last is flown');
   check(trials.reduce((n, t) => n + t.sa_episodes, 0) === 5, 'every episode is in the export (1 + 2 + 2)');
+  const visits = JSON.parse(trials[2].sa_piece).visits;
+  check(visits === 2, `the session counts two visits, the first load and the reload, not one per trial (${visits})`);
   const conditions = trials.slice(1).map((t) => t.sa_condition).sort().join();
   check(conditions === 'pilot,pilot-copilot', `the two blocks are the study's two conditions (${conditions})`);
   check(data.filter((t) => t.trial_type === 'survey-likert').length >= 1, 'the Likert answers are in jsPsych\'s data');

@@ -276,7 +276,10 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     // One tab per session: a second one would write over the first's records. (A jsPsych
     // timeline prepares the session once per trial, in the tab that holds the lock.)
     let lock = format!("shared-autonomy-study:{sid}");
-    if !HELD.with(|h| h.borrow().contains(&lock)) && hold_lock(&lock).await == Some(false) {
+    // Whether this is the session's first start in this page load (a jsPsych timeline's
+    // later trials are not: the same visit, nothing of it to send again).
+    let first_here = !HELD.with(|h| h.borrow().contains(&lock));
+    if first_here && hold_lock(&lock).await == Some(false) {
         return Err(PrepareError::Participant(
             "This study is already open in another tab or window of this browser. Please close this one and continue in the other.".into(),
         ));
@@ -305,7 +308,13 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
     let resumed = stored.is_some();
     let token = token()?;
     let (session, said) = match stored {
-        Some(s) => continue_session(s, &def, || token),
+        Some(s) => {
+            let (mut s, said) = continue_session(s, &def, || token);
+            if !first_here {
+                s.visits -= 1;
+            }
+            (s, said)
+        }
         None => {
             let assigned = match (&req.number, &def.assign_url) {
                 (None, Some(url)) => Some(
@@ -408,7 +417,7 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         embedded: None,
     };
     run.save_meta();
-    if resumed {
+    if resumed && first_here {
         // What an earlier visit sent may not all have arrived: send it all again (the
         // receiver keeps one copy of each item).
         run.resend_everything();
