@@ -1,6 +1,7 @@
 // Helpers shared by the browser tests: the static server for `dist/` (under a sub-path, as
 // on a static host), Chromium's flags, and small assertion and waiting helpers.
 
+import { spawn } from 'node:child_process';
 import { createServer } from 'node:http';
 import { readFile } from 'node:fs/promises';
 import { join, extname, resolve } from 'node:path';
@@ -80,3 +81,19 @@ export async function throttle(page, rate) {
 
 // WebGL2 on SwiftShader: the flags of the browser tests' WebGL2 run.
 export const WEBGL2_ARGS = ['--enable-unsafe-swiftshader'];
+
+// The reference receiver (`sa receive`) on a free port, storing under `dir`.
+export function startReceiver(dir, origin) {
+  // --open: the test serves its own copies of the studies (every field opened to links);
+  // --allow-origin: the test's site, the one whose pages may upload.
+  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir, '--allow-origin', origin], { stdio: ['ignore', 'pipe', 'inherit'] });
+  return new Promise((ok, fail) => {
+    let out = '';
+    child.stdout.on('data', (d) => {
+      out += d;
+      const m = out.match(/at (http:\/\/\S+\/upload)/);
+      if (m) ok({ child, url: m[1] });
+    });
+    child.on('exit', (code) => fail(new Error(`sa receive exited (${code})`)));
+  });
+}

@@ -10,24 +10,11 @@
 
 import { chromium } from 'playwright-core';
 import { execFileSync } from 'node:child_process';
-import { spawn } from 'node:child_process';
 import { mkdtemp, readFile, readdir, writeFile } from 'node:fs/promises';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor } from './common.mjs';
+import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, startReceiver } from './common.mjs';
 
-function startReceiver(dir, origin) {
-  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir, '--allow-origin', origin], { stdio: ['ignore', 'pipe', 'inherit'] });
-  return new Promise((ok, fail) => {
-    let out = '';
-    child.stdout.on('data', (d) => {
-      out += d;
-      const m = out.match(/at (http:\/\/\S+\/upload)/);
-      if (m) ok({ child, url: m[1] });
-    });
-    child.on('exit', (code) => fail(new Error(`sa receive exited (${code})`)));
-  });
-}
 
 // The shipped study is locked; the test shortens it through the page's address, so it
 // serves a copy that opens every field (as the study test does), sending to a receiver.

@@ -17,10 +17,10 @@
 
 import { chromium } from 'playwright-core';
 import { mkdtemp, readFile, readdir } from 'node:fs/promises';
-import { spawn, execFileSync } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open, throttle } from './common.mjs';
+import { SA, DIST, CHROMIUM, BASE_ARGS, WEBGL2_ARGS, serve, check, waitFor, open, throttle, startReceiver } from './common.mjs';
 
 const study = (page) => page.evaluate(() => JSON.parse(window.saStudy()));
 
@@ -91,20 +91,6 @@ function readLog(text) {
   return s;
 }
 
-function startReceiver(dir, origin) {
-  // --open: the test serves its own copies of the studies (every field opened to links);
-  // --allow-origin: the test's site, the one whose pages may upload.
-  const child = spawn(SA, ['receive', '--open', '--port', '0', '--dir', dir, '--allow-origin', origin], { stdio: ['ignore', 'pipe', 'inherit'] });
-  return new Promise((ok, fail) => {
-    let out = '';
-    child.stdout.on('data', (d) => {
-      out += d;
-      const m = out.match(/at (http:\/\/\S+\/upload)/);
-      if (m) ok({ child, url: m[1] });
-    });
-    child.on('exit', (code) => fail(new Error(`sa receive exited (${code})`)));
-  });
-}
 
 /// Plays through whatever stage the page is at until the study is complete. `onState` may
 /// act on a state (the reload) and returns a new page to continue with, 'stop' to end the
