@@ -112,7 +112,9 @@ cargo test --profile web --target wasm32-unknown-unknown --test golden --locked
 # study test after them another 190 s); the study test's pause checks allow a few frames.
 step "browser tests, the study test and the jsPsych timeline (Playwright, headless Chromium: all at once)"
 export SA_BIN=target/debug/sa
-run_together "webgpu=node web/tests/browser.mjs webgpu" "webgl2=node web/tests/browser.mjs webgl2" \
-  "study=node web/tests/study.mjs" "jspsych=node web/tests/jspsych.mjs"
+# The jsPsych timeline runs after the WebGPU backend, the shortest of the three (148 s
+# against 183 s and 198 s on a fresh machine), so that three browsers share the two cores.
+run_together "webgpu-then-jspsych=node web/tests/browser.mjs webgpu && node web/tests/jspsych.mjs" \
+  "webgl2=node web/tests/browser.mjs webgl2" "study=node web/tests/study.mjs"
 
 step "all checks passed"
