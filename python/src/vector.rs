@@ -156,13 +156,10 @@ fn step_info(
         PyArray1::from_vec(py, outcome),
         episode_rows.to_vec(),
     )?;
-    if !rows.contains(&true) {
-        return episode_info(d, episode_rows, e).and_then(|()| pilot_info(d, e));
-    }
-    for (i, name) in ["reward_general", "reward_feedback", "reward_goal_shaping"]
-        .iter()
-        .enumerate()
-    {
+    // The reward's parts only where some environment stepped (none after a next-step
+    // autoreset of them all, as Gymnasium's infos then have no such key).
+    let parts = ["reward_general", "reward_feedback", "reward_goal_shaping"];
+    for (i, name) in parts.iter().enumerate().filter(|_| rows.contains(&true)) {
         let col: Vec<f32> = b
             .parts
             .iter()
@@ -172,16 +169,12 @@ fn step_info(
         masked(d, name, PyArray1::from_vec(py, col), rows.to_vec())?;
     }
     episode_info(d, episode_rows, e)?;
-    pilot_info(d, e)
-}
-
-fn pilot_info(d: &Bound<'_, PyDict>, e: &Episodes<'_>) -> PyResult<()> {
     if let Some(pilot_action) = e.pilot_action {
         let asked = pilot_action.iter().map(|&a| a >= 0).collect();
         masked(
             d,
             "pilot_action",
-            PyArray1::from_slice(d.py(), pilot_action),
+            PyArray1::from_slice(py, pilot_action),
             asked,
         )?;
     }

@@ -233,6 +233,19 @@ pub struct App {
     driver: Box<dyn Driver>,
 }
 
+impl Ctx {
+    /// The controls held now: the keyboard, the on-screen buttons and a gamepad, through the
+    /// one controls table (each device noted for the record).
+    pub fn held(&mut self) -> Keys {
+        let pad = match self.gamepad_allowed {
+            true => super::input::gamepad_keys(self.game.scene),
+            false => Keys::default(),
+        };
+        self.devices.note(self.keys, self.touch, pad);
+        self.keys.or(self.touch).or(pad)
+    }
+}
+
 impl super::input::Controlled for App {
     fn playing(&self) -> bool {
         self.driver.takes_keys()
@@ -324,18 +337,7 @@ impl App {
         lap(&mut phases.setup);
         let playing = self.driver.playing();
         let mut trained = false;
-        // The keyboard, the on-screen buttons and a gamepad, through the one controls table.
-        let pad = if playing && c.gamepad_allowed {
-            super::input::gamepad_keys(c.game.scene)
-        } else {
-            Keys::default()
-        };
-        let keys = if playing {
-            c.devices.note(c.keys, c.touch, pad);
-            c.keys.or(c.touch).or(pad)
-        } else {
-            Keys::default()
-        };
+        let keys = if playing { c.held() } else { Keys::default() };
         let chunk = if c.game.copilot().is_recurrent() {
             RECURRENT_UPDATES_PER_CHUNK
         } else {

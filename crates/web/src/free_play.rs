@@ -22,7 +22,7 @@ use sa_agent::weights;
 use sa_episode::pilots::decoding::{
     CopilotPlan, DEFAULT_BETA, DecoderKind, DecodingError, assisted_copilot, attach_decoder,
 };
-use sa_game::{Keys, Mode, load_copilot, shipped_copilot};
+use sa_game::{Mode, load_copilot, shipped_copilot};
 use sa_sim::{Preset, SceneKind};
 
 enum Request {
@@ -161,15 +161,6 @@ fn stop_learning(ctx: &mut Ctx, why: &str) {
     ));
 }
 
-/// Any control held now, on any device.
-fn any_key(ctx: &Ctx) -> bool {
-    let pad = match ctx.gamepad_allowed {
-        true => super::input::gamepad_keys(ctx.game.scene),
-        false => Keys::default(),
-    };
-    ctx.keys.or(ctx.touch).or(pad).bits() != 0
-}
-
 fn export(ctx: &Ctx) {
     let g = &ctx.game;
     let scene = g.scene;
@@ -256,7 +247,7 @@ impl Driver for FreePlay {
             self.saved_updates = ctx.game.copilot().updates();
         }
         let at_start = !ctx.game.waiting() && ctx.game.env().steps() == 0;
-        let holding = self.waits_for_pilot && at_start && !any_key(ctx);
+        let holding = self.waits_for_pilot && at_start && !ctx.held().any();
         if holding != self.holding {
             self.holding = holding;
             if let Ok(e) = dom::by_id("countdown") {
