@@ -4,8 +4,8 @@
 //! constants for `crates/episode/src/golden.rs`.
 
 use sa_episode::golden::{
-    self, CONTINUOUS_LANDERS, GOAL_DECODER, GYM_LANDER_WIND, LEARNER, PAGE_RECURRENT_COPILOT,
-    PAPER_LANDER, QUADROTOR, RECURRENT_LEARNER,
+    self, CONTINUOUS_LANDERS, DIFFUSION, GOAL_DECODER, GYM_LANDER_WIND, LEARNER,
+    PAGE_RECURRENT_COPILOT, PAPER_LANDER, QUADROTOR, RECURRENT_LEARNER,
 };
 
 #[cfg(target_arch = "wasm32")]
@@ -52,6 +52,12 @@ fn golden_quadrotor() {
 #[test]
 fn golden_learner() {
     check("learner", golden::learner(), LEARNER);
+}
+
+/// The diffusion copilot's training and denoising (`golden::diffusion`).
+#[test]
+fn golden_diffusion() {
+    check("diffusion copilot", golden::diffusion(), DIFFUSION);
 }
 
 #[test]

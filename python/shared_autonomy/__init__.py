@@ -20,19 +20,22 @@ Each id also has a vector version through ``gymnasium.make_vec(id, num_envs,
 vectorization_mode="vector_entry_point")``, stepping every scene in one call from Rust.
 
 :func:`shared_action` (the paper's equation 3) and :func:`authors_cascade` share control as
-the Rust copilot does; :func:`evaluate_copilot` plays a saved copilot with a simulated pilot.
+the Rust copilot does; :class:`DiffusionCopilot` is the shipped diffusion copilot behind the
+``diffusion`` and ``ida`` rules (``act`` for an action index, ``act_throttle`` for the
+continuous lander); :func:`evaluate_copilot` plays a saved copilot with a simulated pilot.
 """
 
 import gymnasium
 
 from . import _core
-from ._core import authors_cascade, evaluate_copilot, shared_action
+from ._core import DiffusionCopilot, authors_cascade, evaluate_copilot, shared_action
 from .envs import SharedAutonomyEnv
 from .vector import SharedAutonomyVectorEnv
 
 __version__ = _core.__version__
 
 __all__ = [
+    "DiffusionCopilot",
     "SharedAutonomyEnv",
     "SharedAutonomyVectorEnv",
     "authors_cascade",

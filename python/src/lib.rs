@@ -4,6 +4,7 @@
 //! single environment is here; the vector environment is in `vector.rs`, the module's
 //! functions in `functions.rs`, the benchmark's floor in `floor.rs`.
 
+mod diffusion;
 mod floor;
 mod functions;
 mod vector;
@@ -483,6 +484,7 @@ fn _restore_env(args: ArgsTuple, state: &str) -> PyResult<Env> {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<vector::VectorEnv>()?;
+    m.add_class::<diffusion::DiffusionCopilot>()?;
     m.add_class::<floor::_Floor>()?;
     m.add_function(wrap_pyfunction!(floor::_native_speed, m)?)?;
     m.add_function(wrap_pyfunction!(functions::shared_action, m)?)?;

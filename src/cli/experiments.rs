@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 
 use sa_agent::sharing::SharingRule;
 use sa_episode::pilots::PilotKind;
@@ -73,12 +73,17 @@ pub struct ExperimentArgs {
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
     /// How control is shared: equation3, cascade or intervention (and intervention's
-    /// variants intervention-mean, intervention-goal-average, intervention-dominant). The
+    /// variants intervention-mean, intervention-goal-average, intervention-dominant), or the
+    /// diffusion copilot's diffusion and ida (a level in the name: diffusion-0.6). The
     /// assistance experiment compares a comma-separated list (default: equation3, cascade,
     /// intervention, intervention-goal-average, intervention-dominant); the others take one
     /// rule for every assisted run (default: the preset's).
     #[arg(long)]
     sharing: Option<String>,
+    /// The level of every diffusion rule in --sharing (diffusion, ida), in [0, 1]; a rule's
+    /// name can carry its own instead (diffusion-0.6).
+    #[arg(long)]
+    gamma: Option<f32>,
 }
 
 pub fn experiment(a: ExperimentArgs) -> Result<()> {
@@ -92,11 +97,22 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
         .as_deref()
         .map(parse_list::<Variant>)
         .transpose()?;
-    let sharing = a
+    let mut sharing = a
         .sharing
         .as_deref()
         .map(parse_list::<SharingRule>)
         .transpose()?;
+    if let Some(g) = a.gamma {
+        let rules = sharing
+            .as_mut()
+            .filter(|r| r.iter().any(|r| matches!(r, SharingRule::Diffusion(_))))
+            .ok_or_else(|| anyhow::anyhow!("--gamma sets the level of a diffusion rule: name one in --sharing (diffusion, ida)"))?;
+        for r in rules.iter_mut() {
+            if let SharingRule::Diffusion(_) = r {
+                *r = r.with_gamma(g).context("--gamma")?;
+            }
+        }
+    }
     let plan = Plan::new(Request {
         which: a.which,
         scene: a.scene,

@@ -1,6 +1,7 @@
 //! The native CLI: arguments and dispatch; each command family lives in its own file.
 //! Errors surface as `anyhow` messages with exit code 2; nothing here panics on bad input.
 
+mod diffusion;
 mod experiments;
 mod play;
 mod receiver;
@@ -84,6 +85,10 @@ enum Command {
     /// Train the supervised goal decoder (an LSTM predicting the goal from the pilot's
     /// observations and actions) on a simulated pilot's rollouts, and save it.
     TrainGoalDecoder(train::GoalDecoderArgs),
+    /// Train the diffusion copilot (a denoising diffusion model of the optimal pilot's action
+    /// given the observation, the goal hidden) on the optimal pilot's demonstrations, and save
+    /// it.
+    TrainDiffusion(diffusion::DiffusionArgs),
     /// Reproduce one of the paper's simulation results (tables, curves, alpha sweep).
     Experiment(experiments::ExperimentArgs),
     /// Draw one episode into PNG frames with the page's renderer (offscreen, e.g. lavapipe).
@@ -201,6 +206,7 @@ fn run(cli: Cli) -> Result<()> {
         } => train::train_pilot(scene, preset, episodes, steps, seed, &save),
         Command::Experiment(args) => experiments::experiment(args),
         Command::TrainGoalDecoder(args) => train::train_goal_decoder(args),
+        Command::TrainDiffusion(args) => diffusion::train(args),
         Command::Render(args) => render::render(args),
         Command::Hash {
             scene,

@@ -47,12 +47,16 @@ pub fn check(args: CheckArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "study '{}' ({}): {} practice episodes, {} per condition, alpha {}, counterbalance {}",
+        "study '{}' ({}): {} practice episodes, {} per condition, {}, counterbalance {}",
         def.id,
         def.scene.name(),
         def.practice_episodes,
         def.episodes_per_condition,
-        def.alpha,
+        if def.assist.takes_alpha() {
+            format!("{} at alpha {}", def.assist, def.alpha)
+        } else {
+            format!("{} (no alpha)", def.assist)
+        },
         def.counterbalance.name()
     );
     for n in 0..6u64 {

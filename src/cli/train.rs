@@ -66,10 +66,17 @@ pub struct TrainArgs {
     /// How control is shared: equation3 (the paper's, with --alpha), cascade (the authors'
     /// code's, with --alpha) or intervention (IDA's rule, no alpha: the pilot's action stands
     /// unless the copilot's is better under every goal, judged by the shipped optimal pilot's
-    /// network). Variants: intervention-mean, intervention-goal-average. Default: the
-    /// preset's (equation3 under paper, cascade under authors).
+    /// network). Variants: intervention-mean, intervention-goal-average. diffusion: the
+    /// shipped diffusion copilot's action at level --gamma (no alpha, nothing learned); ida:
+    /// that action where intervention's test passes. Default: the preset's (equation3 under
+    /// paper, cascade under authors).
     #[arg(long)]
     sharing: Option<SharingRule>,
+    /// The diffusion rules' level in [0, 1]: how far the pilot's action is diffused before
+    /// it is denoised (default: the rule's chosen level, `DiffusionRule` in
+    /// crates/agent/src/sharing.rs).
+    #[arg(long)]
+    gamma: Option<f32>,
     /// Do not learn: the copilot acts greedily through control sharing and stores nothing
     /// (to measure a warm start, or the copilot's untrained help).
     #[arg(long)]
@@ -221,14 +228,20 @@ pub fn train_copilot(args: TrainArgs) -> Result<()> {
         warm_start,
         no_decoded_shaping,
         sharing,
+        gamma,
         no_train,
         json,
         save,
         diagnostics,
         learner,
     } = args;
-    let rule = sharing.unwrap_or(SharingRule::of(preset));
+    let mut rule = sharing.unwrap_or(SharingRule::of(preset));
     rule.check_alpha(alpha.is_some())?;
+    if let Some(g) = gamma {
+        rule = rule.with_gamma(g).context("--gamma")?;
+    }
+    // The diffusion copilot was trained beforehand: nothing to learn online.
+    let no_train = no_train || matches!(rule, SharingRule::Diffusion(_));
     let alpha = match (alpha, decoder) {
         (Some(a), _) => a,
         (None, DecoderKind::Raw) => 0.8,

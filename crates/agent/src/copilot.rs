@@ -10,6 +10,7 @@
 //! `train_after_episode` runs the NFQI updates (as many as the episode had steps).
 
 use super::decoder::GoalDecoder;
+use super::diffusion::DiffusionPolicy;
 use super::dqn::{
     ActingState, CheckpointError, Dqn, DqnConfig, Experience, LearnerSpec, SplitError,
 };
@@ -17,7 +18,7 @@ use super::history::History;
 use super::intervention::{GoalValue, Intervention, Proposal};
 use super::mlp::Mlp;
 use super::replay::Transition;
-use super::sharing::SharingRule;
+use super::sharing::{DiffusionRule, SharingRule};
 use sa_sim::{ActionSpace, Preset};
 
 /// What the copilot sees of the pilot.
@@ -98,12 +99,19 @@ enum Sharing {
         rule: Intervention,
         judge: Box<GoalValue>,
     },
+    /// The diffusion copilot's action, and for IDA the judge that must find it better under
+    /// every goal. The Q network is not used.
+    Diffusion {
+        rule: DiffusionRule,
+        model: Box<DiffusionPolicy>,
+        judge: Option<Box<GoalValue>>,
+    },
 }
 
 /// Intervention asked for through [`Copilot::with_sharing`], which has no judge to give it.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "intervention needs its judge: attach it with Copilot::with_intervention (pilots::decoding::share_by does)"
+    "intervention and the diffusion rules need their networks: attach them with Copilot::with_intervention or Copilot::with_diffusion (pilots::decoding::share_by does)"
 )]
 pub struct NeedsJudge;
 
@@ -221,13 +229,14 @@ impl Copilot {
         match &self.sharing {
             Sharing::ByAlpha(r) => *r,
             Sharing::Intervention { rule, .. } => SharingRule::Intervention(*rule),
+            Sharing::Diffusion { rule, .. } => SharingRule::Diffusion(*rule),
         }
     }
 
     /// The same copilot sharing control by a rule that takes an alpha. Intervention is
     /// refused: it needs its judge ([`Copilot::with_intervention`]).
     pub fn with_sharing(mut self, rule: SharingRule) -> Result<Self, NeedsJudge> {
-        if let SharingRule::Intervention(_) = rule {
+        if let SharingRule::Intervention(_) | SharingRule::Diffusion(_) = rule {
             return Err(NeedsJudge);
         }
         self.sharing = Sharing::ByAlpha(rule);
@@ -253,6 +262,48 @@ impl Copilot {
         self
     }
 
+    /// The same copilot sharing control by the diffusion copilot `model` (and, for IDA, its
+    /// `judge`; refused without one, as intervention is).
+    pub fn with_diffusion(
+        mut self,
+        rule: DiffusionRule,
+        model: DiffusionPolicy,
+        judge: Option<GoalValue>,
+    ) -> Result<Self, NeedsJudge> {
+        if rule.ida && judge.is_none() {
+            return Err(NeedsJudge);
+        }
+        self.sharing = Sharing::Diffusion {
+            rule,
+            model: Box::new(model),
+            judge: judge.map(Box::new),
+        };
+        Ok(self)
+    }
+
+    /// The diffusion copilot this copilot shares control with, if it does.
+    pub fn diffusion_model(&self) -> Option<&DiffusionPolicy> {
+        match &self.sharing {
+            Sharing::Diffusion { model, .. } => Some(model),
+            _ => None,
+        }
+    }
+
+    /// The continuous lander's executed throttle under the diffusion rule (the denoised point
+    /// itself); `None` for any other rule (IDA's judge weighs discrete actions only).
+    pub fn act_throttle(
+        &mut self,
+        obs: &[f32],
+        pilot: sa_sim::Throttle,
+    ) -> Option<sa_sim::Throttle> {
+        match &mut self.sharing {
+            Sharing::Diffusion { rule, model, .. } if !rule.ida => {
+                Some(model.act_throttle(&obs[..self.obs_dim], pilot, rule.gamma()))
+            }
+            _ => None,
+        }
+    }
+
     /// The same copilot sharing control as `other` does (its rule, and its judge when it
     /// intervenes): a copilot loaded or reset in a page keeps the page's rule.
     pub fn with_sharing_of(mut self, other: &Copilot) -> Self {
@@ -264,12 +315,30 @@ impl Copilot {
     pub fn judge(&self) -> Option<&GoalValue> {
         match &self.sharing {
             Sharing::Intervention { judge, .. } => Some(judge),
+            Sharing::Diffusion { judge, .. } => judge.as_deref(),
             Sharing::ByAlpha(_) => None,
         }
     }
 
     /// Intervention's executed action: the proposal (`explore`: the copilot's, perhaps
     /// replaced by sharing's exploration draw) if the judge finds it better under every goal.
+    /// The diffusion rules' executed action: the model's denoised action, and for IDA only
+    /// where intervention's test passes (with the paper's test: better under every goal).
+    fn diffuse(&mut self, input: &[f32], pilot: usize) -> usize {
+        let Sharing::Diffusion { rule, model, judge } = &mut self.sharing else {
+            unreachable!("called only for a diffusing copilot")
+        };
+        let obs = &input[..self.obs_dim];
+        let proposal = model.act(obs, pilot, rule.gamma());
+        match judge {
+            Some(j) if rule.ida => {
+                j.decide(Intervention::default(), obs, pilot, Some(proposal))
+                    .0
+            }
+            _ => proposal,
+        }
+    }
+
     fn intervene(&mut self, input: &[f32], pilot: usize, explore: bool) -> usize {
         let Sharing::Intervention { rule, judge } = &mut self.sharing else {
             unreachable!("called only for an intervening copilot")
@@ -333,6 +402,7 @@ impl Copilot {
         let rule = match &self.sharing {
             // No alpha: the rule decides alone, its proposal exploring as equation 3's does.
             Sharing::Intervention { .. } => return self.intervene(input, pilot, true),
+            Sharing::Diffusion { .. } => return self.diffuse(input, pilot),
             Sharing::ByAlpha(rule) => *rule,
         };
         if alpha <= 0.0 {
@@ -349,6 +419,7 @@ impl Copilot {
     pub fn act_greedy(&mut self, input: &[f32], pilot: usize, alpha: f32) -> usize {
         let rule = match &self.sharing {
             Sharing::Intervention { .. } => return self.intervene(input, pilot, false),
+            Sharing::Diffusion { .. } => return self.diffuse(input, pilot),
             Sharing::ByAlpha(rule) => *rule,
         };
         let q = self.dqn.q_values(input);

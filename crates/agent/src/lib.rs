@@ -6,6 +6,7 @@
 pub mod adam;
 pub mod copilot;
 pub mod decoder;
+pub mod diffusion;
 pub mod dqn;
 pub mod encoder;
 pub mod history;

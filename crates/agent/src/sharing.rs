@@ -1,7 +1,9 @@
 //! Control sharing: how the executed action comes from the pilot's and the copilot's Q
 //! values. Three rules: the paper's equation 3 (tolerance alpha), the authors' code's cascade
 //! (the same tolerance, realised dimension by dimension), and intervention assistance
-//! (`super::intervention`, no alpha).
+//! (`super::intervention`, no alpha); and two rules with no Q values at all, from the
+//! diffusion copilot ([`DiffusionRule`], `super::diffusion`): its denoised action at a level
+//! gamma, and IDA (that action only where intervention's test finds it better under every goal).
 //!
 //! Contract of equation 3: `Q' = Q - min Q`; an action is feasible when
 //! `Q'(a) >= (1 - alpha) max Q'`; among feasible actions the one agreeing with the pilot's in
@@ -41,13 +43,73 @@ pub enum SharingRule {
     /// under every goal, judged by a goal-conditioned network the copilot holds
     /// (`Copilot::with_intervention`). Takes no alpha.
     Intervention(Intervention),
+    /// The diffusion copilot's action (`super::diffusion`), or IDA: that action where the
+    /// intervention test passes. Takes no alpha; its level is gamma.
+    Diffusion(DiffusionRule),
+}
+
+/// Diffusion assistance: the level `gamma` the pilot's action is diffused to (kept in
+/// thousandths, so that rules compare and name exactly) and whether the action passes
+/// intervention's test first (IDA).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct DiffusionRule {
+    pub gamma_milli: u16,
+    pub ida: bool,
+}
+
+impl DiffusionRule {
+    /// The level a `diffusion` rule uses when none is named. Chosen on seeds 1000-1002 of
+    /// the gamma sweep (docs/results.md, "Diffusion copilot"), not on the reported seeds.
+    pub const DIFFUSION_GAMMA: f32 = 0.5;
+    /// The level IDA's proposal is denoised from when none is named (chosen the same way).
+    pub const IDA_GAMMA: f32 = 1.0;
+
+    pub fn new(gamma: f32, ida: bool) -> Result<DiffusionRule, OutOfRange> {
+        let g = crate::diffusion::check_gamma(gamma)
+            .map_err(|_| OutOfRange::new("gamma", "in [0, 1]", gamma))?;
+        Ok(DiffusionRule {
+            gamma_milli: (g * 1000.0).round() as u16,
+            ida,
+        })
+    }
+
+    pub fn gamma(self) -> f32 {
+        f32::from(self.gamma_milli) / 1000.0
+    }
+
+    fn default_gamma(ida: bool) -> f32 {
+        if ida {
+            Self::IDA_GAMMA
+        } else {
+            Self::DIFFUSION_GAMMA
+        }
+    }
+
+    /// `diffusion` or `ida` at the default level, else with the level after it
+    /// (`diffusion-0.600`).
+    pub fn name(self) -> String {
+        let base = if self.ida { "ida" } else { "diffusion" };
+        if self.gamma_milli == (Self::default_gamma(self.ida) * 1000.0).round() as u16 {
+            base.into()
+        } else {
+            format!("{base}-{:.3}", self.gamma())
+        }
+    }
 }
 
 /// A rule named where no alpha belongs, or a name no rule has.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum SharingError {
-    #[error("unknown sharing rule '{0}' (equation3, cascade or intervention)")]
+    #[error("unknown sharing rule '{0}' (equation3, cascade, intervention, diffusion or ida)")]
     Unknown(String),
+    #[error("{0}")]
+    Gamma(OutOfRange),
+    #[error(
+        "the diffusion copilot takes no alpha: its level is gamma (--gamma, or the rule's name as in diffusion-0.6)"
+    )]
+    AlphaWithDiffusion,
+    #[error("only the diffusion rules (diffusion, ida) take a gamma")]
+    GammaWithoutDiffusion,
     #[error(
         "intervention takes no alpha: the copilot acts only where its action is better than the pilot's under every goal, so there is no tolerance to set (leave --alpha out)"
     )]
@@ -67,17 +129,33 @@ impl SharingRule {
             SharingRule::Equation3 => "equation3".into(),
             SharingRule::AuthorsCascade => "cascade".into(),
             SharingRule::Intervention(i) => i.name(),
+            SharingRule::Diffusion(d) => d.name(),
         }
     }
 
-    /// Whether the rule reads an alpha (intervention does not).
+    /// Whether the rule reads an alpha (intervention and the diffusion rules do not).
     pub fn takes_alpha(self) -> bool {
-        !matches!(self, SharingRule::Intervention(_))
+        !matches!(
+            self,
+            SharingRule::Intervention(_) | SharingRule::Diffusion(_)
+        )
+    }
+
+    /// The same rule at level `gamma`; refused for a rule that has no level.
+    pub fn with_gamma(self, gamma: f32) -> Result<SharingRule, SharingError> {
+        match self {
+            SharingRule::Diffusion(d) => Ok(SharingRule::Diffusion(
+                DiffusionRule::new(gamma, d.ida).map_err(SharingError::Gamma)?,
+            )),
+            _ => Err(SharingError::GammaWithoutDiffusion),
+        }
     }
 
     /// Refuses an alpha the caller set explicitly for a rule that takes none.
     pub fn check_alpha(self, alpha_given: bool) -> Result<(), SharingError> {
-        if alpha_given && !self.takes_alpha() {
+        if alpha_given && matches!(self, SharingRule::Diffusion(_)) {
+            Err(SharingError::AlphaWithDiffusion)
+        } else if alpha_given && !self.takes_alpha() {
             Err(SharingError::AlphaWithIntervention)
         } else {
             Ok(())
@@ -92,7 +170,7 @@ impl SharingRule {
             SharingRule::AuthorsCascade if space.dims.len() == 2 => {
                 authors_cascade(q, pilot, alpha, space, 1)
             }
-            SharingRule::Intervention(_) => pilot,
+            SharingRule::Intervention(_) | SharingRule::Diffusion(_) => pilot,
             _ => shared_action(q, pilot, alpha, space),
         }
     }
@@ -122,9 +200,24 @@ impl FromStr for SharingRule {
     type Err = SharingError;
     /// `equation3`, `cascade` (also `authors_cascade`), `intervention`, and intervention's
     /// variants: `-mean` (the test), then `-goal-average` or `-dominant` (the proposal), as in
-    /// `intervention-mean-goal-average`.
+    /// `intervention-mean-goal-average`; `diffusion` and `ida`, with a level after them
+    /// (`diffusion-0.6`).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         use super::intervention::{Proposal, Test};
+        for (base, ida) in [("diffusion", false), ("ida", true)] {
+            if let Some(rest) = s.strip_prefix(base) {
+                let gamma = match rest {
+                    "" => DiffusionRule::default_gamma(ida),
+                    _ => rest
+                        .strip_prefix('-')
+                        .and_then(|g| g.parse::<f32>().ok())
+                        .ok_or_else(|| SharingError::Unknown(s.to_string()))?,
+                };
+                return DiffusionRule::new(gamma, ida)
+                    .map(SharingRule::Diffusion)
+                    .map_err(SharingError::Gamma);
+            }
+        }
         Ok(match s {
             "equation3" | "eq3" => SharingRule::Equation3,
             "cascade" | "authors_cascade" | "authors-cascade" => SharingRule::AuthorsCascade,
@@ -236,6 +329,29 @@ mod tests {
         for r in [SharingRule::Equation3, SharingRule::AuthorsCascade] {
             assert_eq!(r.name().parse::<SharingRule>(), Ok(r));
         }
+        for name in [
+            "diffusion",
+            "ida",
+            "diffusion-0.600",
+            "ida-0.400",
+            "diffusion-0",
+            "diffusion-0.4",
+        ] {
+            let r: SharingRule = name.parse().unwrap();
+            assert_eq!(r.name().parse::<SharingRule>(), Ok(r), "{name}");
+            assert!(!r.takes_alpha());
+        }
+        assert_eq!(
+            "diffusion-0.5".parse::<SharingRule>().unwrap().name(),
+            "diffusion"
+        );
+        assert!(matches!(
+            "diffusion-1.5".parse::<SharingRule>(),
+            Err(SharingError::Gamma(_))
+        ));
+        for bad in ["diffusionx", "ida-", "diffusion-abc", "diffusion-nan"] {
+            assert!(bad.parse::<SharingRule>().is_err(), "{bad}");
+        }
         for bad in [
             "bogus",
             "intervention-",
@@ -258,6 +374,16 @@ mod tests {
         );
         assert!(ida.check_alpha(false).is_ok());
         assert!(SharingRule::Equation3.check_alpha(true).is_ok());
+        let diffusion: SharingRule = "diffusion".parse().unwrap();
+        assert_eq!(
+            diffusion.check_alpha(true),
+            Err(SharingError::AlphaWithDiffusion)
+        );
+        assert_eq!(diffusion.with_gamma(0.7).unwrap().name(), "diffusion-0.700");
+        assert_eq!(
+            SharingRule::Equation3.with_gamma(0.7),
+            Err(SharingError::GammaWithoutDiffusion)
+        );
         assert!(
             SharingError::AlphaWithIntervention
                 .to_string()

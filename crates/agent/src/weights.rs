@@ -89,7 +89,7 @@ pub enum WeightsError {
 }
 
 /// Weights of one network as PyTorch's `[out, in]` matrices and bias vectors, in bytes.
-fn export_net(prefix: &str, net: &Mlp, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
+pub(crate) fn export_net(prefix: &str, net: &Mlp, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
     let sizes = net.sizes();
     for l in 0..sizes.len() - 1 {
         let (n_in, n_out) = (sizes[l], sizes[l + 1]);
@@ -283,7 +283,11 @@ pub fn load_goal_decoder(
 
 /// A safetensors body of f32 tensors (name, shape, little-endian bytes) with one JSON record
 /// embedded in its header under `key`.
-fn serialize_f32(tensors: &[(String, Vec<usize>, Vec<u8>)], key: &str, json: String) -> Vec<u8> {
+pub(crate) fn serialize_f32(
+    tensors: &[(String, Vec<usize>, Vec<u8>)],
+    key: &str,
+    json: String,
+) -> Vec<u8> {
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
         .iter()
         .map(|(n, shape, data)| {
@@ -300,7 +304,7 @@ fn serialize_f32(tensors: &[(String, Vec<usize>, Vec<u8>)], key: &str, json: Str
 }
 
 /// Reads one network back from PyTorch's layout into ours, checking shapes and values.
-fn import_net(
+pub(crate) fn import_net(
     st: &safetensors::SafeTensors<'_>,
     prefix: &str,
     sizes: &[usize],
@@ -322,7 +326,7 @@ fn import_net(
     Ok(params)
 }
 
-fn tensor(
+pub(crate) fn tensor(
     st: &safetensors::SafeTensors<'_>,
     name: &str,
     shape: &[usize],

@@ -227,10 +227,54 @@ pub fn goal_decoder() -> u64 {
     h.finish()
 }
 
+/// A diffusion copilot (two hidden layers of 16, a 12-step schedule) trained 60 updates on
+/// 300 seeded demonstration pairs of the lander, then its denoised points at levels 0.5 and
+/// 1 over 20 probe observations and its weights, hashed bit for bit: the schedule, the time
+/// features and the normal draws use `libm`, so native and wasm32 must agree.
+pub fn diffusion() -> u64 {
+    use sa_agent::diffusion::{Demonstrations, DiffusionConfig, TrainConfig, encode, train};
+    use sa_sim::SceneKind;
+    let spec = SceneKind::Lander.spec();
+    let mut rng = SimRng::new(41);
+    let mut demos = Demonstrations::new(spec.obs_dim, 2);
+    let mut obs = || -> Vec<f32> { (0..spec.obs_dim).map(|_| rng.uniform(-1.0, 1.0)).collect() };
+    let mut probes = Vec::new();
+    for i in 0..320 {
+        let o = obs();
+        if i < 300 {
+            let a = usize::from(o[0] > 0.0) * 3 + usize::from(o[1] > 0.0) * 2;
+            demos.push(&o, &encode(spec.actions, a.min(5)));
+        } else {
+            probes.push(o);
+        }
+    }
+    let model = DiffusionConfig {
+        steps: 12,
+        hidden: vec![16, 16],
+        ..DiffusionConfig::default()
+    };
+    let cfg = TrainConfig {
+        updates: 60,
+        batch: 32,
+        seed: 5,
+        ..TrainConfig::default()
+    };
+    let (mut p, report) = train(SceneKind::Lander, model, &demos, &cfg, |_, _| {});
+    let mut h = TrajectoryHash::default();
+    for o in &probes {
+        h.f32s(&p.assist(o, &[1.0, -1.0], 0.5));
+        h.f32s(&p.assist(o, &[0.0, 1.0], 1.0));
+    }
+    h.f32s(&report.loss_curve);
+    h.f32s(p.params());
+    h.finish()
+}
+
 pub const LEARNER: u64 = 0x27ca21e3e3670426;
 pub const GOAL_DECODER: u64 = 0xc99c88f57797f76e;
 pub const RECURRENT_LEARNER: u64 = 0xeee8dff203ed53e5;
 pub const PAGE_RECURRENT_COPILOT: u64 = 0xeeb021b7bad5dce0;
+pub const DIFFUSION: u64 = 0x0be4ee463684e5f3;
 
 pub const PAPER_LANDER: u64 = 0xcaf82ff57e9605aa;
 pub const GYM_LANDER_WIND: u64 = 0x91684b4b2650c62f;
@@ -238,7 +282,7 @@ pub const QUADROTOR: u64 = 0xcf68e8a1d4eb5c2a;
 pub const CONTINUOUS_LANDERS: u64 = 0x0e79b48d19b5ab09;
 
 /// Every golden hash with its name, its value now and the committed one.
-pub fn all() -> [(&'static str, u64, u64); 8] {
+pub fn all() -> [(&'static str, u64, u64); 9] {
     [
         ("PAPER_LANDER", paper_lander(), PAPER_LANDER),
         ("GYM_LANDER_WIND", gym_lander_with_wind(), GYM_LANDER_WIND),
@@ -256,5 +300,6 @@ pub fn all() -> [(&'static str, u64, u64); 8] {
             page_recurrent_copilot(),
             PAGE_RECURRENT_COPILOT,
         ),
+        ("DIFFUSION", diffusion(), DIFFUSION),
     ]
 }

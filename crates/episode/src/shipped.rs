@@ -1,5 +1,5 @@
 //! The trained networks the project ships in `assets/`, by name: the optimal pilots, the
-//! LSTM goal decoders and the pretrained copilots.
+//! LSTM goal decoders, the pretrained copilots and the diffusion copilots.
 //!
 //! Contract: [`Shipped::bytes`] is the file as shipped. Native builds compile the files in.
 //! The page does not: its wasm holds code only (the networks are about a quarter of its
@@ -20,10 +20,13 @@ pub enum Shipped {
     QuadrotorDecoder,
     LanderCopilot,
     QuadrotorCopilot,
+    LanderDiffusion,
+    LanderDiffusionAuthors,
+    QuadrotorDiffusion,
 }
 
 impl Shipped {
-    pub const ALL: [Shipped; 8] = [
+    pub const ALL: [Shipped; 11] = [
         Shipped::LanderOptimal,
         Shipped::LanderOptimalAuthors,
         Shipped::QuadrotorOptimal,
@@ -32,6 +35,9 @@ impl Shipped {
         Shipped::QuadrotorDecoder,
         Shipped::LanderCopilot,
         Shipped::QuadrotorCopilot,
+        Shipped::LanderDiffusion,
+        Shipped::LanderDiffusionAuthors,
+        Shipped::QuadrotorDiffusion,
     ];
 
     /// The optimal pilot of a scene under a preset: the authors' lander pilot was trained
@@ -50,6 +56,16 @@ impl Shipped {
             (SceneKind::Lander, Preset::Paper) => Shipped::LanderDecoder,
             (SceneKind::Lander, Preset::Authors) => Shipped::LanderDecoderAuthors,
             (SceneKind::Quadrotor, _) => Shipped::QuadrotorDecoder,
+        }
+    }
+
+    /// The diffusion copilot of a scene under a preset, trained on that preset's optimal
+    /// pilot (`sa train-diffusion`).
+    pub fn diffusion(scene: SceneKind, preset: Preset) -> Shipped {
+        match (scene, preset) {
+            (SceneKind::Lander, Preset::Paper) => Shipped::LanderDiffusion,
+            (SceneKind::Lander, Preset::Authors) => Shipped::LanderDiffusionAuthors,
+            (SceneKind::Quadrotor, _) => Shipped::QuadrotorDiffusion,
         }
     }
 
@@ -72,6 +88,9 @@ impl Shipped {
             Shipped::QuadrotorDecoder => "decoders/quadrotor-laggy.safetensors",
             Shipped::LanderCopilot => "copilots/lander-noop.safetensors",
             Shipped::QuadrotorCopilot => "copilots/quadrotor-noop.safetensors",
+            Shipped::LanderDiffusion => "diffusion/lander.safetensors",
+            Shipped::LanderDiffusionAuthors => "diffusion/lander-authors.safetensors",
+            Shipped::QuadrotorDiffusion => "diffusion/quadrotor.safetensors",
         }
     }
 
@@ -126,6 +145,15 @@ mod store {
             }
             Shipped::QuadrotorCopilot => {
                 include_bytes!("../../../assets/copilots/quadrotor-noop.safetensors")
+            }
+            Shipped::LanderDiffusion => {
+                include_bytes!("../../../assets/diffusion/lander.safetensors")
+            }
+            Shipped::LanderDiffusionAuthors => {
+                include_bytes!("../../../assets/diffusion/lander-authors.safetensors")
+            }
+            Shipped::QuadrotorDiffusion => {
+                include_bytes!("../../../assets/diffusion/quadrotor.safetensors")
             }
         }
     }

@@ -46,10 +46,15 @@ pub fn default_rules() -> Vec<SharingRule> {
 /// The copilot of one assisted condition. Equation 3 and the cascade share at the pilot's
 /// alpha; an alpha of 1 (the optimal pilot's) leaves the pilot alone, so those are not run.
 /// Intervention's copilot learns when it proposes; a proposal from the judge alone has
-/// nothing to train.
+/// nothing to train, and neither has the diffusion copilot (trained beforehand on
+/// demonstrations).
 fn copilot_for(pilot: PilotKind, rule: SharingRule) -> Option<CopilotSpec> {
     let spec = CopilotSpec::raw(pilot.paper_alpha()).shared_by(rule);
     match rule {
+        SharingRule::Diffusion(_) => Some(CopilotSpec {
+            learn: false,
+            ..spec
+        }),
         SharingRule::Intervention(i) => Some(CopilotSpec {
             learn: i.proposal == Proposal::Copilot,
             ..spec

@@ -6,6 +6,7 @@
 
 pub mod assistance;
 pub mod cell;
+pub mod diffusion;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod files;
 #[cfg(not(target_arch = "wasm32"))]

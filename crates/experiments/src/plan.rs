@@ -374,7 +374,11 @@ impl Plan {
                             ExperimentKind::AlphaSweep | ExperimentKind::Decoders
                         ) =>
                 {
-                    return Err(SharingError::AlphaWithIntervention.into());
+                    return Err(rule
+                        .check_alpha(true)
+                        .err()
+                        .unwrap_or(SharingError::AlphaWithIntervention)
+                        .into());
                 }
                 [_] => {}
                 _ => return Err(PlanError::OneRule),

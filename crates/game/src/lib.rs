@@ -51,8 +51,16 @@ pub fn networks_needed(
     preset: Preset,
     mode: Mode,
     decoder: DecoderKind,
-    intervenes: bool,
+    rules: &[SharingRule],
 ) -> Vec<Shipped> {
+    // Intervention and IDA are judged by the optimal pilot's network; the diffusion rules
+    // act through the diffusion copilot.
+    let intervenes = rules.iter().any(|r| match r {
+        SharingRule::Intervention(_) => true,
+        SharingRule::Diffusion(d) => d.ida,
+        _ => false,
+    });
+    let diffuses = rules.iter().any(|r| matches!(r, SharingRule::Diffusion(_)));
     let pilot = match mode {
         Mode::Simulated(k) | Mode::SimulatedCopilot(k) => Some(k),
         Mode::Human | Mode::HumanCopilot | Mode::Copilot => None,
@@ -64,6 +72,9 @@ pub fn networks_needed(
     }
     if decoder == DecoderKind::Lstm {
         out.push(Shipped::goal_decoder(scene, preset));
+    }
+    if diffuses {
+        out.push(Shipped::diffusion(scene, preset));
     }
     out
 }
@@ -185,7 +196,7 @@ impl Game {
         seed: u64,
     ) -> Result<Self, GameError> {
         let copilot = match copilot.sharing() {
-            SharingRule::Intervention(_) => copilot,
+            SharingRule::Intervention(_) | SharingRule::Diffusion(_) => copilot,
             _ => copilot.with_preset_sharing(preset),
         };
         Game::build(
@@ -711,7 +722,7 @@ mod tests {
                             }
                         };
                         Game::new_for(scene, preset, mode, 0.5, copilot, 1).unwrap();
-                        let needed = networks_needed(scene, preset, mode, decoder, false);
+                        let needed = networks_needed(scene, preset, mode, decoder, &[]);
                         fetched.extend(needed.iter().copied());
                         for a in sa_episode::shipped::take_asked() {
                             assert!(
@@ -721,17 +732,22 @@ mod tests {
                                 a.path()
                             );
                         }
-                        // Intervention's judge is fetched when the copilot intervenes.
-                        let judged = sa_episode::pilots::decoding::share_by(
-                            shipped_copilot(scene),
-                            scene,
-                            preset,
-                            "intervention".parse().unwrap(),
-                        );
-                        Game::new_for(scene, preset, mode, 0.5, judged, 1).unwrap();
-                        let needed = networks_needed(scene, preset, mode, decoder, true);
-                        for a in sa_episode::shipped::take_asked() {
-                            assert!(needed.contains(&a), "intervention asked for {}", a.path());
+                        // Intervention's judge is fetched when the copilot intervenes, the
+                        // diffusion copilot (and for IDA the judge) when it diffuses.
+                        for rule in ["intervention", "diffusion", "ida"] {
+                            let rule: SharingRule = rule.parse().unwrap();
+                            let judged = sa_episode::pilots::decoding::share_by(
+                                shipped_copilot(scene),
+                                scene,
+                                preset,
+                                rule,
+                            );
+                            Game::new_for(scene, preset, mode, 0.5, judged, 1).unwrap();
+                            let needed = networks_needed(scene, preset, mode, decoder, &[rule]);
+                            fetched.extend(needed.iter().copied());
+                            for a in sa_episode::shipped::take_asked() {
+                                assert!(needed.contains(&a), "{rule} asked for {}", a.path());
+                            }
                         }
                     }
                 }

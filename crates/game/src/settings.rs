@@ -206,12 +206,22 @@ mod tests {
         let e = settings(&params("?assist=bogus")).unwrap_err();
         assert_eq!(e.name, "assist");
         assert!(
-            e.message.contains("equation3, cascade or intervention"),
+            e.message
+                .contains("equation3, cascade, intervention, diffusion or ida"),
             "{e}"
         );
         let e = settings(&params("?assist=intervention&alpha=0.5")).unwrap_err();
         assert_eq!(e.name, "alpha");
         assert!(e.message.contains("no alpha"), "{e}");
+        // The diffusion copilot: its level in the name, no alpha, a level out of range named.
+        let s = settings(&params("?assist=diffusion-0.3")).unwrap();
+        assert_eq!(s.assist.name(), "diffusion-0.300");
+        let e = settings(&params("?assist=diffusion&alpha=0.5")).unwrap_err();
+        assert_eq!(e.name, "alpha");
+        assert!(e.message.contains("gamma"), "{e}");
+        let e = settings(&params("?assist=ida-2")).unwrap_err();
+        assert_eq!(e.name, "assist");
+        assert!(e.message.contains("gamma must be in [0, 1]"), "{e}");
         let e = settings(&params("?asist=intervention")).unwrap_err();
         assert!(e.message.contains("did you mean 'assist'"), "{e}");
     }

@@ -4,7 +4,7 @@
 //! typo in a config or URL is found without reading code.
 
 /// A setting outside its range.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{field} must be {range}, got {got}")]
 pub struct OutOfRange {
     pub field: String,

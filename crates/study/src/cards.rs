@@ -145,17 +145,31 @@ pub fn block_hint(def: &super::StudyDef, condition: super::Condition) -> String 
     match condition {
         super::Condition::Pilot => format!("You fly alone: the {name} is off in this block."),
         super::Condition::PilotIntervention => intervention_hint(name),
-        super::Condition::PilotCopilot if !def.assist.takes_alpha() => intervention_hint(name),
-        // At alpha 1 the participant's key is always executed (the paper's rule).
-        super::Condition::PilotCopilot if def.alpha >= 1.0 => format!(
+        super::Condition::PilotCopilot => match def.assist {
+            sa_agent::sharing::SharingRule::Diffusion(d) if !d.ida => format!(
+                "The {name} nudges your controls toward what an expert would do here, \
+                 keeping your intention where that is safe."
+            ),
+            _ if !def.assist.takes_alpha() => intervention_hint(name),
+            _ => shared_hint(name, def.alpha),
+        },
+        super::Condition::Copilot => format!("The {name} flies alone in this block: watch."),
+    }
+}
+
+/// The hint of a rule that shares by alpha.
+fn shared_hint(name: &str, alpha: f32) -> String {
+    // At alpha 1 the participant's key is always executed (the paper's rule).
+    if alpha >= 1.0 {
+        format!(
             "The {name} shares control: while you hold no key it flies; while you hold one, \
              it does what you ask."
-        ),
-        super::Condition::PilotCopilot => format!(
+        )
+    } else {
+        format!(
             "The {name} shares control: while you hold no key it flies; while you hold one, \
              it follows you as far as it judges safe."
-        ),
-        super::Condition::Copilot => format!("The {name} flies alone in this block: watch."),
+        )
     }
 }
 

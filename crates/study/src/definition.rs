@@ -395,7 +395,15 @@ impl StudyDef {
         if self.assist == SharingRule::AuthorsCascade {
             return Err(field(
                 "assist",
-                "is equation3 or intervention in a study (the authors' cascade reproduces their simulations, not their human study)",
+                "is equation3, intervention, diffusion or ida in a study (the authors' cascade reproduces their simulations, not their human study)",
+            ));
+        }
+        if matches!(self.assist, SharingRule::Diffusion(_))
+            && self.learns_in(Condition::PilotCopilot)
+        {
+            return Err(field(
+                "learn_online",
+                "must be false (or learn_in leave out pilot-copilot) with a diffusion assist: the diffusion copilot was trained beforehand on demonstrations and learns nothing online",
             ));
         }
         if self.assist != SharingRule::Equation3
@@ -644,6 +652,13 @@ mod tests {
         let mut bad = d.clone();
         bad.learn_in = vec![Condition::Pilot];
         assert!(bad.validate().unwrap_err().to_string().contains("learn_in"));
+        // The diffusion copilot learns nothing online: a study that says it does is refused.
+        let mut diffusing = paper();
+        diffusing.assist = "diffusion".parse().unwrap();
+        let e = diffusing.validate().unwrap_err().to_string();
+        assert!(e.contains("learn_online") && e.contains("diffusion"), "{e}");
+        diffusing.learn_online = false;
+        diffusing.validate().unwrap();
     }
 
     /// Under `trunk serve`, `?study=nope` said "not valid JSON, line 1 column 1": the

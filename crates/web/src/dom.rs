@@ -7,6 +7,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 use super::error::PageError;
+use sa_agent::sharing::SharingRule;
 use sa_sim::{Preset, SceneKind};
 
 fn document() -> Option<web_sys::Document> {
@@ -161,12 +162,13 @@ pub fn init_controls(
     select("mode")?.set_value(mode);
     select("preset")?.set_value(preset.name());
     input("alpha")?.set_value(&format!("{alpha}"));
-    // The form offers the paper's rule and intervention's chosen variant; a link's other
-    // variant shows as the latter.
-    select("assist")?.set_value(if assist.takes_alpha() {
-        "equation3"
-    } else {
-        "intervention-goal-average"
+    // The form offers the paper's rule, intervention's chosen variant and the diffusion rules
+    // at their chosen levels; a link's other variant shows as the nearest of those.
+    select("assist")?.set_value(match assist {
+        SharingRule::Diffusion(d) if d.ida => "ida",
+        SharingRule::Diffusion(_) => "diffusion",
+        SharingRule::Intervention(_) => "intervention-goal-average",
+        _ => "equation3",
     });
     input("seed")?.set_value(&seed.to_string());
     set_text("bindings", &sa_game::input::help_text(scene));

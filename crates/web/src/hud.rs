@@ -43,11 +43,15 @@ pub fn show(g: &Game, alpha_now: f32, overrode: bool, backend: &str) {
     set_text("hud-episode", &format!("{}", g.episode() + 1));
     set_text("hud-success", &g.successes().to_string());
     set_text("hud-crash", &g.crashes().to_string());
-    // Intervention reads no alpha: the HUD says so rather than show one.
-    if g.copilot().sharing().takes_alpha() {
-        set_text("hud-alpha", &format!("{alpha_now:.2}"));
-    } else {
-        set_text("hud-alpha", "none (intervention)");
+    // Intervention and the diffusion rules read no alpha: the HUD says so rather than show
+    // one (the diffusion rules show their level instead).
+    match g.copilot().sharing() {
+        r if r.takes_alpha() => set_text("hud-alpha", &format!("{alpha_now:.2}")),
+        sa_agent::sharing::SharingRule::Diffusion(d) => set_text(
+            "hud-alpha",
+            &format!("none ({}, gamma {:.2})", d.name(), d.gamma()),
+        ),
+        _ => set_text("hud-alpha", "none (intervention)"),
     }
     let assisted = g.mode.assisted();
     set_text(

@@ -126,13 +126,7 @@ async fn launch(
     canvas.set_height(((canvas.client_height().max(1) as f64) * ratio) as u32);
     let gpu = gpu::init(canvas.clone()).await?;
     if prepared.is_none() {
-        let needed = sa_game::networks_needed(
-            s.scene,
-            s.preset,
-            s.mode,
-            s.decoder,
-            !s.assist.takes_alpha(),
-        );
+        let needed = sa_game::networks_needed(s.scene, s.preset, s.mode, s.decoder, &[s.assist]);
         fetch::networks(&needed)
             .await
             .map_err(|e| PageError::Networks(Box::new(e)))?;
@@ -150,7 +144,10 @@ async fn launch(
             let def = &p.run.session.study;
             def.conditions.iter().any(|c| def.learns_in(*c))
         }
-        None => s.mode.assisted(),
+        // The diffusion copilot was trained beforehand: nothing learns online.
+        None => {
+            s.mode.assisted() && !matches!(s.assist, sa_agent::sharing::SharingRule::Diffusion(_))
+        }
     };
     let (copilot, source, driver): (_, _, Box<dyn Driver>) = match prepared {
         Some(p) => (p.copilot, "the study's", Box::new(p.run.install(p.note))),
@@ -169,6 +166,9 @@ async fn launch(
     let copilot = sa_episode::pilots::decoding::share_by(copilot, s.scene, s.preset, s.assist);
     let mut game = Game::new_for(s.scene, s.preset, s.mode, s.alpha, copilot, s.seed)
         .map_err(PageError::from)?;
+    if !learns {
+        game.learning = false;
+    }
     let trainer = if learns {
         let t = learner::Trainer::start(game.copilot()).map_err(|why| {
             PageError::cannot(format!(

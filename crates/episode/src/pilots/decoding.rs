@@ -18,8 +18,10 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::{OptimalPilot, PilotKind};
+use crate::shipped::Shipped;
 use sa_agent::copilot::{Copilot, PilotInput};
 use sa_agent::decoder::{BayesGoalDecoder, GoalDecoder, LstmGoalDecoder};
+use sa_agent::diffusion::DiffusionPolicy;
 use sa_agent::dqn::DqnConfig;
 use sa_agent::encoder::Recurrence;
 use sa_agent::intervention::GoalValue;
@@ -306,14 +308,34 @@ pub fn intervention_judge(scene: SceneKind, preset: Preset) -> GoalValue {
     .expect("the shipped optimal pilot takes [observation; goal]")
 }
 
+/// The shipped diffusion copilot of a scene under a preset (`Shipped::diffusion`).
+pub fn shipped_diffusion(scene: SceneKind, preset: Preset) -> DiffusionPolicy {
+    let asset = Shipped::diffusion(scene, preset);
+    sa_agent::diffusion::load(
+        asset.bytes(),
+        scene,
+        format!("the shipped diffusion copilot ({preset} preset)"),
+    )
+    .unwrap_or_else(|e| panic!("{} is not a diffusion copilot: {e}", asset.path()))
+    .0
+}
+
 /// The copilot sharing control by `rule`; intervention gets its judge
-/// ([`intervention_judge`]). The one place a rule is attached, so the CLI, the experiments
-/// and the page judge alike.
+/// ([`intervention_judge`]), the diffusion rules the shipped diffusion copilot (and IDA the
+/// judge too). The one place a rule is attached, so the CLI, the experiments and the page
+/// judge alike.
 pub fn share_by(copilot: Copilot, scene: SceneKind, preset: Preset, rule: SharingRule) -> Copilot {
     match rule {
         SharingRule::Intervention(i) => {
             copilot.with_intervention(i, intervention_judge(scene, preset))
         }
+        SharingRule::Diffusion(d) => copilot
+            .with_diffusion(
+                d,
+                shipped_diffusion(scene, preset),
+                d.ida.then(|| intervention_judge(scene, preset)),
+            )
+            .expect("IDA is given its judge"),
         other => copilot
             .with_sharing(other)
             .expect("every other rule takes an alpha"),

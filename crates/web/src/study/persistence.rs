@@ -344,9 +344,10 @@ pub async fn prepare(search: &str) -> Result<Prepared, PrepareError> {
         Preset::Paper,
         sa_game::Mode::Human,
         def.decoder,
-        def.conditions
+        &def.conditions
             .iter()
-            .any(|&c| !def.sharing_in(c).takes_alpha()),
+            .map(|&c| def.sharing_in(c))
+            .collect::<Vec<_>>(),
     );
     crate::fetch::networks(&needed).await.map_err(|e| {
         PrepareError::Participant(format!(
