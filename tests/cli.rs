@@ -365,3 +365,97 @@ fn train_copilot_shares_by_intervention_and_refuses_an_alpha_with_it() {
         assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
     }
 }
+
+/// `sa train-diffusion` reproduces its model from its settings (the same bytes twice), the
+/// file names its provenance, a copilot shares control with the shipped one through
+/// `train-copilot --sharing diffusion --gamma`, and bad settings are refused before anything
+/// is written.
+#[test]
+fn train_diffusion_reproduces_its_model_and_train_copilot_shares_through_it() {
+    let dir = std::env::temp_dir().join(format!("sa-cli-diffusion-{}", std::process::id()));
+    let small = [
+        "train-diffusion",
+        "--episodes",
+        "3",
+        "--updates",
+        "40",
+        "--batch",
+        "16",
+        "--hidden",
+        "16",
+        "--steps",
+        "10",
+    ];
+    let mut bodies = Vec::new();
+    for name in ["a", "b"] {
+        let path = dir.join(name);
+        let mut args = small.to_vec();
+        args.extend(["--save", path.to_str().unwrap()]);
+        let o = sa(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        bodies.push(std::fs::read(path.with_extension("safetensors")).unwrap());
+        let json = std::fs::read_to_string(path.with_extension("json")).unwrap();
+        assert!(
+            json.contains("sa train-diffusion --scene lander --preset paper --episodes 3"),
+            "{json}"
+        );
+        assert!(json.contains("\"landed\""), "{json}");
+    }
+    assert!(
+        bodies[0] == bodies[1],
+        "the same settings gave another model"
+    );
+    for (args, says) in [
+        (&["--hidden", "0"][..], "--hidden"),
+        (&["--hidden", "a,b"][..], "--hidden"),
+        (&["--steps", "0"][..], "--steps"),
+        (&["--lr", "-1"][..], "--lr"),
+        (&["--updates", "0"][..], "--updates"),
+    ] {
+        let path = dir.join("refused");
+        let mut all = small.to_vec();
+        all.extend_from_slice(args);
+        all.extend(["--save", path.to_str().unwrap()]);
+        let o = sa(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?} was accepted");
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+        assert!(
+            !path.with_extension("safetensors").exists(),
+            "{args:?} wrote a file"
+        );
+    }
+    let o = sa(&[
+        "train-copilot",
+        "--pilot",
+        "laggy",
+        "--episodes",
+        "2",
+        "--sharing",
+        "diffusion",
+        "--gamma",
+        "0.3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.lines().count() >= 2, "{out}");
+    assert!(out.contains("\"overrides\""), "{out}");
+    for (args, says) in [
+        (
+            &["--sharing", "diffusion", "--alpha", "0.5"][..],
+            "no alpha",
+        ),
+        (&["--sharing", "equation3", "--gamma", "0.5"][..], "gamma"),
+        (
+            &["--sharing", "ida", "--gamma", "2"][..],
+            "gamma must be in [0, 1]",
+        ),
+    ] {
+        let mut all = vec!["train-copilot", "--pilot", "laggy", "--episodes", "1"];
+        all.extend_from_slice(args);
+        let o = sa(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?} was accepted");
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

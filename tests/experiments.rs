@@ -176,6 +176,24 @@ fn bad_experiment_arguments_are_refused_before_anything_runs() {
         vec!["experiment", "alpha-sweep", "--sharing", "intervention"],
         vec!["experiment", "assistance", "--sharing", "equation3,bogus"],
         vec!["experiment", "table1", "--sharing", "equation3,cascade"],
+        vec!["experiment", "alpha-sweep", "--sharing", "diffusion"],
+        vec!["experiment", "assistance", "--sharing", "diffusion-1.5"],
+        vec![
+            "experiment",
+            "assistance",
+            "--sharing",
+            "diffusion",
+            "--gamma",
+            "-0.1",
+        ],
+        vec![
+            "experiment",
+            "assistance",
+            "--sharing",
+            "equation3",
+            "--gamma",
+            "0.5",
+        ],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args(&args)
@@ -231,6 +249,66 @@ fn assistance_quick_compares_every_rule_for_every_pilot_with_intervention_rates(
         assert!(dir.join(f).exists(), "{f}");
     }
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// The diffusion copilot at two levels and IDA, for a pilot with an alpha and one without
+/// (the optimal pilot: the diffusion rules run for it, equation 3 would not), with the
+/// gamma figures; `--gamma` sets the level of the rules named without one.
+#[test]
+fn assistance_runs_the_diffusion_rules_for_every_pilot_and_draws_gamma() {
+    let out = tempdir("assistance-diffusion");
+    let stdout = experiment(
+        "assistance",
+        "lander",
+        &out,
+        &[
+            "--seeds",
+            "1",
+            "--pilots",
+            "laggy,optimal",
+            "--sharing",
+            "diffusion-0.3,diffusion,ida",
+        ],
+    );
+    let dir = out.join("lander-assistance");
+    let md = std::fs::read_to_string(dir.join("assistance.md")).unwrap();
+    let header = md.lines().next().unwrap();
+    for rule in ["diffusion-0.300", "diffusion", "ida"] {
+        assert!(header.contains(&format!(" {rule} |")), "{rule}: {md}");
+    }
+    let optimal = md.lines().find(|l| l.starts_with("| optimal |")).unwrap();
+    assert!(
+        !optimal.contains(" - |"),
+        "every rule ran for the optimal pilot: {optimal}"
+    );
+    assert!(optimal.contains("rate "), "{optimal}");
+    for f in ["diffusion-gamma-success.svg", "diffusion-gamma-crash.svg"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    assert!(stdout.contains("| laggy |"), "{stdout}");
+    let again = tempdir("assistance-gamma");
+    experiment(
+        "assistance",
+        "lander",
+        &again,
+        &[
+            "--seeds",
+            "1",
+            "--pilots",
+            "noisy",
+            "--sharing",
+            "diffusion",
+            "--gamma",
+            "0.7",
+        ],
+    );
+    let md = std::fs::read_to_string(again.join("lander-assistance/assistance.md")).unwrap();
+    assert!(
+        md.lines().next().unwrap().contains(" diffusion-0.700 |"),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&again).ok();
 }
 
 #[test]

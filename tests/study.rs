@@ -378,3 +378,50 @@ fn a_bot_and_its_copies_are_left_out_named_and_marked_for_review() {
     assert!(text.contains("# lander (5 participants"), "{text}");
     assert!(text.contains("they are analysed with the rest"), "{text}");
 }
+
+/// The shipped diffusion study rehearses through the page's protocol: its assisted episodes
+/// record the diffusion rule and the copilot's overrides, and they replay bit for bit.
+#[test]
+fn the_diffusion_study_rehearses_and_replays() {
+    let dir = temp("rehearse-diffusion");
+    let mut def: serde_json::Value =
+        serde_json::from_str(include_str!("../assets/studies/lander-diffusion.json")).unwrap();
+    def["practice_episodes"] = 1.into();
+    def["episodes_per_condition"] = 2.into();
+    def["max_episode_steps"] = 200.into();
+    let file = dir.join("short.json");
+    std::fs::write(&file, def.to_string()).unwrap();
+    let out = dir.join("out");
+    let r = sa(&[
+        "rehearse",
+        file.to_str().unwrap(),
+        "--participants",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let path = out.join("lander-diffusion/R000.json");
+    let s = Session::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let assisted: Vec<_> = s
+        .episodes
+        .iter()
+        .filter(|e| e.condition == sa_study::Condition::PilotCopilot)
+        .collect();
+    assert_eq!(assisted.len(), 2);
+    assert!(
+        assisted
+            .iter()
+            .all(|e| e.sharing.map(|r| r.name()).as_deref() == Some("diffusion"))
+    );
+    assert!(
+        assisted.iter().any(|e| e.overrides > 0),
+        "the copilot never acted"
+    );
+    let r = sa(&["rehearse", "--replay", path.to_str().unwrap()]);
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains("replay bit for bit"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}

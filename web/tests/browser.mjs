@@ -14,7 +14,7 @@ import { mkdtemp, writeFile } from 'node:fs/promises';
 import { execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, CHROMIUM, BASE_ARGS, serve, check, waitFor, open } from './common.mjs';
+import { SA, CHROMIUM, BASE_ARGS, serve, check, waitFor, open, throttle } from './common.mjs';
 
 const BACKENDS = [
   // Headless Chromium shows a SwiftShader WebGPU canvas as blank in screenshots and in
@@ -343,7 +343,32 @@ async function runBackend(backend, base, figures) {
     check(/^intervention/.test(s.sharing), `assist=intervention shares by intervention (got ${s.sharing})`);
     check(/intervention/.test(await page.textContent('#hud-alpha')), 'the HUD shows no alpha under intervention');
     await page.close();
-    for (const [q, name] of [['assist=bogus', 'assist'], ['assist=intervention&alpha=0.5', 'alpha'], ['copilot=lstm', 'copilot']]) {
+    // 9e. The diffusion copilot and IDA: no alpha (the HUD shows the level), the copilot's
+    // action replaces the laggy pilot's now and then, nothing trains, and the frames' work
+    // with 25 (diffusion) and 30 (IDA) denoising steps a tick is printed against the 20 ms
+    // budget, as the page runs and with its main thread throttled 4x (a slow laptop).
+    for (const assist of ['diffusion', 'ida']) {
+      for (const rate of [1, 4]) {
+        page = await open(browser, `${base}?mode=laggy-copilot&assist=${assist}&seed=2`, errors, undefined,
+          rate > 1 ? (p) => throttle(p, rate) : null);
+        await page.waitForTimeout(3000);
+        s = await state(page);
+        check(s.sharing === assist, `assist=${assist} shares by ${assist} (got ${s.sharing})`);
+        check(/gamma/.test(await page.textContent('#hud-alpha')), `the HUD shows ${assist}'s level, not an alpha`);
+        check(s.updates === 0 && !s.trains_in_worker, `the diffusion copilot learns nothing online (${s.updates} updates)`);
+        const fs = JSON.parse(await page.evaluate(() => window.saFrameStats()));
+        console.log(`  assist=${assist} at ${rate}x CPU, ${fs.frames} frames: work p50 ${fs.work_p50_ms.toFixed(2)} ms, p99 ${fs.work_p99_ms.toFixed(2)} ms, max ${fs.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(fs)}`);
+        figures[`${assist}_${rate}x_${backend.name}`] = fs;
+        await page.close();
+      }
+    }
+    const overrode = await open(browser, `${base}?mode=laggy-copilot&assist=diffusion&seed=2`, errors);
+    await waitFor(overrode, () => JSON.parse(window.saState()).outcomes.length > 0, 'the first assisted episode to end', 90000);
+    const first = (await state(overrode)).outcomes[0];
+    check(first.overrides > 0, `the diffusion copilot replaced the laggy pilot's action on ${first.overrides} of ${first.steps} ticks`);
+    await overrode.close();
+    for (const [q, name] of [['assist=bogus', 'assist'], ['assist=intervention&alpha=0.5', 'alpha'], ['copilot=lstm', 'copilot'],
+      ['assist=diffusion&alpha=0.3', 'alpha'], ['assist=diffusion-7', 'assist']]) {
       const bad = await browser.newPage();
       await bad.goto(`${base}?${q}`);
       await waitFor(bad, () => document.querySelector('#loading.fatal'), 'the error message');

@@ -143,7 +143,7 @@ async function walk(page, who, onState) {
 // The shipped studies are locked (a link carries only the participant); the test shortens
 // them through its links, so it serves copies that open every field.
 const opened = {};
-for (const name of ['lander-paper', 'quadrotor-paper', 'lander-assist-rules']) {
+for (const name of ['lander-paper', 'quadrotor-paper', 'lander-assist-rules', 'lander-diffusion']) {
   const def = JSON.parse(await readFile(join(DIST, 'studies', `${name}.json`), 'utf8'));
   opened[`/studies/${name}.json`] = JSON.stringify({ ...def, url_overrides: ['*'] });
   if (name === 'lander-paper') opened['/studies/lander-locked.json'] = JSON.stringify({ ...def, id: 'lander-locked' });
@@ -289,6 +289,27 @@ try {
   const cout = execFileSync(SA, ['rehearse', '--replay', cfile]).toString().trim();
   check(/replay bit for bit/.test(cout), `C1: ${cout}`);
   await cpage.close();
+
+  console.log('\n== the diffusion study');
+  // Alone and with the diffusion copilot, one episode each: the page fetches the model, the
+  // assisted episode records the rule and the copilot's overrides, nothing learns, and the
+  // session replays natively bit for bit.
+  const dif = `${base}?study=lander-diffusion&practice=0&episodes=1&max_steps=120&pause_blocks=0.3&pause_episodes=0.2&participant=D1`;
+  let dpage = await open(ctx, dif, errors);
+  dpage = await walk(dpage, 6);
+  const ds = await study(dpage);
+  check(ds.episodes === 2, `the diffusion study completes (${ds.episodes} episodes)`);
+  const ddl = dpage.waitForEvent('download');
+  await dpage.click('#study-json');
+  const dfile = join(work, 'D1.json');
+  await (await ddl).saveAs(dfile);
+  const dsession = JSON.parse(await readFile(dfile, 'utf8'));
+  const helped = dsession.episodes.find((e) => e.condition === 'pilot-copilot');
+  check(helped && helped.sharing === 'diffusion' && helped.overrides > 0 && !helped.learned,
+    `the assisted episode records the diffusion rule and its overrides (${JSON.stringify({ sharing: helped?.sharing, overrides: helped?.overrides, learned: helped?.learned })})`);
+  const dout = execFileSync(SA, ['rehearse', '--replay', dfile]).toString().trim();
+  check(/replay bit for bit/.test(dout), `D1: ${dout}`);
+  await dpage.close();
 
   console.log('\n== an upload that fails');
   const offline = `${base}?study=lander-paper&practice=0&episodes=1&conditions=pilot&max_steps=30&participant=P9` +

@@ -61,8 +61,10 @@ impl DiffusionRule {
     /// The level a `diffusion` rule uses when none is named. Chosen on seeds 1000-1002 of
     /// the gamma sweep (docs/results.md, "Diffusion copilot"), not on the reported seeds.
     pub const DIFFUSION_GAMMA: f32 = 0.5;
-    /// The level IDA's proposal is denoised from when none is named (chosen the same way).
-    pub const IDA_GAMMA: f32 = 1.0;
+    /// The level IDA's proposal is denoised from when none is named: 0.6 and 1 were equal
+    /// within a standard error on the tuning seeds, and 0.6 is 30 denoising steps a tick
+    /// instead of 50.
+    pub const IDA_GAMMA: f32 = 0.6;
 
     pub fn new(gamma: f32, ida: bool) -> Result<DiffusionRule, OutOfRange> {
         let g = crate::diffusion::check_gamma(gamma)

@@ -1,6 +1,6 @@
 //! The experiments' figures (native only): Figure 2's curves with their CSV, the sweeps'
-//! success against alpha, and the assistance comparison's bars, drawn from the same runs
-//! and rows as the tables.
+//! success against alpha, the assistance comparison's bars, and the diffusion copilot's
+//! success and crash against gamma, drawn from the same runs and rows as the tables.
 //!
 //! Contract: each function writes its files into `dir` and nothing else; a failure names
 //! the file.
@@ -33,7 +33,10 @@ pub fn draw(
         Rows::Sweep(r) => {
             sweep(r, dir, plan.which.name())?;
         }
-        Rows::Assistance(r) => assistance(r, &plan.rules, dir)?,
+        Rows::Assistance(r) => {
+            assistance(r, &plan.rules, dir)?;
+            gamma_sweep(r, &plan.rules, dir)?;
+        }
         _ => {}
     }
     Ok(())
@@ -172,4 +175,61 @@ pub fn assistance(
         )?;
     }
     Ok(())
+}
+
+/// The diffusion copilot's success and crash against its level gamma, a line per pilot (gamma
+/// 0 is the pilot alone), as `dir/diffusion-gamma-success.svg` and `-crash.svg`: drawn when
+/// the comparison holds the plain diffusion rule at two levels or more. Returns the files.
+pub fn gamma_sweep(
+    rows: &[assistance::Row],
+    rules: &[SharingRule],
+    dir: &Path,
+) -> Result<Vec<PathBuf>, FigureError> {
+    let levels: Vec<(f64, String)> = rules
+        .iter()
+        .filter_map(|r| match r {
+            SharingRule::Diffusion(d) if !d.ida => Some((f64::from(d.gamma()), r.name())),
+            _ => None,
+        })
+        .collect();
+    if levels.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let mut files = Vec::new();
+    for what in ["success", "crash"] {
+        let series: Vec<Series> = rows
+            .iter()
+            .map(|row| {
+                let cell = |cond: &str| {
+                    row.figures.iter().find(|f| f.condition == cond).map(|f| {
+                        let c = if what == "success" {
+                            f.success
+                        } else {
+                            f.crash
+                        };
+                        (c.mean, c.se)
+                    })
+                };
+                let mut points: Vec<(f64, f64, f64)> = std::iter::once((0.0, "solo".to_string()))
+                    .chain(levels.iter().cloned())
+                    .filter_map(|(g, cond)| cell(&cond).map(|(m, se)| (g, m, se)))
+                    .collect();
+                points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Series {
+                    name: row.pilot.to_string(),
+                    points,
+                }
+            })
+            .collect();
+        let path = dir.join(format!("diffusion-gamma-{what}.svg"));
+        line_chart(
+            &path,
+            &format!("The diffusion copilot: {what} rate against gamma (0: the pilot alone)"),
+            "gamma",
+            &format!("{what} rate"),
+            &series,
+        )?;
+        files.push(path);
+    }
+    Ok(files)
 }

@@ -328,6 +328,11 @@ mod tests {
                 "spacecraft",
                 "drone",
             ),
+            (
+                include_str!("../../../assets/studies/lander-diffusion.json"),
+                "spacecraft",
+                "drone",
+            ),
         ] {
             let def = StudyDef::parse(text).unwrap();
             let mut all = vec![

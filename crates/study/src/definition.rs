@@ -65,10 +65,13 @@ pub struct StudyDef {
     #[serde(default = "default_alpha")]
     pub alpha: f32,
     /// How the `pilot-copilot` blocks share control: `equation3` (the paper's, at `alpha`,
-    /// the default) or `intervention` (IDA's rule, which reads no alpha; its variants
-    /// `intervention-goal-average` and the others by name). `pilot-intervention` blocks
-    /// always intervene, by `Intervention::CHOSEN` unless `assist` names a variant.
-    /// Recorded with every assisted episode.
+    /// the default), `intervention` (IDA's rule, which reads no alpha; its variants
+    /// `intervention-goal-average` and the others by name), or the shipped diffusion copilot:
+    /// `diffusion` (its denoised action at its chosen level gamma, or at the level the name
+    /// gives: `diffusion-0.4`) and `ida` (that action where intervention's test passes);
+    /// neither reads an alpha or learns online (`learn_online` must be false).
+    /// `pilot-intervention` blocks always intervene, by `Intervention::CHOSEN` unless
+    /// `assist` names a variant. Recorded with every assisted episode.
     #[serde(default)]
     pub assist: SharingRule,
     /// The copilot to start from: `shipped`, or the address of a `.safetensors` file

@@ -290,26 +290,50 @@ impl DiffusionPolicy {
     /// The pilot's point diffused to level `gamma` and denoised back, conditioned on `obs`
     /// (see the module contract).
     pub fn assist(&mut self, obs: &[f32], pilot: &[f32], gamma: f32) -> Vec<f32> {
+        self.assist_draws(obs, pilot, gamma, 1).swap_remove(0)
+    }
+
+    /// `draws` independent denoisings of the pilot's point in one batch (each row's noise
+    /// from the tick's generator in turn), so the network runs once per step for all. The
+    /// rules act on one draw, as the 2023 paper does: five, voted, helped the noisy pilot on
+    /// the tuning seeds but cost five times the page's work per tick (docs/results.md).
+    pub fn assist_draws(
+        &mut self,
+        obs: &[f32],
+        pilot: &[f32],
+        gamma: f32,
+        draws: usize,
+    ) -> Vec<Vec<f32>> {
         let k = (gamma.clamp(0.0, 1.0) * self.cfg.steps as f32).round() as usize;
         if k == 0 {
-            return pilot.to_vec();
+            return vec![pilot.to_vec(); draws];
         }
+        let d = pilot.len();
         let mut rng = SimRng::new(self.tick_seed(obs, pilot));
         let ab = self.schedule.alpha_bar[k - 1];
         let (a, s) = (ab.sqrt(), (1.0 - ab).sqrt());
-        let mut x: Vec<f32> = pilot.iter().map(|p| a * p + s * normal(&mut rng)).collect();
+        let mut x: Vec<f32> = (0..draws)
+            .flat_map(|_| {
+                pilot
+                    .iter()
+                    .map(|p| a * p + s * normal(&mut rng))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         for t in (0..k).rev() {
             self.row.clear();
-            Self::push_row(
-                obs,
-                &self.obs_mean,
-                &self.obs_std,
-                &x,
-                t,
-                self.cfg.steps,
-                &mut self.row,
-            );
-            let eps = self.net.forward(&self.row, 1, &mut self.ws);
+            for row in x.chunks_exact(d) {
+                Self::push_row(
+                    obs,
+                    &self.obs_mean,
+                    &self.obs_std,
+                    row,
+                    t,
+                    self.cfg.steps,
+                    &mut self.row,
+                );
+            }
+            let eps = self.net.forward(&self.row, draws, &mut self.ws);
             let (alpha, beta, bar) = (
                 self.schedule.alpha[t],
                 self.schedule.beta[t],
@@ -327,10 +351,9 @@ impl DiffusionPolicy {
                 }
             }
         }
-        for xi in x.iter_mut() {
-            *xi = xi.clamp(-1.0, 1.0);
-        }
-        x
+        x.chunks_exact(d)
+            .map(|r| r.iter().map(|v| v.clamp(-1.0, 1.0)).collect())
+            .collect()
     }
 
     /// The continuous lander's executed throttle: the pilot's throttle assisted at `gamma`.
