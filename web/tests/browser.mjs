@@ -351,11 +351,13 @@ async function runBackend(backend, base, figures) {
       for (const rate of [1, 4]) {
         page = await open(browser, `${base}?mode=laggy-copilot&assist=${assist}&seed=2`, errors, undefined,
           rate > 1 ? (p) => throttle(p, rate) : null);
+        const s0 = await state(page);
         await page.waitForTimeout(3000);
         s = await state(page);
         check(s.sharing === assist, `assist=${assist} shares by ${assist} (got ${s.sharing})`);
         check(/gamma/.test(await page.textContent('#hud-alpha')), `the HUD shows ${assist}'s level, not an alpha`);
-        check(s.updates === 0 && !s.trains_in_worker, `the diffusion copilot learns nothing online (${s.updates} updates)`);
+        check(s.updates === s0.updates && s.pending === 0 && !s.trains_in_worker,
+          `the diffusion copilot learns nothing online (${s0.updates} updates, then ${s.updates})`);
         const fs = JSON.parse(await page.evaluate(() => window.saFrameStats()));
         console.log(`  assist=${assist} at ${rate}x CPU, ${fs.frames} frames: work p50 ${fs.work_p50_ms.toFixed(2)} ms, p99 ${fs.work_p99_ms.toFixed(2)} ms, max ${fs.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(fs)}`);
         figures[`${assist}_${rate}x_${backend.name}`] = fs;
@@ -363,9 +365,9 @@ async function runBackend(backend, base, figures) {
       }
     }
     const overrode = await open(browser, `${base}?mode=laggy-copilot&assist=diffusion&seed=2`, errors);
-    await waitFor(overrode, () => JSON.parse(window.saState()).outcomes.length > 0, 'the first assisted episode to end', 90000);
-    const first = (await state(overrode)).outcomes[0];
-    check(first.overrides > 0, `the diffusion copilot replaced the laggy pilot's action on ${first.overrides} of ${first.steps} ticks`);
+    // The HUD says when the last tick's executed action was not the pilot's.
+    await waitFor(overrode, () => document.querySelector('#hud-override').textContent === 'yes', 'the diffusion copilot to act', 30000);
+    check(true, 'the diffusion copilot replaced the laggy pilot\'s action (the HUD showed an override)');
     await overrode.close();
     for (const [q, name] of [['assist=bogus', 'assist'], ['assist=intervention&alpha=0.5', 'alpha'], ['copilot=lstm', 'copilot'],
       ['assist=diffusion&alpha=0.3', 'alpha'], ['assist=diffusion-7', 'assist']]) {

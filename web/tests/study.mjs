@@ -353,12 +353,12 @@ try {
   await r.goto(`${base}?researcher`);
   await r.waitForSelector('#all-json', { timeout: 30000 });
   const rows = await r.$$eval('#researcher tr', (els) => els.length - 1);
-  check(rows === 6, `it lists the 6 stored sessions (${rows})`);
+  check(rows === 7, `it lists the 7 stored sessions (${rows})`);
   const dl = r.waitForEvent('download');
   await r.click('#all-json');
   const all = join(work, 'all.json');
   await (await dl).saveAs(all);
-  check(JSON.parse(await readFile(all, "utf8")).length === 6, "export all holds 6 sessions");
+  check(JSON.parse(await readFile(all, "utf8")).length === 7, "export all holds 7 sessions");
   await r.close();
 
   console.log('\n== the analysis');

@@ -421,5 +421,14 @@ mod tests {
         assert_eq!(p.assist(&obs, &[1.0, -1.0], 0.6), x, "a pure function");
         assert!(x.iter().all(|v| (-1.0..=1.0).contains(v)));
         assert!(check_gamma(1.5).is_err() && check_gamma(f32::NAN).is_err());
+        // Several draws in one batch: as many points, each in range, not all the same.
+        let xs = p.assist_draws(&obs, &[1.0, -1.0], 0.6, 4);
+        assert_eq!(xs.len(), 4);
+        assert!(xs.iter().flatten().all(|v| (-1.0..=1.0).contains(v)));
+        assert!(xs.windows(2).any(|w| w[0] != w[1]));
+        assert_eq!(
+            p.assist_draws(&obs, &[1.0, -1.0], 0.0, 2),
+            vec![vec![1.0, -1.0]; 2]
+        );
     }
 }
