@@ -409,7 +409,7 @@ fn train_diffusion_reproduces_its_model_and_train_copilot_shares_through_it() {
         (&["--hidden", "0"][..], "--hidden"),
         (&["--hidden", "a,b"][..], "--hidden"),
         (&["--steps", "0"][..], "--steps"),
-        (&["--lr", "-1"][..], "--lr"),
+        (&["--lr=-1"][..], "--lr"),
         (&["--updates", "0"][..], "--updates"),
     ] {
         let path = dir.join("refused");

@@ -256,14 +256,29 @@ fn assistance_quick_compares_every_rule_for_every_pilot_with_intervention_rates(
 /// gamma figures; `--gamma` sets the level of the rules named without one.
 #[test]
 fn assistance_runs_the_diffusion_rules_for_every_pilot_and_draws_gamma() {
+    // Smaller than --quick (two seeds of 12 episodes): a diffusion tick is 25 network passes.
+    let run = |out: &Path, extra: &[&str]| -> String {
+        let o = Command::new(env!("CARGO_BIN_EXE_sa"))
+            .args([
+                "experiment",
+                "assistance",
+                "--seeds",
+                "1",
+                "--episodes",
+                "2",
+            ])
+            .args(["--eval-episodes", "2", "--out"])
+            .arg(out)
+            .args(extra)
+            .output()
+            .expect("run sa");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
     let out = tempdir("assistance-diffusion");
-    let stdout = experiment(
-        "assistance",
-        "lander",
+    let stdout = run(
         &out,
         &[
-            "--seeds",
-            "1",
             "--pilots",
             "laggy,optimal",
             "--sharing",
@@ -287,13 +302,9 @@ fn assistance_runs_the_diffusion_rules_for_every_pilot_and_draws_gamma() {
     }
     assert!(stdout.contains("| laggy |"), "{stdout}");
     let again = tempdir("assistance-gamma");
-    experiment(
-        "assistance",
-        "lander",
+    run(
         &again,
         &[
-            "--seeds",
-            "1",
             "--pilots",
             "noisy",
             "--sharing",

@@ -14,7 +14,7 @@ import { mkdtemp, writeFile } from 'node:fs/promises';
 import { execFileSync } from 'node:child_process';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { SA, CHROMIUM, BASE_ARGS, serve, check, waitFor, open, throttle } from './common.mjs';
+import { SA, CHROMIUM, BASE_ARGS, serve, check, waitFor, open } from './common.mjs';
 
 const BACKENDS = [
   // Headless Chromium shows a SwiftShader WebGPU canvas as blank in screenshots and in
@@ -346,29 +346,23 @@ async function runBackend(backend, base, figures) {
     // 9e. The diffusion copilot and IDA: no alpha (the HUD shows the level), the copilot's
     // action replaces the laggy pilot's now and then, nothing trains, and the frames' work
     // with 25 (diffusion) and 30 (IDA) denoising steps a tick is printed against the 20 ms
-    // budget, as the page runs and with its main thread throttled 4x (a slow laptop).
+    // budget (slow-device.mjs measures them with the CPU throttled).
     for (const assist of ['diffusion', 'ida']) {
-      for (const rate of [1, 4]) {
-        page = await open(browser, `${base}?mode=laggy-copilot&assist=${assist}&seed=2`, errors, undefined,
-          rate > 1 ? (p) => throttle(p, rate) : null);
-        const s0 = await state(page);
-        await page.waitForTimeout(3000);
-        s = await state(page);
-        check(s.sharing === assist, `assist=${assist} shares by ${assist} (got ${s.sharing})`);
-        check(/gamma/.test(await page.textContent('#hud-alpha')), `the HUD shows ${assist}'s level, not an alpha`);
-        check(s.updates === s0.updates && s.pending === 0 && !s.trains_in_worker,
-          `the diffusion copilot learns nothing online (${s0.updates} updates, then ${s.updates})`);
-        const fs = JSON.parse(await page.evaluate(() => window.saFrameStats()));
-        console.log(`  assist=${assist} at ${rate}x CPU, ${fs.frames} frames: work p50 ${fs.work_p50_ms.toFixed(2)} ms, p99 ${fs.work_p99_ms.toFixed(2)} ms, max ${fs.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(fs)}`);
-        figures[`${assist}_${rate}x_${backend.name}`] = fs;
-        await page.close();
-      }
+      page = await open(browser, `${base}?mode=laggy-copilot&assist=${assist}&seed=2`, errors);
+      const s0 = await state(page);
+      // The HUD says when the last tick's executed action was not the pilot's.
+      await waitFor(page, () => document.querySelector('#hud-override').textContent === 'yes', `${assist} to act`, 30000);
+      await page.waitForTimeout(2000);
+      s = await state(page);
+      check(s.sharing === assist, `assist=${assist} shares by ${assist} (got ${s.sharing}) and replaced the pilot's action (the HUD showed an override)`);
+      check(/gamma/.test(await page.textContent('#hud-alpha')), `the HUD shows ${assist}'s level, not an alpha`);
+      check(s.updates === s0.updates && s.pending === 0 && !s.trains_in_worker,
+        `the diffusion copilot learns nothing online (${s0.updates} updates, then ${s.updates})`);
+      const fs = JSON.parse(await page.evaluate(() => window.saFrameStats()));
+      console.log(`  assist=${assist}, ${fs.frames} frames: work p50 ${fs.work_p50_ms.toFixed(2)} ms, p99 ${fs.work_p99_ms.toFixed(2)} ms, max ${fs.work_max_ms.toFixed(2)} ms (budget 20 ms); ${slowest(fs)}`);
+      figures[`${assist}_${backend.name}`] = fs;
+      await page.close();
     }
-    const overrode = await open(browser, `${base}?mode=laggy-copilot&assist=diffusion&seed=2`, errors);
-    // The HUD says when the last tick's executed action was not the pilot's.
-    await waitFor(overrode, () => document.querySelector('#hud-override').textContent === 'yes', 'the diffusion copilot to act', 30000);
-    check(true, 'the diffusion copilot replaced the laggy pilot\'s action (the HUD showed an override)');
-    await overrode.close();
     for (const [q, name] of [['assist=bogus', 'assist'], ['assist=intervention&alpha=0.5', 'alpha'], ['copilot=lstm', 'copilot'],
       ['assist=diffusion&alpha=0.3', 'alpha'], ['assist=diffusion-7', 'assist']]) {
       const bad = await browser.newPage();

@@ -10,6 +10,8 @@
 // stored, every `realtime` is at least 0.97, the mean pause is at most 3 s and alone and
 // assisted are within 10% of each other, the break after the reload is kept, and frames
 // while the copilot trains have a p99 at most 1.2 times the others' (or at most 20 ms).
+// Then free play with the diffusion copilot and with IDA at the same throttle, its frames'
+// work printed against the 20 ms budget.
 //
 //   node web/tests/slow-device.mjs      (after `trunk build --release`; SA_BIN: the native `sa`)
 
@@ -126,6 +128,16 @@ try {
   for (const f of stats.filter((f) => f.training_frames > 0)) {
     check(f.training_work_p99_ms <= Math.max(20, 1.2 * f.other_work_p99_ms),
       `frames while the copilot trains: p99 ${f.training_work_p99_ms.toFixed(2)} ms against ${f.other_work_p99_ms.toFixed(2)} ms`);
+  }
+  // Free play with the diffusion copilot and with IDA at the same throttle: 25 and 30
+  // denoising steps a tick on the main thread, printed against the 20 ms budget.
+  for (const assist of ['diffusion', 'ida']) {
+    const free = await open(ctx, `${base}?mode=laggy-copilot&assist=${assist}&seed=2`, errors, undefined,
+      async (p) => { await throttle(p, RATE); });
+    await free.waitForTimeout(4000);
+    const f = JSON.parse(await free.evaluate(() => window.saFrameStats()));
+    console.log(`  free play, assist=${assist}, ${RATE}x: ${f.frames} frames, work p50 ${f.work_p50_ms.toFixed(2)} ms, p99 ${f.work_p99_ms.toFixed(2)} ms, max ${f.work_max_ms.toFixed(2)} ms (budget 20 ms)`);
+    await free.close();
   }
   const unexpected = errors.filter((e) => !/Failed to load resource|net::ERR/.test(e));
   check(unexpected.length === 0, `no page errors (${unexpected.join(' | ')})`);
