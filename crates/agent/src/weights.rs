@@ -253,15 +253,9 @@ pub fn load_goal_decoder(
     input: usize,
     output: usize,
 ) -> Result<(Lstm, GoalDecoderMeta), WeightsError> {
-    let (_, header) = safetensors::SafeTensors::read_metadata(body)
-        .map_err(|e| WeightsError::Format(e.to_string()))?;
-    let json = header
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get("goal_decoder"))
-        .ok_or_else(|| WeightsError::Meta("the file holds no goal decoder record".into()))?;
+    let json = embedded_record(body, "goal_decoder", "goal decoder")?;
     let meta: GoalDecoderMeta =
-        serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
+        serde_json::from_str(&json).map_err(|e| WeightsError::Meta(e.to_string()))?;
     check_record(meta.format_version, &meta.scene, scene)?;
     if meta.input != input
         || meta.output != output
@@ -456,14 +450,20 @@ pub fn load_into(
 /// The record embedded in a safetensors body, for when only the body is at hand (the
 /// shipped assets, a file picked in the browser).
 pub fn embedded_meta(body: &[u8]) -> Result<String, WeightsError> {
+    embedded_record(body, "copilot", "copilot")
+}
+
+/// The JSON record a safetensors body holds under `key` in its header, or why not (`what`
+/// names the record in the message): the first read of every saved network.
+pub(crate) fn embedded_record(body: &[u8], key: &str, what: &str) -> Result<String, WeightsError> {
     let (_, header) = safetensors::SafeTensors::read_metadata(body)
         .map_err(|e| WeightsError::Format(e.to_string()))?;
     header
         .metadata()
         .as_ref()
-        .and_then(|m| m.get("copilot"))
+        .and_then(|m| m.get(key))
         .cloned()
-        .ok_or_else(|| WeightsError::Meta("the file holds no copilot record".into()))
+        .ok_or_else(|| WeightsError::Meta(format!("the file holds no {what} record")))
 }
 
 /// A copilot for a scene from a saved body and, optionally, its JSON record (else the one

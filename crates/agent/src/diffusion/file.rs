@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use super::{DiffusionConfig, DiffusionPolicy, TrainConfig, TrainReport};
 use crate::mlp::Mlp;
 use crate::weights::{
-    MAX_LAYER_WIDTH, MAX_LAYERS, WeightsError, export_net, import_net, serialize_f32, tensor,
+    MAX_LAYER_WIDTH, MAX_LAYERS, WeightsError, embedded_record, export_net, import_net,
+    serialize_f32, tensor,
 };
 use sa_sim::SceneKind;
 
@@ -77,15 +78,9 @@ pub fn load(
     scene: SceneKind,
     source: String,
 ) -> Result<(DiffusionPolicy, DiffusionMeta), WeightsError> {
-    let (_, header) = safetensors::SafeTensors::read_metadata(body)
-        .map_err(|e| WeightsError::Format(e.to_string()))?;
-    let json = header
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get("diffusion"))
-        .ok_or_else(|| WeightsError::Meta("the file holds no diffusion copilot record".into()))?;
+    let json = embedded_record(body, "diffusion", "diffusion copilot")?;
     let meta: DiffusionMeta =
-        serde_json::from_str(json).map_err(|e| WeightsError::Meta(e.to_string()))?;
+        serde_json::from_str(&json).map_err(|e| WeightsError::Meta(e.to_string()))?;
     if meta.format_version != FORMAT_VERSION {
         return Err(WeightsError::Meta(format!(
             "diffusion format version {}, this build reads version {FORMAT_VERSION}",
