@@ -6,10 +6,18 @@ use std::path::Path;
 use std::process::Command;
 
 fn experiment(which: &str, scene: &str, out: &Path, extra: &[&str]) -> String {
+    let mut args = vec![which, "--quick", "--scene", scene];
+    args.extend_from_slice(extra);
+    sa_experiment(out, &args)
+}
+
+/// `sa experiment ARGS --out OUT`, which must succeed; its standard output.
+fn sa_experiment(out: &Path, args: &[&str]) -> String {
     let o = Command::new(env!("CARGO_BIN_EXE_sa"))
-        .args(["experiment", which, "--quick", "--scene", scene, "--out"])
+        .arg("experiment")
+        .args(args)
+        .arg("--out")
         .arg(out)
-        .args(extra)
         .output()
         .expect("run sa");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -258,22 +266,10 @@ fn assistance_quick_compares_every_rule_for_every_pilot_with_intervention_rates(
 fn assistance_runs_the_diffusion_rules_for_every_pilot_and_draws_gamma() {
     // Smaller than --quick (two seeds of 12 episodes): a diffusion tick is 25 network passes.
     let run = |out: &Path, extra: &[&str]| -> String {
-        let o = Command::new(env!("CARGO_BIN_EXE_sa"))
-            .args([
-                "experiment",
-                "assistance",
-                "--seeds",
-                "1",
-                "--episodes",
-                "2",
-            ])
-            .args(["--eval-episodes", "2", "--out"])
-            .arg(out)
-            .args(extra)
-            .output()
-            .expect("run sa");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout).into_owned()
+        let mut args = vec!["assistance", "--seeds", "1", "--episodes", "2"];
+        args.extend_from_slice(&["--eval-episodes", "2"]);
+        args.extend_from_slice(extra);
+        sa_experiment(out, &args)
     };
     let out = tempdir("assistance-diffusion");
     let stdout = run(

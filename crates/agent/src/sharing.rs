@@ -67,8 +67,7 @@ impl DiffusionRule {
     pub const IDA_GAMMA: f32 = 0.6;
 
     pub fn new(gamma: f32, ida: bool) -> Result<DiffusionRule, OutOfRange> {
-        let g = crate::diffusion::check_gamma(gamma)
-            .map_err(|_| OutOfRange::new("gamma", "in [0, 1]", gamma))?;
+        let g = crate::diffusion::check_gamma(gamma)?;
         Ok(DiffusionRule {
             gamma_milli: (g * 1000.0).round() as u16,
             ida,

@@ -33,6 +33,7 @@ pub use train::{Demonstrations, TrainConfig, TrainReport, train};
 use serde::{Deserialize, Serialize};
 
 use super::mlp::{Mlp, Workspace};
+use sa_sim::error::OutOfRange;
 use sa_sim::rng::SimRng;
 use sa_sim::{ActionSpace, SceneKind, Throttle};
 
@@ -168,17 +169,13 @@ pub(crate) fn normal(rng: &mut SimRng) -> f32 {
     (libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(2.0 * core::f64::consts::PI * u2)) as f32
 }
 
-/// A refused gamma.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("gamma must be in [0, 1], got {0}")]
-pub struct GammaError(pub f32);
-
-/// The one range check of a diffusion level, for every place a person gives one.
-pub fn check_gamma(gamma: f32) -> Result<f32, GammaError> {
+/// The one range check of a diffusion level, for every place a person gives one (a URL, a
+/// study file, the CLI, Python), worded as every other range check.
+pub fn check_gamma(gamma: f32) -> Result<f32, OutOfRange> {
     if (0.0..=1.0).contains(&gamma) {
         Ok(gamma)
     } else {
-        Err(GammaError(gamma))
+        Err(OutOfRange::new("gamma", "in [0, 1]", gamma))
     }
 }
 

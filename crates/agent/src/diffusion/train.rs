@@ -198,7 +198,7 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::diffusion::{encode, nearest};
+    use crate::diffusion::encode;
     use sa_sim::lander::PAPER_ACTIONS;
 
     /// An expert that fires the main engine below height 0.5 and steers toward x = 0, with
@@ -250,6 +250,5 @@ mod tests {
         // And a pilot already doing the expert's action mostly keeps it at a low level.
         let o = [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         assert_eq!(p.act(&o, 4, 0.2), 4);
-        let _ = nearest;
     }
 }
